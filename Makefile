@@ -1,0 +1,52 @@
+# rpr_arm: every target creates and fills .venv itself, idempotently, from pinned requirements.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.rpr-installed
+BENCH_STAMP := $(VENV)/.rpr-bench-installed
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+export MPLBACKEND ?= Agg
+PYTEST_ARGS ?=
+
+.PHONY: venv demo test test-unit bench lint figures clean help
+
+help:
+	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
+	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
+	@echo "make test    run every test tier (unit, nodes, scenarios)"
+	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
+	@echo "make lint    ruff check"
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/rpr-run config/scenarios/demo.yaml --out runs/demo
+
+test: $(STAMP)
+	$(PY) -m pytest test $(PYTEST_ARGS)
+
+test-unit: $(STAMP)
+	$(PY) -m pytest test/unit $(PYTEST_ARGS)
+
+figures: $(STAMP)
+	$(VENV)/bin/rpr-run --all --out runs
+
+$(BENCH_STAMP): $(STAMP) bench/requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check -r bench/requirements.txt -c constraints.txt
+	@touch $@
+
+bench: $(BENCH_STAMP)
+	$(PY) -m bench
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(VENV) build install log runs .pytest_cache .ruff_cache

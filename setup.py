@@ -1,0 +1,54 @@
+"""ament_python package rpr_arm: a simulator and control stack for a 3-DOF RPR arm."""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = "rpr_arm"
+HERE = Path(__file__).resolve().parent
+
+
+def config_data_files() -> list[tuple[str, list[str]]]:
+    """Install every file under config/ to share/rpr_arm/config, keeping the tree."""
+    entries: dict[str, list[str]] = {}
+    for path in sorted((HERE / "config").rglob("*")):
+        if path.is_file():
+            rel = path.relative_to(HERE)
+            entries.setdefault(f"share/{PACKAGE}/{rel.parent.as_posix()}", []).append(rel.as_posix())
+    return sorted(entries.items())
+
+
+NODES = {
+    # world
+    "plant": "rpr_sim.nodes.plant:main",
+    "environment": "rpr_sim.nodes.environment:main",
+    "trajectory": "rpr_sim.nodes.trajectory:main",
+    "recorder": "rpr_sim.nodes.recorder:main",
+    # controllers, one entry point per scheme
+    "joint_pd": "rpr_controllers.nodes.joint_pd:main",
+}
+
+TOOLS = {
+    "rpr-model": "rpr_sim.model_cli:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["rpr_sim*", "rpr_controllers*", "rpr_interfaces*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        *config_data_files(),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="rpr_arm maintainers",
+    maintainer_email="rpr-arm@example.org",
+    description="ROS 2 Jazzy simulator and model-based control stack for a 3-DOF RPR arm.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={
+        "console_scripts": [f"{name} = {target}" for name, target in {**NODES, **TOOLS}.items()],
+    },
+)
