@@ -386,7 +386,7 @@ class RobotModel:
     def jdot_qdot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """J̇(q, q̇) q̇: the end effector's classical acceleration at q̈ = 0, [linear; angular], base axes."""
         pin.forwardKinematics(self.pin_model, self.data, q, qd, self._zero)
-        a = pin.getFrameClassicAcceleration(self.pin_model, self.data, self.ee_frame, LWA)
+        a = pin.getFrameClassicalAcceleration(self.pin_model, self.data, self.ee_frame, LWA)
         return np.concatenate([a.linear, a.angular])
 
     def ee_velocity(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
