@@ -24,12 +24,16 @@ NODES = {
     "environment": "rpr_sim.nodes.environment:main",
     "trajectory": "rpr_sim.nodes.trajectory:main",
     "recorder": "rpr_sim.nodes.recorder:main",
-    # controllers, one entry point per scheme
-    "joint_pd": "rpr_controllers.nodes.joint_pd:main",
 }
+SCHEMES = ["joint_pd_gravity", "joint_inverse_dynamics", "adaptive", "op_pd_gravity", "op_inverse_dynamics",
+           "compliance", "force_control", "parallel_force_position", "admittance"]
+NODES.update({s: f"rpr_controllers.nodes.{s}:main" for s in SCHEMES})  # one entry point per scheme
 
 TOOLS = {
     "rpr-model": "rpr_sim.model_cli:main",
+    "rpr-run": "rpr_sim.runner:main",
+    "rpr-report": "rpr_sim.report:main",
+    "rpr-bag-recover": "rpr_sim.bag_recover:main",
 }
 
 setup(

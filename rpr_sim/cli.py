@@ -49,7 +49,7 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
             traceback.print_exc()
         print(error_line(prog, exc), file=sys.stderr)
         return EXIT_FAILED
-    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+    except Exception as exc:
         if debug:
             traceback.print_exc()
         print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)

@@ -45,7 +45,7 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.append(Path(get_package_share_directory(PACKAGE)) / "config")
-    except Exception:  # noqa: BLE001 - no ament index for this package: try the next place
+    except Exception:
         pass
     candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")  # pip install .
     for c in candidates:

@@ -612,7 +612,7 @@ _CACHE: dict[str, RobotDescription] = {}
 def load_robot(name_or_path: str | os.PathLike) -> RobotModel:
     """Load a robot by name (config/robots/<name>.yaml) or by path. Raises ConfigError."""
     path = resolve(name_or_path, "robots")
-    key = str(Path(path).resolve())
+    key = f"{Path(path).resolve()}:{Path(path).stat().st_mtime_ns}"  # an edited file is read again
     if key not in _CACHE:
         _CACHE[key] = parse_robot(path)
     return RobotModel(_CACHE[key])

@@ -1,0 +1,249 @@
+"""The shared controller node: one law (rpr_controllers.<scheme>), its gains as ROS parameters.
+
+It subscribes to /joint_states, the references the law needs and /ee_wrench (force laws), and
+publishes /effort_command stamped with the state it answers, and /controller/state (diagnostics:
+name[i] labels position[i]). Lockstep: it answers state k once every input stamped k is there.
+Realtime: it answers every state with the newest reference. Gains can be changed at run time through
+the parameter services, validated by the law (a negative gain is refused with the reason).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+
+from rpr_interfaces import topics as T
+from rpr_sim.nodes.common import Param, make_node_class, run_node
+
+NODE_PARAMS = (
+    Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
+    Param("mode", "lockstep", "lockstep: wait for every input of step k; realtime: answer each state at once",
+          choices=("lockstep", "realtime")),
+)
+
+
+def _ros_default(spec) -> Any:
+    d = spec.default
+    if spec.kind in ("bool", "choice"):
+        return d
+    if spec.kind == "scalar":
+        return float(d)
+    arr = np.atleast_1d(np.asarray(d, dtype=float)).reshape(-1)
+    return [float(x) for x in arr]
+
+
+def law_params(law_cls) -> tuple[Param, ...]:
+    out = []
+    for s in law_cls.PARAMS:
+        rng = {}
+        if s.kind == "scalar":
+            rng = {"min": s.min, "max": s.max}
+        desc = s.description
+        if s.kind == "vector":
+            desc += f" [vector: 1 value for all, or {s.size} values]"
+        elif s.kind == "matrix":
+            desc += f" [matrix: 1 value (x identity), {s.size} (diagonal) or {s.size}x{s.size} row-major]"
+        if s.kind in ("vector", "matrix") and s.min is not None:
+            desc += f" (each >= {s.min:g})"
+        if not s.runtime:
+            desc += " (fixed at start)"
+        out.append(Param(s.name, _ros_default(s), desc, read_only=not s.runtime, choices=s.choices, **rng))
+    return tuple(out)
+
+
+def build_node(scheme: str):
+    from geometry_msgs.msg import WrenchStamped
+    from rcl_interfaces.msg import SetParametersResult
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+    from rpr_controllers.base import Controller, ParameterError, References, State, load_law
+    from rpr_interfaces import convert as C
+    from rpr_sim.config import ConfigError
+    from rpr_sim.model import load_robot
+
+    law_cls = load_law(scheme)
+    RprNode = make_node_class()
+
+    class ControllerNode(RprNode):
+        PARAMS = (*NODE_PARAMS, *law_params(law_cls))
+
+        def __init__(self):
+            super().__init__(scheme)
+            try:
+                self.model = load_robot(self.param("robot"))
+            except ConfigError as exc:
+                raise ConfigError(f"parameter 'robot': {exc}", file=f"node {scheme}") from None
+            gains = {s.name: self.param(s.name) for s in law_cls.PARAMS}
+            try:
+                self.law = law_cls(self.model, gains)
+            except ParameterError as exc:
+                raise ConfigError(str(exc), file=f"node {scheme}") from None
+            self.controller = Controller(self.law)
+            self.lockstep = self.param("mode") == "lockstep"
+            self.needs = law_cls.NEEDS
+            self.states: dict[int, State] = {}
+            self.joint: dict[int, tuple] = {}
+            self.cart: dict[int, tuple] = {}
+            self.force: dict[int, np.ndarray] = {}
+            self.wrench: dict[int, np.ndarray] = {}
+            self.latest: dict[str, Any] = {}
+            self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0}
+            self.refused = 0
+            self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
+            self.add_on_set_parameters_callback(self.on_set_parameters)
+
+        def on_set_parameters(self, params) -> SetParametersResult:
+            for p in params:
+                if p.name not in {s.name for s in law_cls.PARAMS}:
+                    continue
+                try:
+                    self.law.spec(p.name)
+                    from rpr_controllers.base import coerce_param
+
+                    coerce_param(self.law.spec(p.name), p.value, self.model.nq)
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+            for p in params:
+                if p.name in {s.name for s in law_cls.PARAMS}:
+                    self.law.set_param(p.name, p.value)
+                    self.get_logger().info(f"parameter {p.name} set to {p.value}")
+            return SetParametersResult(successful=True)
+
+        def start(self, executor) -> None:
+            q = C.qos()
+            self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
+            self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
+            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q)}
+            if "joint" in self.needs:
+                subs[T.JOINT_REFERENCE] = self.create_subscription(JointTrajectory, T.JOINT_REFERENCE,
+                                                                   self.on_joint, q)
+            if "cartesian" in self.needs:
+                subs[T.CARTESIAN_REFERENCE] = self.create_subscription(
+                    MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q)
+            if "force" in self.needs:
+                subs[T.FORCE_REFERENCE] = self.create_subscription(WrenchStamped, T.FORCE_REFERENCE,
+                                                                   self.on_force, q)
+            if "wrench" in self.needs:
+                subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q)
+            self.wait_until_matched(executor, {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub},
+                                    subs)
+            self.get_logger().info(f"{scheme}: {self.law.__doc__.strip().splitlines()[0] if self.law.__doc__ else ''}")
+            self.announce_ready()
+
+        # --- inputs: each is checked, then the step is tried --------------------------------
+        def refuse(self, what: str, message: str) -> None:
+            self.refused += 1
+            self.get_logger().warning(f"{what} refused: {message}", throttle_duration_sec=1.0)
+
+        def on_state(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            q, qd = np.array(msg.position), np.array(msg.velocity)
+            n = self.model.nq
+            if q.shape != (n,) or qd.shape != (n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                self.refuse("joint state", f"expected {n} finite positions and velocities")
+                return
+            self.states[t] = State(q, qd)
+            self.try_compute(t)
+
+        def on_joint(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            n = self.model.nq
+            try:
+                pt = msg.points[0]
+                ref = tuple(np.array(x) for x in (pt.positions, pt.velocities, pt.accelerations))
+                if any(r.shape != (n,) or not np.all(np.isfinite(r)) for r in ref):
+                    raise ValueError(f"expected {n} finite positions, velocities and accelerations")
+            except (IndexError, ValueError) as exc:
+                self.refuse("joint reference", str(exc) or "no trajectory point")
+                return
+            self.store("joint", self.joint, t, ref)
+
+        def on_cartesian(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            try:
+                ref = C.cartesian_reference_arrays(msg)
+                if not all(np.all(np.isfinite(r)) for r in ref):
+                    raise ValueError("non-finite values")
+            except (IndexError, ValueError) as exc:
+                self.refuse("cartesian reference", str(exc) or "no trajectory point")
+                return
+            self.store("cartesian", self.cart, t, ref)
+
+        def on_force(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            f = C.wrench_array(msg)[:3]
+            if not np.all(np.isfinite(f)):
+                self.refuse("force reference", "non-finite values")
+                return
+            self.store("force", self.force, t, f)
+
+        def on_wrench(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            w = C.wrench_array(msg)
+            if not np.all(np.isfinite(w)):
+                self.refuse("wrench", "non-finite values")
+                return
+            self.store("wrench", self.wrench, t, w)
+
+        def store(self, kind: str, table: dict, t: int, value) -> None:
+            self.latest[kind] = value
+            if self.lockstep:
+                table[t] = value
+                self.try_compute(t)
+
+        def try_compute(self, t: int) -> None:
+            if t not in self.states:
+                return
+            if self.lockstep:
+                tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
+                if any(t not in tables[k] for k in self.needs):
+                    return
+                refs = References(joint=self.joint.pop(t, None), cartesian=self.cart.pop(t, None),
+                                  force=self.force.pop(t, None))
+                wrench = self.wrench.pop(t, None)
+            else:
+                if any(k not in self.latest for k in self.needs):
+                    return  # realtime: no reference yet, the plant's watchdog holds the arm
+                refs = References(joint=self.latest.get("joint"), cartesian=self.latest.get("cartesian"),
+                                  force=self.latest.get("force"))
+                wrench = self.latest.get("wrench")
+            state = self.states.pop(t)
+            try:
+                tau = self.controller.step(T.seconds(t), state, refs, wrench)
+            except FloatingPointError as exc:
+                self.refuse("command", str(exc))
+                return
+            names = self.model.joint_names
+            self.cmd_pub.publish(C.joint_state(t, names, None, None, tau))
+            labels, values = self.law.diagnostics()
+            self.state_pub.publish(C.joint_state(t, labels, values, None, None))
+            self.published[T.EFFORT_COMMAND] += 1
+            self.published[T.CONTROLLER_STATE] += 1
+            newly = self.law.saturated & ~self.saturation_reported
+            if newly.any():
+                self.saturation_reported |= newly
+                self.get_logger().warning(f"effort saturated on {[names[i] for i in np.nonzero(newly)[0]]} "
+                                          f"at t = {T.seconds(t):.3f} s (limits {self.model.effort_limit.tolist()})")
+
+        def finish(self) -> None:
+            self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
+                                 "saturation_events": self.controller.saturation.events.tolist()})
+
+    return ControllerNode()
+
+
+def run_controller(scheme: str, argv: list[str] | None = None) -> None:
+    from rpr_controllers.base import load_law
+
+    law_cls = load_law(scheme)
+    doc = (sys.modules[law_cls.__module__].__doc__ or "").strip()
+    description = f"{scheme}: {doc}\n\n{__doc__.strip()}"
+    topics = ["  publishes  /effort_command /controller/state", "  subscribes /joint_states"
+              + "".join(f" {t}" for k, t in (("joint", T.JOINT_REFERENCE), ("cartesian", T.CARTESIAN_REFERENCE),
+                                             ("force", T.FORCE_REFERENCE), ("wrench", T.EE_WRENCH))
+                        if k in law_cls.NEEDS)]
+    sys.exit(run_node(lambda: build_node(scheme), scheme, description, (*NODE_PARAMS, *law_params(law_cls)),
+                      "\n".join(topics), argv))

@@ -1,0 +1,11 @@
+"""Entry point of the joint_inverse_dynamics controller node (the law: rpr_controllers/joint_inverse_dynamics.py)."""
+
+from rpr_controllers.nodes.base import run_controller
+
+
+def main() -> None:
+    run_controller("joint_inverse_dynamics")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,11 @@
+"""Entry point of the op_pd_gravity controller node (see rpr_controllers/op_pd_gravity.py for the law)."""
+
+from rpr_controllers.nodes.base import run_controller
+
+
+def main() -> None:
+    run_controller("op_pd_gravity")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""Topic names, message types and QoS of the rpr_arm graph. Pure: importable without rclpy.
+
+Wrench sign conventions (written once, here):
+- ``/contact_wrench``: the wrench the ENVIRONMENT APPLIES ON THE END EFFECTOR, [f; μ] in base axes at
+  the end-effector point (what rpr_sim.contact's ``wrench_on_ee`` returns).
+- ``/ee_wrench``: the force/torque sensor, h_e = −contact wrench: the wrench the END EFFECTOR EXERTS ON
+  THE ENVIRONMENT, base axes. This is the h_e of eq 2.3 (B q̈ + … = τ − Jᵀ h_e), the f_e of section 5,
+  and the convention of ``/force_reference`` (f_d). The sensor at step k reports the wrench that was
+  applied over the step that ended at t_k (zero at k = 0): a one-step-delayed, noise-free sensor.
+- The report plots the environment's force on the end effector (negative when it pushes back); our
+  figures say on every axis label which of the two they show.
+
+Stamps: every message carries the sim-time stamp t_k = k · period of the plant state it belongs to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type: str  # ROS type name, pkg/msg/Type
+    publisher: str  # node that publishes it
+    description: str
+
+
+TOPICS: dict[str, Topic] = {t.name: t for t in [
+    Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", "sim time; all nodes run with use_sim_time"),
+    Topic("/joint_states", "sensor_msgs/msg/JointState", "plant",
+          "position, velocity, effort = the torque applied over the last step"),
+    Topic("/ee_pose", "geometry_msgs/msg/PoseStamped", "plant", "end-effector pose in the base frame"),
+    Topic("/ee_twist", "geometry_msgs/msg/TwistStamped", "plant", "end-effector twist, base axes"),
+    Topic("/ee_wrench", "geometry_msgs/msg/WrenchStamped", "plant",
+          "F/T sensor: h_e, the wrench the end effector exerts on the environment"),
+    Topic("/contact_wrench", "geometry_msgs/msg/WrenchStamped", "environment",
+          "the wrench the environment applies on the end effector (= -h_e)"),
+    Topic("/joint_reference", "trajectory_msgs/msg/JointTrajectory", "trajectory",
+          "one point: q_d, qd_d, qdd_d"),
+    Topic("/cartesian_reference", "trajectory_msgs/msg/MultiDOFJointTrajectory", "trajectory",
+          "one point: x_d (translation), xd_d (linear velocity), xdd_d (linear acceleration)"),
+    Topic("/force_reference", "geometry_msgs/msg/WrenchStamped", "trajectory",
+          "f_d, in the h_e convention (what the end effector should exert)"),
+    Topic("/effort_command", "sensor_msgs/msg/JointState", "controller",
+          "effort only, stamped with the state it answers"),
+    Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "plant",
+          "counters: rejected commands and wrenches, saturation, latency, deadline misses, watchdog"),
+    Topic("/controller/state", "sensor_msgs/msg/JointState", "controller",
+          "self-describing diagnostics: name[i] labels position[i] (errors, estimates, frames)"),
+]}
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+EE_POSE = "/ee_pose"
+EE_TWIST = "/ee_twist"
+EE_WRENCH = "/ee_wrench"
+CONTACT_WRENCH = "/contact_wrench"
+JOINT_REFERENCE = "/joint_reference"
+CARTESIAN_REFERENCE = "/cartesian_reference"
+FORCE_REFERENCE = "/force_reference"
+EFFORT_COMMAND = "/effort_command"
+PLANT_DIAGNOSTICS = "/plant/diagnostics"
+CONTROLLER_STATE = "/controller/state"
+READY = "/rpr/ready"  # std_msgs/String, transient local: a node's name once its topics are matched
+STATUS = "/rpr/status"  # std_msgs/String, transient local: the plant's "running" / "done" / "failed: ..."
+
+#: reliable, keep-last with a deep history: in lockstep at most one message per step is in flight on a
+#: control topic, and the recorder may lag by seconds without a loss.
+DATA_QOS_DEPTH = 50000
+BASE_FRAME = "base_link"
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    reliable: bool = True
+    depth: int = DATA_QOS_DEPTH
+    transient_local: bool = False
+
+
+DATA_QOS = QosSpec()
+LATCHED_QOS = QosSpec(depth=100, transient_local=True)
+
+
+def offered_qos_yaml(spec: QosSpec = DATA_QOS) -> str:
+    """The offered_qos_profiles text rosbag2 writes in metadata.yaml for a publisher with this QoS."""
+    return (
+        f"- history: keep_last\n  depth: {spec.depth}\n"
+        f"  reliability: {'reliable' if spec.reliable else 'best_effort'}\n"
+        f"  durability: {'transient_local' if spec.transient_local else 'volatile'}\n"
+        "  deadline:\n    sec: 9223372036\n    nsec: 854775807\n"
+        "  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n"
+        "  liveliness: automatic\n"
+        "  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
+        "  avoid_ros_namespace_conventions: false"
+    )
+
+
+NS_PER_S = 1_000_000_000
+
+
+def seconds(t_ns: int) -> float:
+    """The one conversion from integer stamps to float seconds, used by every node and core_loop."""
+    return t_ns / 1e9
+
+
+def split_ns(t_ns: int) -> tuple[int, int]:
+    return t_ns // NS_PER_S, t_ns % NS_PER_S

@@ -1,0 +1,188 @@
+"""The whole scenario in one process, no middleware: plant, environment, trajectory and controller.
+
+This is the embedded reference the node graph must reproduce. It runs the same core objects in the
+same order as the lockstep protocol (DESIGN.md), so the joint states agree bit for bit:
+
+    for k = 0 .. N:
+        plant publishes state k (/clock, /joint_states, /ee_pose, /ee_twist, /ee_wrench)
+        trajectory answers /clock t_k with the references sampled at t_k
+        environment answers /ee_pose, /ee_twist of step k with /contact_wrench stamped t_k
+        controller answers state k + references k (+ /ee_wrench k) with /effort_command stamped t_k
+        plant applies command k and contact k over one period (k < N)
+
+With a bag directory it writes the same topics and message contents as the recorder would.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rpr_controllers.base import Controller, References, State, load_law
+from rpr_interfaces import topics as T
+from rpr_sim.bag import BagWriter
+from rpr_sim.contact import contact_from_config
+from rpr_sim.model import load_robot
+from rpr_sim.plant import Plant
+from rpr_sim.scenario import Scenario
+from rpr_sim.trajectories import reference_from_config
+
+DIAGNOSTICS_EVERY = 100  # steps; the plant node's default
+
+
+@dataclass
+class World:
+    """The core objects of one scenario, built from its validated description."""
+
+    scenario: Scenario
+    plant: Plant
+    contact: Any  # a ContactModel, or None for free space
+    references: dict[str, Any]
+    controller: Controller
+
+    @property
+    def model(self):
+        return self.plant.model
+
+
+def build_world(sc: Scenario) -> World:
+    model = load_robot(sc.robot)
+    plant = Plant(model, sc.q0, sc.qd0, dt=sc.dt, substeps=sc.substeps, method=sc.integrator,
+                  effort_limit=np.array(sc.plant["effort_limit"]), max_contact_force=sc.plant["max_contact_force"],
+                  safe_damping=np.array(sc.plant["safe_damping"]))
+    env = sc.section("environment") if "environment" in sc.raw else None
+    contact = None
+    if env is not None and sc.environment.get("type", "none") != "none":
+        contact = contact_from_config(env)
+    refs = {}
+    for kind, dim in (("joint", model.nq), ("cartesian", 3), ("force", 3)):
+        if kind in sc.references:
+            refs[kind] = reference_from_config(sc.section("reference").section(kind), kind, dim)
+    law = load_law(sc.scheme)(load_robot(sc.controller_robot), sc.controller_params)
+    return World(scenario=sc, plant=plant, contact=contact, references=refs, controller=Controller(law))
+
+
+def recorded_topics(world: World) -> dict[str, str]:
+    """Topic -> type of everything a run of this world publishes (what the recorder records)."""
+    names = [T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.PLANT_DIAGNOSTICS]
+    if world.contact is not None:
+        names.append(T.CONTACT_WRENCH)
+    names += [{"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}[k]
+              for k in ("joint", "cartesian", "force") if k in world.references]
+    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE]
+    return {n: T.TOPICS[n].type for n in names}
+
+
+@dataclass
+class RunResult:
+    steps: int
+    wall_time: float
+    bag_dir: str | None
+    published: dict[str, int] = field(default_factory=dict)
+    final_q: np.ndarray | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        return 0.0 if self.wall_time <= 0 else self.sim_time / self.wall_time
+
+    sim_time: float = 0.0
+
+
+def _header(t_ns: int, frame: str = T.BASE_FRAME) -> dict:
+    return {"stamp": {"sec": t_ns // T.NS_PER_S, "nanosec": t_ns % T.NS_PER_S}, "frame_id": frame}
+
+
+def _vec3(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _wrench(t_ns: int, w) -> dict:
+    return {"header": _header(t_ns), "wrench": {"force": _vec3(w[:3]), "torque": _vec3(w[3:6]) if len(w) >= 6
+                                                else _vec3((0.0, 0.0, 0.0))}}
+
+
+def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True) -> RunResult:
+    """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given."""
+    world = build_world(sc)
+    plant, contact, refs, controller = world.plant, world.contact, world.references, world.controller
+    model = plant.model
+    names = model.joint_names
+    needs_wrench = "wrench" in controller.law.NEEDS
+    N = sc.steps
+    writer = None
+    if bag_dir is not None and record:
+        writer = BagWriter(bag_dir)
+        for name, type_name in recorded_topics(world).items():
+            writer.add_topic(name, type_name, T.offered_qos_yaml())
+    write = writer.write_message if writer else None
+    counts: dict[str, int] = dict.fromkeys(recorded_topics(world), 0)
+    ref_topics = {"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}
+    start = time.perf_counter()
+    try:
+        for k in range(N + 1):
+            o = plant.outputs()
+            t_ns = o.t_ns
+            t = T.seconds(t_ns)
+            sampled = {kind: ref.sample(t) for kind, ref in refs.items()}
+            contact_w = contact.wrench_on_ee(o.ee_position, o.ee_twist[:3]) if contact is not None else None
+            reference = References(joint=sampled.get("joint"), cartesian=sampled.get("cartesian"),
+                                   force=sampled["force"][0] if "force" in sampled else None)
+            tau = controller.step(t, State(o.q, o.qd), reference, o.ee_wrench if needs_wrench else None)
+            if write is not None:
+                h = _header(t_ns)
+                hs = _header(t_ns, "")
+                write(T.CLOCK, {"clock": h["stamp"]}, t_ns)
+                write(T.JOINT_STATES, {"header": hs, "name": names, "position": o.q, "velocity": o.qd,
+                                       "effort": o.effort}, t_ns)
+                write(T.EE_POSE, {"header": h, "pose": {"position": _vec3(o.ee_position),
+                                                        "orientation": tuple(float(x) for x in o.ee_quaternion)}},
+                      t_ns)
+                write(T.EE_TWIST, {"header": h, "twist": {"linear": _vec3(o.ee_twist[:3]),
+                                                          "angular": _vec3(o.ee_twist[3:])}}, t_ns)
+                write(T.EE_WRENCH, _wrench(t_ns, o.ee_wrench), t_ns)
+                if k % DIAGNOSTICS_EVERY == 0:
+                    write(T.PLANT_DIAGNOSTICS, diagnostics_message(t_ns, model.name, plant), t_ns)
+                    counts[T.PLANT_DIAGNOSTICS] += 1
+                for kind, (p, v, a) in sampled.items():
+                    if kind == "joint":
+                        msg = {"header": hs, "joint_names": names,
+                               "points": [{"positions": p, "velocities": v, "accelerations": a}]}
+                    elif kind == "cartesian":
+                        msg = {"header": h, "joint_names": ["ee"], "points": [{
+                            "transforms": [{"translation": _vec3(p), "rotation": (0.0, 0.0, 0.0, 1.0)}],
+                            "velocities": [{"linear": _vec3(v)}], "accelerations": [{"linear": _vec3(a)}]}]}
+                    else:
+                        msg = _wrench(t_ns, p)
+                    write(ref_topics[kind], msg, t_ns)
+                    counts[ref_topics[kind]] += 1
+                if contact_w is not None:
+                    write(T.CONTACT_WRENCH, _wrench(t_ns, contact_w), t_ns)
+                    counts[T.CONTACT_WRENCH] += 1
+                write(T.EFFORT_COMMAND, {"header": hs, "name": names, "effort": tau}, t_ns)
+                labels, values = controller.law.diagnostics()
+                write(T.CONTROLLER_STATE, {"header": hs, "name": labels, "position": values}, t_ns)
+                for topic in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.EFFORT_COMMAND,
+                              T.CONTROLLER_STATE):
+                    counts[topic] += 1
+            if k < N:
+                plant.apply(tau, plant.check_contact(contact_w) if contact_w is not None else None)
+            if progress is not None and k % 1000 == 0:
+                progress(k, N)
+    finally:
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - start
+    return RunResult(steps=N, wall_time=wall, bag_dir=str(bag_dir) if writer else None, published=counts,
+                     final_q=plant.q.copy(), sim_time=N * plant.period_ns / 1e9)
+
+
+def diagnostics_message(t_ns: int, robot: str, plant: Plant, message: str = "running", level: int = 0) -> dict:
+    """The /plant/diagnostics content (the same keys and formatting as the plant node's)."""
+    values = [{"key": k, "value": f"{v:.6g}" if isinstance(v, float) else str(v)}
+              for k, v in plant.counters.values().items()]
+    return {"header": _header(t_ns, ""), "status": [{"level": level, "name": "plant", "message": message,
+                                                    "hardware_id": robot, "values": values}]}

@@ -1,0 +1,297 @@
+"""What every rpr_arm node shares: declared parameters with descriptors, --help, signal handling,
+readiness by matching (never by sleeping), the summary file, and exit codes.
+
+A node holds no physics and no control law: it wraps one core object and converts messages.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rpr_interfaces.topics import READY, STATUS
+from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from rpr_sim.config import ConfigError
+
+
+@dataclass(frozen=True)
+class Param:
+    """A ROS parameter a node declares: the descriptor's type, range and description come from here."""
+
+    name: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    read_only: bool = True
+    choices: tuple[str, ...] = ()
+
+    def type_name(self) -> str:
+        d = self.default
+        if isinstance(d, bool):
+            return "bool"
+        if isinstance(d, int):
+            return "integer"
+        if isinstance(d, float):
+            return "double"
+        if isinstance(d, str):
+            return "string"
+        if isinstance(d, list) and d and isinstance(d[0], str):
+            return "string[]"
+        return "double[]"
+
+
+COMMON_PARAMS = (
+    Param("executor", "events", "rclpy executor: events (rclpy.experimental.EventsExecutor, the fast one) "
+          "or single_threaded", choices=("events", "single_threaded")),
+    Param("ready_timeout", 20.0, "seconds to wait for every topic to be matched before failing", min=0.1,
+          max=3600.0),
+    Param("expected_subscribers", [""], "topic=count pairs: wait until each published topic has at least "
+          "count matched subscribers before announcing ready"),
+    Param("summary_file", "", "if set, write a JSON summary (counts, statistics) here on shutdown"),
+)
+
+
+class NodeExit(Exception):
+    """Stop the node with an exit code and a one-line message."""
+
+    def __init__(self, code: int, message: str):
+        self.code = code
+        super().__init__(message)
+
+
+def print_help(prog: str, description: str, params: Sequence[Param], topics: str) -> None:
+    print(f"usage: ros2 run rpr_arm {prog} [--ros-args --params-file FILE | -p name:=value ...]\n")
+    print(description.strip() + "\n")
+    if topics:
+        print("topics:\n" + topics.rstrip() + "\n")
+    print("parameters:")
+    for p in (*params, *COMMON_PARAMS):
+        rng = ""
+        if p.min is not None or p.max is not None:
+            rng = f" range [{'' if p.min is None else f'{p.min:g}'}, {'' if p.max is None else f'{p.max:g}'}]"
+        if p.choices:
+            rng = f" one of {{{', '.join(p.choices)}}}"
+        print(f"  {p.name} ({p.type_name()}, default {p.default!r}){rng}\n      {p.description}")
+    print("\nexit codes: 0 ok, 1 the run failed, 2 bad parameters or config, 130 interrupted")
+
+
+def _descriptor(p: Param):
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+    types = {"bool": ParameterType.PARAMETER_BOOL, "integer": ParameterType.PARAMETER_INTEGER,
+             "double": ParameterType.PARAMETER_DOUBLE, "string": ParameterType.PARAMETER_STRING,
+             "string[]": ParameterType.PARAMETER_STRING_ARRAY, "double[]": ParameterType.PARAMETER_DOUBLE_ARRAY}
+    d = ParameterDescriptor(name=p.name, type=types[p.type_name()], description=p.description,
+                            read_only=p.read_only)
+    if p.choices:
+        d.additional_constraints = "one of: " + ", ".join(p.choices)
+    if p.type_name() == "double" and (p.min is not None or p.max is not None):
+        d.floating_point_range = [FloatingPointRange(from_value=-math.inf if p.min is None else float(p.min),
+                                                     to_value=math.inf if p.max is None else float(p.max))]
+    if p.type_name() == "integer" and (p.min is not None or p.max is not None):
+        d.integer_range = [IntegerRange(from_value=-(2**63) if p.min is None else int(p.min),
+                                        to_value=2**63 - 1 if p.max is None else int(p.max), step=0)]
+    return d
+
+
+def make_node_class():
+    """The RprNode base class (built lazily so that importing this module does not import rclpy)."""
+    from rclpy.node import Node
+
+    class RprNode(Node):
+        PROG = "node"
+        DESCRIPTION = ""
+        TOPICS = ""
+        PARAMS: tuple[Param, ...] = ()
+
+        def __init__(self, name: str):
+            super().__init__(name)
+            self.values: dict[str, Any] = {}
+            self.stop_requested = False
+            self.failure: str | None = None
+            self.summary: dict[str, Any] = {"node": name}
+            self._declare_all()
+
+        # --- parameters -------------------------------------------------------------------
+        def _declare_all(self) -> None:
+            from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+            params = (*self.PARAMS, *COMMON_PARAMS)
+            known = {p.name for p in params} | {"use_sim_time"}
+            unknown = sorted(k for k in self._parameter_overrides if k not in known)
+            if unknown:
+                raise ConfigError(f"unknown parameter '{unknown[0]}' (known: {', '.join(sorted(known))})",
+                                  file=f"node {self.get_name()}")
+            for p in params:
+                try:
+                    value = self.declare_parameter(p.name, p.default, _descriptor(p)).value
+                except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                    raise ConfigError(f"parameter '{p.name}': {exc} (expected {p.type_name()}"
+                                      + (f" in [{p.min}, {p.max}]" if p.min is not None or p.max is not None
+                                         else "") + ")", file=f"node {self.get_name()}") from None
+                if p.choices and value not in p.choices:
+                    raise ConfigError(f"parameter '{p.name}': expected one of {', '.join(p.choices)}, "
+                                      f"got {value!r}", file=f"node {self.get_name()}")
+                self.values[p.name] = value
+
+        def param(self, name: str) -> Any:
+            return self.values[name]
+
+        # --- readiness --------------------------------------------------------------------
+        def expected_subscriber_counts(self) -> dict[str, int]:
+            out: dict[str, int] = {}
+            for item in self.param("expected_subscribers"):
+                if not item:
+                    continue
+                topic, _, count = item.partition("=")
+                try:
+                    out[topic] = int(count or 1)
+                except ValueError:
+                    raise ConfigError(f"parameter 'expected_subscribers': '{item}' is not topic=count",
+                                      file=f"node {self.get_name()}") from None
+            return out
+
+        def unmatched(self, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> list[str]:
+            """Human-readable list of what is not matched yet."""
+            missing = []
+            expected = self.expected_subscriber_counts()
+            for topic, pub in publishers.items():
+                want = expected.get(topic, 0)
+                have = pub.get_subscription_count()
+                if have < want:
+                    missing.append(f"{topic} has {have} of {want} subscribers")
+            for topic, sub in subscriptions.items():
+                if sub.get_publisher_count() < 1:
+                    missing.append(f"{topic} has no publisher")
+            return missing
+
+        def wait_until_matched(self, executor, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> None:
+            """Spin until every subscription has a publisher and every publisher its expected subscribers."""
+            deadline = time.monotonic() + self.param("ready_timeout")
+            while not self.stop_requested:
+                missing = self.unmatched(publishers, subscriptions)
+                if not missing:
+                    return
+                if time.monotonic() > deadline:
+                    raise NodeExit(EXIT_FAILED, f"{self.get_name()}: peers missing after "
+                                   f"{self.param('ready_timeout'):g} s: {'; '.join(missing)}")
+                executor.spin_once(timeout_sec=0.02)
+
+        def latched_publisher(self, msg_type, topic: str):
+            from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+            qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            return self.create_publisher(msg_type, topic, qos)
+
+        def announce_ready(self) -> None:
+            from std_msgs.msg import String
+
+            if not hasattr(self, "_ready_pub"):
+                self._ready_pub = self.latched_publisher(String, READY)
+            self._ready_pub.publish(String(data=self.get_name()))
+            self.get_logger().info("ready: every topic matched")
+
+        # --- lifecycle hooks --------------------------------------------------------------
+        def start(self, executor) -> None:
+            """Create topics, wait for peers, announce ready. Subclasses override."""
+
+        def finish(self) -> None:
+            """Called once on shutdown (SIGINT/SIGTERM or done)."""
+
+        def write_summary(self) -> None:
+            path = self.param("summary_file")
+            if path:
+                Path(path).parent.mkdir(parents=True, exist_ok=True)
+                Path(path).write_text(json.dumps(self.summary, indent=2, default=_jsonable) + "\n")
+
+    return RprNode
+
+
+def _jsonable(x: Any) -> Any:
+    try:
+        return x.tolist()
+    except AttributeError:
+        return str(x)
+
+
+def run_node(factory: Callable[[], Any], prog: str, description: str, params: Sequence[Param], topics: str,
+             argv: Sequence[str] | None = None) -> int:
+    """Start one node: --help, rclpy.init without rclpy's signal handlers, spin until SIGINT/SIGTERM
+    or the node stops itself, then finish() and the summary. Returns the exit code."""
+    argv = list(sys.argv if argv is None else argv)
+    ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    if any(a in ("-h", "--help") for a in argv[1:ros_at]):
+        print_help(prog, description, params, topics)
+        return EXIT_OK
+    extra = [a for a in argv[1:ros_at] if a != "--debug"]
+    if extra:
+        print(f"{prog}: error: unexpected argument '{extra[0]}' (parameters go after --ros-args; see --help)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    code = EXIT_OK
+    try:
+        node = factory()
+        stop = {"signal": None}
+
+        def on_signal(signum, _frame):
+            stop["signal"] = signum
+            node.stop_requested = True
+            try:
+                executor.wake()
+            except Exception:
+                pass
+
+        if node.param("executor") == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            from rclpy.executors import SingleThreadedExecutor
+
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        node.start(executor)
+        while not node.stop_requested:
+            executor.spin_once(timeout_sec=0.1)
+        if node.failure:
+            code = EXIT_FAILED
+            print(f"{prog}: error: {node.failure}", file=sys.stderr)
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        code = EXIT_BAD_INPUT
+    except NodeExit as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        code = exc.code
+    finally:
+        if node is not None:
+            try:
+                node.finish()
+                node.summary["exit_code"] = code
+                node.write_summary()
+            except Exception as exc:
+                print(f"{prog}: error while finishing: {exc}", file=sys.stderr)
+                code = code or EXIT_FAILED
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "run_node"]

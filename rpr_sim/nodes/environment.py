@@ -1,0 +1,91 @@
+"""environment: the contact model of the scenario (rpr_sim.contact), from /ee_pose and /ee_twist to
+/contact_wrench, the wrench the environment applies on the end effector, stamped with the state's step."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from rpr_interfaces import topics as T
+from rpr_sim.nodes.common import Param, make_node_class, run_node
+
+PROG = "environment"
+DESCRIPTION = __doc__
+TOPICS_HELP = """  publishes  /contact_wrench
+  subscribes /ee_pose /ee_twist"""
+PARAMS = (
+    Param("contact", "{type: none}", "the contact model as a YAML mapping, e.g. "
+          "'{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000}' (see rpr_sim.contact)"),
+)
+
+
+def parse_contact(text: str):
+    """A contact model from the YAML text of the 'contact' parameter; ConfigError names the key."""
+    import yaml
+
+    from rpr_sim.config import ConfigError, Section
+    from rpr_sim.contact import contact_from_config
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"parameter 'contact' is not valid YAML: {str(exc).splitlines()[0]}",
+                          file="node environment") from None
+    return contact_from_config(Section(data, file="node environment parameter 'contact'"))
+
+
+def build_node():
+    from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+
+    from rpr_interfaces import convert as C
+
+    RprNode = make_node_class()
+
+    class EnvironmentNode(RprNode):
+        PARAMS = PARAMS
+
+        def __init__(self):
+            super().__init__("environment")
+            self.model = parse_contact(self.param("contact"))
+            self.pose: dict[int, np.ndarray] = {}
+            self.twist: dict[int, np.ndarray] = {}
+            self.published = 0
+
+        def start(self, executor) -> None:
+            q = C.qos()
+            self.pub = self.create_publisher(WrenchStamped, T.CONTACT_WRENCH, q)
+            subs = {T.EE_POSE: self.create_subscription(PoseStamped, T.EE_POSE, self.on_pose, q),
+                    T.EE_TWIST: self.create_subscription(TwistStamped, T.EE_TWIST, self.on_twist, q)}
+            self.wait_until_matched(executor, {T.CONTACT_WRENCH: self.pub}, subs)
+            self.get_logger().info(f"contact model: {self.model.describe()}")
+            self.announce_ready()
+
+        def on_pose(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            self.pose[t] = C.point_array(msg.pose.position)
+            self.respond(t)
+
+        def on_twist(self, msg) -> None:
+            t = C.stamp_ns(msg.header.stamp)
+            self.twist[t] = C.point_array(msg.twist.linear)
+            self.respond(t)
+
+        def respond(self, t: int) -> None:
+            if t in self.pose and t in self.twist:
+                w = self.model.wrench_on_ee(self.pose.pop(t), self.twist.pop(t))
+                self.pub.publish(C.wrench_stamped(t, w))
+                self.published += 1
+
+        def finish(self) -> None:
+            self.summary["published"] = {T.CONTACT_WRENCH: self.published}
+
+    return EnvironmentNode()
+
+
+def main(argv: list[str] | None = None) -> None:
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+
+
+if __name__ == "__main__":
+    main()

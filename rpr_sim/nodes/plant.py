@@ -1,0 +1,363 @@
+"""plant: integrates the arm under /effort_command and /contact_wrench and owns sim time (/clock).
+
+Lockstep (default): publish state k; advance to k+1 only once the command stamped k (and, with
+``use_contact``, the contact wrench stamped k) has arrived. Realtime: step on the wall clock with a
+zero-order hold on the last command; a watchdog applies the safe hold when commands stop.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+
+from rpr_interfaces import topics as T
+from rpr_sim.cli import EXIT_FAILED
+from rpr_sim.nodes.common import NodeExit, Param, make_node_class, run_node
+
+PROG = "plant"
+DESCRIPTION = __doc__
+TOPICS_HELP = """  publishes  /clock /joint_states /ee_pose /ee_twist /ee_wrench /plant/diagnostics /rpr/status
+  subscribes /effort_command /contact_wrench (with use_contact) /rpr/ready"""
+
+PARAMS = (
+    Param("robot", "rpr", "robot name in config/robots, or a path to a robot YAML"),
+    Param("initial_q", [0.0], "initial joint positions (one per joint)"),
+    Param("initial_qd", [0.0], "initial joint velocities (one per joint; [0.0] = all zero)"),
+    Param("dt", 0.001, "physics step in seconds", min=1e-6, max=0.1),
+    Param("substeps", 1, "physics steps per control period", min=1, max=1000),
+    Param("integrator", "rk4", "rk4 or semi_implicit_euler", choices=("rk4", "semi_implicit_euler")),
+    Param("mode", "lockstep", "lockstep (deterministic) or realtime (wall clock)", choices=("lockstep", "realtime")),
+    Param("duration", 0.0, "sim seconds to run, then publish 'done' on /rpr/status (0 = run until stopped)",
+          min=0.0),
+    Param("effort_limit", [0.0], "effort saturation per joint ([0.0] = the robot's effort limits)"),
+    Param("watchdog_timeout", 0.05, "realtime: hold the arm safe when the newest command is older than this (s)",
+          min=0.001, max=10.0),
+    Param("max_contact_force", 1e4, "contact forces above this norm (N) are clamped to it, and counted", min=0.0),
+    Param("safe_damping", [5.0], "safe hold tau = g(q) - D qd: D per joint ([x] = the same on every joint)"),
+    Param("use_contact", False, "expect /contact_wrench from an environment node (lockstep waits for it)"),
+    Param("peers", [""], "node names that must announce ready on /rpr/ready before step 0"),
+    Param("lockstep_timeout", 10.0, "lockstep: fail if an input for the current step is missing this long (s)",
+          min=0.01, max=3600.0),
+    Param("diagnostics_every", 100, "publish /plant/diagnostics every this many steps", min=1),
+)
+
+
+def build_node():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from rpr_interfaces import convert as C
+    from rpr_sim.config import ConfigError
+    from rpr_sim.integrate import DivergenceError
+    from rpr_sim.model import load_robot
+    from rpr_sim.plant import CommandError, Plant
+
+    RprNode = make_node_class()
+
+    class PlantNode(RprNode):
+        PARAMS = PARAMS
+
+        def __init__(self):
+            super().__init__("plant")
+            v = self.values
+            try:
+                self.model = load_robot(v["robot"])
+            except ConfigError as exc:
+                raise ConfigError(f"parameter 'robot': {exc}", file="node plant") from None
+            n = self.model.nq
+
+            def per_joint(name: str) -> np.ndarray:
+                arr = np.array(v[name], dtype=float)
+                if arr.size == 1:
+                    arr = np.full(n, arr[0])  # one value: the same on every joint
+                if arr.size != n or not np.all(np.isfinite(arr)):
+                    raise ConfigError(f"parameter '{name}': expected {n} finite values for robot "
+                                      f"'{self.model.name}', got {v[name]}", file="node plant")
+                return arr
+
+            q0 = per_joint("initial_q")
+            qd0 = per_joint("initial_qd")
+            effort = per_joint("effort_limit")
+            if np.all(effort == 0):
+                effort = self.model.effort_limit.copy()
+            if np.any(effort <= 0):
+                raise ConfigError("parameter 'effort_limit': expected positive values", file="node plant")
+            try:
+                self.plant = Plant(self.model, q0, qd0, dt=v["dt"], substeps=v["substeps"],
+                                   method=v["integrator"], effort_limit=effort,
+                                   max_contact_force=v["max_contact_force"],
+                                   safe_damping=per_joint("safe_damping"))
+            except ValueError as exc:
+                raise ConfigError(str(exc), file="node plant") from None
+            bad = np.nonzero((q0 < self.model.lower) | (q0 > self.model.upper))[0]
+            if bad.size:
+                raise ConfigError(f"parameter 'initial_q': {self.model.joint_names[bad[0]]} = {q0[bad[0]]:g} is "
+                                  f"outside its limits", file="node plant")
+            self.realtime = v["mode"] == "realtime"
+            self.use_contact = v["use_contact"]
+            self.end_step = math.inf if v["duration"] <= 0 else round(v["duration"] * 1e9 / self.plant.period_ns)
+            self.peers = {p for p in v["peers"] if p}
+            self.ready_peers: set[str] = set()
+            self.started = False
+            self.done = False
+            self.cmd: dict[int, np.ndarray] = {}
+            self.contact: dict[int, np.ndarray] = {}
+            self.last_progress = time.monotonic()
+            self.published = {t: 0 for t in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)}
+            # realtime statistics
+            self.latest_cmd: tuple[int, np.ndarray] | None = None
+            self.latest_contact = np.zeros(6)
+            self.wall_published: dict[int, float] = {}
+            self.latencies: list[float] = []  # every command's latency (s), for the summary
+            self.recent_latencies: deque[float] = deque(maxlen=1000)  # for the diagnostics topic
+            self.deadline_misses = 0
+            self.stale_commands = 0
+            self.max_command_age_steps = 0
+            self.in_safe_hold = False
+            self.status_text = "starting"
+
+        # --- topics ---------------------------------------------------------------------------
+        def start(self, executor) -> None:
+            q = C.qos()
+            self.pub = {
+                T.CLOCK: self.create_publisher(Clock, T.CLOCK, q),
+                T.JOINT_STATES: self.create_publisher(JointState, T.JOINT_STATES, q),
+                T.EE_POSE: self.create_publisher(PoseStamped, T.EE_POSE, q),
+                T.EE_TWIST: self.create_publisher(TwistStamped, T.EE_TWIST, q),
+                T.EE_WRENCH: self.create_publisher(WrenchStamped, T.EE_WRENCH, q),
+                T.PLANT_DIAGNOSTICS: self.create_publisher(DiagnosticArray, T.PLANT_DIAGNOSTICS, q),
+            }
+            self.status_pub = self.latched_publisher(String, T.STATUS)
+            self.DiagnosticArray, self.DiagnosticStatus, self.KeyValue = DiagnosticArray, DiagnosticStatus, KeyValue
+            subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q)}
+            if self.use_contact:
+                subs[T.CONTACT_WRENCH] = self.create_subscription(WrenchStamped, T.CONTACT_WRENCH,
+                                                                  self.on_contact, q)
+            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+            self.create_subscription(String, T.READY, self.on_ready,
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.set_status("waiting for peers")
+            self.wait_until_matched(executor, self.pub, subs)
+            deadline = time.monotonic() + self.param("ready_timeout")
+            while not self.stop_requested and not self.peers <= self.ready_peers:
+                if time.monotonic() > deadline:
+                    missing = sorted(self.peers - self.ready_peers)
+                    raise NodeExit(EXIT_FAILED, f"plant: peers not ready after {self.param('ready_timeout'):g} s: "
+                                                f"{', '.join(missing)}")
+                executor.spin_once(timeout_sec=0.02)
+            self.announce_ready()
+            self.started = True
+            self.set_status("running")
+            self.get_logger().info(
+                f"{self.param('mode')}: robot {self.model.name}, period {self.plant.period_ns / 1e6:g} ms "
+                f"({self.plant.integrator.substeps} x {self.plant.integrator.method}), "
+                f"{'until stopped' if self.end_step == math.inf else f'{self.end_step} steps'}")
+            self.publish_state()
+            if self.realtime:
+                self.period_s = self.plant.period_ns / 1e9
+                self.t0_wall = time.monotonic()
+                self.create_timer(self.period_s, self.on_tick)
+            else:
+                self.create_timer(0.1, self.check_lockstep_progress)
+
+        def on_ready(self, msg) -> None:
+            self.ready_peers.add(msg.data)
+
+        def set_status(self, text: str) -> None:
+            self.status_text = text
+            self.status_pub.publish(String(data=text))
+
+        def publish_state(self) -> None:
+            o = self.plant.outputs()
+            t = o.t_ns
+            if self.realtime:
+                self.wall_published[o.k] = time.monotonic()
+                self.wall_published.pop(o.k - 10000, None)
+            clock = Clock()
+            clock.clock = C.stamp(t)
+            self.pub[T.CLOCK].publish(clock)
+            self.pub[T.JOINT_STATES].publish(C.joint_state(t, self.model.joint_names, o.q, o.qd, o.effort))
+            self.pub[T.EE_POSE].publish(C.pose_stamped(t, o.ee_position, o.ee_quaternion))
+            self.pub[T.EE_TWIST].publish(C.twist_stamped(t, o.ee_twist))
+            self.pub[T.EE_WRENCH].publish(C.wrench_stamped(t, o.ee_wrench))
+            for k in self.published:
+                self.published[k] += 1
+            if o.k % self.param("diagnostics_every") == 0:
+                self.publish_diagnostics(t)
+            if o.k >= self.end_step and not self.done:
+                self.done = True
+                self.set_status("done")
+                self.get_logger().info(f"done: {o.k} steps, t = {o.t_ns / 1e9:.3f} s")
+
+        def counters(self, window: bool = True) -> dict[str, float]:
+            """Plant counters, plus realtime latency statistics (the last 1000 commands, or all)."""
+            out: dict[str, float] = dict(self.plant.counters.values())
+            source = self.recent_latencies if window else self.latencies
+            lat = np.array(source) if source else np.zeros(1)
+            if self.realtime:
+                out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
+                            "latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
+                            "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
+                            "latency_max_ms": float(lat.max()) * 1e3,
+                            "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6})
+            return out
+
+        def publish_diagnostics(self, t_ns: int) -> None:
+            arr = self.DiagnosticArray()
+            arr.header.stamp = C.stamp(t_ns)
+            level = self.DiagnosticStatus.WARN if self.in_safe_hold else self.DiagnosticStatus.OK
+            st = self.DiagnosticStatus(name="plant", hardware_id=self.model.name, level=level,
+                                       message="safe hold" if self.in_safe_hold else self.status_text)
+            st.values = [self.KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
+                         for k, v in self.counters().items()]
+            arr.status = [st]
+            self.pub[T.PLANT_DIAGNOSTICS].publish(arr)
+
+        # --- inputs ---------------------------------------------------------------------------
+        def reject(self, reason: str, message: str) -> None:
+            self.plant.counters.reject_command(reason)
+            self.get_logger().warning(f"effort command rejected ({reason}): {message}",
+                                      throttle_duration_sec=1.0)
+
+        def on_command(self, msg) -> None:
+            k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
+            exact = C.stamp_ns(msg.header.stamp) % self.plant.period_ns == 0
+            try:
+                tau = self.plant.check_command(np.array(msg.effort), list(msg.name))
+            except CommandError as exc:
+                self.reject(exc.reason, str(exc))
+                tau = None
+            now_k = self.plant.k
+            if not exact or k > now_k:
+                self.reject("future_stamp" if exact else "bad_stamp",
+                            f"stamp {C.stamp_ns(msg.header.stamp)} ns is not a past or current step (now {now_k})")
+                return
+            if self.realtime:
+                if k < now_k:
+                    self.stale_commands += 1
+                sent = self.wall_published.get(k)
+                if sent is not None and tau is not None:
+                    latency = time.monotonic() - sent
+                    self.latencies.append(latency)
+                    self.recent_latencies.append(latency)
+                if tau is not None and (self.latest_cmd is None or k >= self.latest_cmd[0]):
+                    self.latest_cmd = (k, tau)
+                return
+            if k < now_k:
+                self.reject("past_stamp", f"stamp of step {k} arrived at step {now_k}")
+                return
+            # lockstep: an invalid command for the current step is replaced by the safe hold
+            self.cmd[k] = tau if tau is not None else self.plant.safe_torque()
+            if tau is None:
+                self.plant.counters.safe_hold_steps += 1
+            self.try_step()
+
+        def on_contact(self, msg) -> None:
+            k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
+            w = C.wrench_array(msg)
+            try:
+                w = self.plant.check_contact(w)
+            except CommandError as exc:
+                self.get_logger().warning(str(exc), throttle_duration_sec=1.0)
+                w = np.zeros(6)
+            if self.realtime:
+                self.latest_contact = w
+                return
+            if k != self.plant.k:
+                self.plant.counters.reject_wrench("wrong_stamp")
+                return
+            self.contact[k] = w
+            self.try_step()
+
+        # --- stepping -------------------------------------------------------------------------
+        def advance(self, tau: np.ndarray, contact: np.ndarray | None) -> None:
+            try:
+                self.plant.apply(tau, contact)
+            except DivergenceError as exc:
+                self.fail(str(exc))
+                return
+            self.publish_state()
+
+        def try_step(self) -> None:
+            k = self.plant.k
+            if not self.started or self.done or k not in self.cmd:
+                return
+            if self.use_contact and k not in self.contact:
+                return
+            tau = self.cmd.pop(k)
+            contact = self.contact.pop(k, None)
+            self.last_progress = time.monotonic()
+            self.advance(tau, contact)
+
+        def check_lockstep_progress(self) -> None:
+            if self.done or self.failure:
+                return
+            waited = time.monotonic() - self.last_progress
+            if waited > self.param("lockstep_timeout"):
+                k = self.plant.k
+                missing = [] if k in self.cmd else [T.EFFORT_COMMAND]
+                if self.use_contact and k not in self.contact:
+                    missing.append(T.CONTACT_WRENCH)
+                who = []
+                for topic in missing:
+                    names = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
+                    who.append(f"{topic} (publishers: {', '.join(names) or 'none'})")
+                self.fail(f"lockstep stalled at step {k} (t = {k * self.plant.period_ns / 1e9:.3f} s): no input "
+                          f"for {waited:.1f} s on {'; '.join(who)}")
+
+        def on_tick(self) -> None:
+            if self.done or self.failure:
+                return
+            now = time.monotonic()
+            due = self.t0_wall + self.plant.k * self.period_s
+            if now - due > self.period_s:
+                self.deadline_misses += 1
+            k = self.plant.k
+            timeout_steps = self.param("watchdog_timeout") * 1e9 / self.plant.period_ns
+            if self.latest_cmd is None or k - self.latest_cmd[0] > timeout_steps:
+                if not self.in_safe_hold:
+                    self.in_safe_hold = True
+                    if self.latest_cmd is not None:
+                        self.plant.counters.watchdog_trips += 1
+                        self.get_logger().error(
+                            f"watchdog: no command for {(k - self.latest_cmd[0]) * self.plant.period_ns / 1e6:.1f} "
+                            f"ms (timeout {self.param('watchdog_timeout') * 1e3:g} ms): safe hold (g(q) - D qd)")
+                self.plant.counters.safe_hold_steps += 1
+                tau = self.plant.safe_torque()
+            else:
+                if self.in_safe_hold:
+                    self.in_safe_hold = False
+                    self.get_logger().info(f"commands resumed at step {k}: leaving the safe hold")
+                self.max_command_age_steps = max(self.max_command_age_steps, k - self.latest_cmd[0])
+                tau = self.latest_cmd[1]
+            self.advance(tau, self.latest_contact if self.use_contact else None)
+
+        def fail(self, message: str) -> None:
+            self.failure = message
+            self.get_logger().error(message)
+            self.set_status(f"failed: {message}")
+            self.stop_requested = True
+
+        def finish(self) -> None:
+            self.summary.update({"published": dict(self.published), "counters": self.counters(window=False),
+                                 "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
+                                 "failure": self.failure})
+
+    return PlantNode()
+
+
+def main(argv: list[str] | None = None) -> None:
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""recorder: writes every topic of the run to a rosbag2 directory (metadata.yaml v9 + MCAP, profile
+ros2, ros2msg schemas, cdr), losing no message.
+
+Subscriptions are raw (no deserialisation) and reliable with a deep history. Each message is logged at
+its own sim-time stamp (its header stamp; the newest one seen for unstamped topics). On SIGINT or
+SIGTERM it drains what is still in flight, then closes the bag (summary + metadata.yaml). Chunks are
+flushed every ``flush_period`` s, so a SIGKILL loses at most that much (see rpr-bag-recover)."""
+
+from __future__ import annotations
+
+import struct
+import sys
+import time
+
+from rpr_interfaces import topics as T
+from rpr_sim.nodes.common import Param, make_node_class, run_node
+
+PROG = "recorder"
+DESCRIPTION = __doc__
+TOPICS_HELP = "  subscribes every topic in the 'topics' parameter"
+PARAMS = (
+    Param("bag_dir", "", "the rosbag2 directory to create (must not exist or be empty)"),
+    Param("topics", [""], "topics to record: names from the rpr_arm graph, or name=pkg/msg/Type for others"),
+    Param("latched_topics", [""], "topics recorded with transient-local durability (e.g. /robot_description)"),
+    Param("flush_period", 1.0, "seconds between chunk flushes (bounds what a SIGKILL loses)", min=0.01),
+    Param("drain_idle", 0.3, "on shutdown: close once no message arrived for this long (s)", min=0.0, max=60.0),
+    Param("drain_timeout", 10.0, "on shutdown: close after this long at most (s)", min=0.0, max=600.0),
+    Param("compression", "none", "chunk compression", choices=("none", "zstd", "lz4")),
+)
+
+_STAMP = struct.Struct("<iI")
+#: types whose CDR payload starts with a builtin_interfaces/Time (a Header or a Clock)
+_STAMPED_PREFIXES = ("sensor_msgs/", "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TwistStamped",
+                     "geometry_msgs/msg/WrenchStamped", "trajectory_msgs/", "rosgraph_msgs/msg/Clock",
+                     "diagnostic_msgs/msg/DiagnosticArray", "visualization_msgs/msg/Marker")
+
+
+def _import_type(type_name: str):
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def build_node():
+
+    from rpr_interfaces import convert as C
+    from rpr_sim.bag import BagWriter
+    from rpr_sim.config import ConfigError
+
+    RprNode = make_node_class()
+
+    class RecorderNode(RprNode):
+        PARAMS = PARAMS
+
+        def __init__(self):
+            super().__init__("recorder")
+            if not self.param("bag_dir"):
+                raise ConfigError("parameter 'bag_dir' is required", file="node recorder")
+            self.topics: dict[str, str] = {}
+            for item in self.param("topics"):
+                if not item:
+                    continue
+                name, _, type_name = item.partition("=")
+                if not type_name:
+                    if name not in T.TOPICS:
+                        raise ConfigError(f"parameter 'topics': unknown topic '{name}' (give it as name=pkg/msg/Type)",
+                                          file="node recorder")
+                    type_name = T.TOPICS[name].type
+                self.topics[name] = type_name
+            if not self.topics:
+                raise ConfigError("parameter 'topics': nothing to record", file="node recorder")
+            self.latched = {t for t in self.param("latched_topics") if t}
+            compression = None if self.param("compression") == "none" else self.param("compression")
+            try:
+                self.writer = BagWriter(self.param("bag_dir"), compression=compression)
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"parameter 'bag_dir': {exc}", file="node recorder") from None
+            self.counts = dict.fromkeys(self.topics, 0)
+            self.last_stamp = 0
+            self.last_receive = time.monotonic()
+            self.closed = False
+
+        def start(self, executor) -> None:
+            self.executor = executor
+            subs = {}
+            for name, type_name in self.topics.items():
+                spec = T.LATCHED_QOS if name in self.latched else T.DATA_QOS
+                qos = C.qos(spec)
+                try:
+                    msg_type = _import_type(type_name)
+                except (ImportError, AttributeError, ValueError):
+                    raise ConfigError(f"parameter 'topics': message type '{type_name}' of {name} is not installed",
+                                      file="node recorder") from None
+                self.writer.add_topic(name, type_name, T.offered_qos_yaml(spec))
+                stamped = type_name.startswith(_STAMPED_PREFIXES)
+                subs[name] = self.create_subscription(msg_type, name, self._callback(name, stamped), qos, raw=True)
+            self.create_timer(self.param("flush_period"), self.writer.flush)
+            self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
+            self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
+            self.announce_ready()
+
+        def _callback(self, topic: str, stamped: bool):
+            write = self.writer.write
+            counts = self.counts
+            unpack = _STAMP.unpack_from
+
+            def on_message(data: bytes) -> None:
+                if stamped:
+                    sec, nsec = unpack(data, 4)
+                    t = sec * 1_000_000_000 + nsec
+                    if t > self.last_stamp:
+                        self.last_stamp = t
+                else:
+                    t = self.last_stamp
+                write(topic, data, t, t)
+                counts[topic] += 1
+                self.last_receive = time.monotonic()
+
+            return on_message
+
+        def finish(self) -> None:
+            if self.closed:
+                return
+            executor = getattr(self, "executor", None)
+            if executor is not None:
+                start = time.monotonic()
+                self.last_receive = min(self.last_receive, start)
+                while (time.monotonic() - self.last_receive < self.param("drain_idle")
+                       and time.monotonic() - start < self.param("drain_timeout")):
+                    executor.spin_once(timeout_sec=0.05)
+            self.writer.close()
+            self.closed = True
+            total = sum(self.counts.values())
+            self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
+            self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})
+
+    return RecorderNode()
+
+
+def main(argv: list[str] | None = None) -> None:
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+
+
+if __name__ == "__main__":
+    main()

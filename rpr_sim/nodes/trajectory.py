@@ -1,0 +1,116 @@
+"""trajectory: streams the scenario's references with analytic derivatives (rpr_sim.trajectories).
+
+On each /clock tick t_k it publishes /joint_reference, /cartesian_reference and /force_reference
+(those configured) stamped t_k. References outside the joint limits or the workspace are refused at
+start, with the first failing time, never discovered mid-run."""
+
+from __future__ import annotations
+
+import sys
+
+from rpr_interfaces import topics as T
+from rpr_sim.nodes.common import Param, make_node_class, run_node
+
+PROG = "trajectory"
+DESCRIPTION = __doc__
+TOPICS_HELP = """  publishes  /joint_reference /cartesian_reference /force_reference (each only when configured)
+  subscribes /clock"""
+PARAMS = (
+    Param("robot", "rpr", "robot the references are validated against (limits, workspace)"),
+    Param("joint_reference", "", "joint reference as a YAML mapping, e.g. '{type: setpoint, value: [0, 0.1, 0]}'"),
+    Param("cartesian_reference", "", "Cartesian position reference as a YAML mapping (type circle, quintic, ...)"),
+    Param("force_reference", "", "force reference f_d (h_e convention) as a YAML mapping"),
+    Param("duration", 10.0, "horizon in sim seconds over which the references are validated", min=0.0),
+)
+KINDS = (("joint", "joint_reference", T.JOINT_REFERENCE), ("cartesian", "cartesian_reference",
+         T.CARTESIAN_REFERENCE), ("force", "force_reference", T.FORCE_REFERENCE))
+
+
+def parse_reference(text: str, kind: str, dim: int, model, duration: float):
+    import yaml
+
+    from rpr_sim.config import ConfigError, Section
+    from rpr_sim.trajectories import reference_from_config, validate_reference
+
+    where = f"node trajectory parameter '{kind}_reference'"
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"not valid YAML: {str(exc).splitlines()[0]}", file=where) from None
+    ref = reference_from_config(Section(data, file=where), kind, dim)
+    try:
+        validate_reference(ref, model, duration)
+    except ValueError as exc:
+        raise ConfigError(f"refused: {exc}", file=where) from None
+    return ref
+
+
+def build_node():
+    from geometry_msgs.msg import WrenchStamped
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+    from rpr_interfaces import convert as C
+    from rpr_sim.config import ConfigError
+    from rpr_sim.model import load_robot
+
+    RprNode = make_node_class()
+    types = {"joint": JointTrajectory, "cartesian": MultiDOFJointTrajectory, "force": WrenchStamped}
+
+    class TrajectoryNode(RprNode):
+        PARAMS = PARAMS
+
+        def __init__(self):
+            super().__init__("trajectory")
+            try:
+                self.model = load_robot(self.param("robot"))
+            except ConfigError as exc:
+                raise ConfigError(f"parameter 'robot': {exc}", file="node trajectory") from None
+            self.refs = {}
+            for kind, pname, _ in KINDS:
+                if self.param(pname):
+                    dim = self.model.nq if kind == "joint" else 3
+                    self.refs[kind] = parse_reference(self.param(pname), kind, dim, self.model,
+                                                      self.param("duration"))
+            if not self.refs:
+                raise ConfigError("no reference configured (set joint_reference, cartesian_reference or "
+                                  "force_reference)", file="node trajectory")
+            self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
+
+        def start(self, executor) -> None:
+            q = C.qos()
+            self.pub = {topic: self.create_publisher(types[kind], topic, q)
+                        for kind, _, topic in KINDS if kind in self.refs}
+            self.topic_of = {kind: topic for kind, _, topic in KINDS}
+            sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q)
+            self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
+            self.get_logger().info(f"streaming {', '.join(self.refs)} references")
+            self.announce_ready()
+
+        def on_clock(self, msg) -> None:
+            t_ns = C.stamp_ns(msg.clock)
+            t = T.seconds(t_ns)
+            for kind, ref in self.refs.items():
+                p, v, a = ref.sample(t)
+                topic = self.topic_of[kind]
+                if kind == "joint":
+                    m = C.joint_reference(t_ns, self.model.joint_names, p, v, a)
+                elif kind == "cartesian":
+                    m = C.cartesian_reference(t_ns, p, v, a)
+                else:
+                    m = C.wrench_stamped(t_ns, p)
+                self.pub[topic].publish(m)
+                self.published[topic] += 1
+
+        def finish(self) -> None:
+            self.summary["published"] = dict(self.published)
+
+    return TrajectoryNode()
+
+
+def main(argv: list[str] | None = None) -> None:
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,184 @@
+"""The plant: the robot integrated under a held torque and contact wrench (pure, no rclpy).
+
+Both the plant node and ``core_loop`` drive this object, so the node graph and the in-process run
+compute the same trajectory bit for bit. Time is an integer step count k; t_k = k · period_ns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rpr_sim.integrate import DivergenceError, Integrator
+from rpr_sim.model import RobotModel
+
+
+@dataclass
+class PlantCounters:
+    """What the plant refused, clamped or substituted, for the diagnostics topic and the summary."""
+
+    steps: int = 0
+    rejected_commands: dict[str, int] = field(default_factory=dict)
+    rejected_wrenches: dict[str, int] = field(default_factory=dict)
+    clamped_wrenches: int = 0
+    saturation_events: list[int] = field(default_factory=list)
+    safe_hold_steps: int = 0
+    watchdog_trips: int = 0
+
+    def reject_command(self, reason: str) -> None:
+        self.rejected_commands[reason] = self.rejected_commands.get(reason, 0) + 1
+
+    def reject_wrench(self, reason: str) -> None:
+        self.rejected_wrenches[reason] = self.rejected_wrenches.get(reason, 0) + 1
+
+    def values(self) -> dict[str, int]:
+        """The counters as flat key/value pairs (the /plant/diagnostics KeyValues, in this order)."""
+        return {
+            "step": self.steps,
+            "rejected_commands": sum(self.rejected_commands.values()),
+            **{f"rejected_commands.{k}": v for k, v in sorted(self.rejected_commands.items())},
+            "rejected_wrenches": sum(self.rejected_wrenches.values()),
+            **{f"rejected_wrenches.{k}": v for k, v in sorted(self.rejected_wrenches.items())},
+            "clamped_wrenches": self.clamped_wrenches,
+            "saturation_events": sum(self.saturation_events),
+            "safe_hold_steps": self.safe_hold_steps,
+            "watchdog_trips": self.watchdog_trips,
+        }
+
+
+class CommandError(ValueError):
+    """An effort command the plant refuses; ``reason`` is a short key for the counters."""
+
+    def __init__(self, reason: str, message: str):
+        self.reason = reason
+        super().__init__(message)
+
+
+def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method), w >= 0."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
+        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s])
+    elif R[1, 1] > R[2, 2]:
+        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
+        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s])
+    else:
+        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
+        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s])
+    return q if q[3] >= 0 else -q
+
+
+@dataclass
+class PlantOutputs:
+    """Everything the plant publishes at step k."""
+
+    k: int
+    t_ns: int
+    q: np.ndarray
+    qd: np.ndarray
+    effort: np.ndarray  # the torque applied over the last step (zero at k = 0)
+    ee_position: np.ndarray
+    ee_quaternion: np.ndarray  # x, y, z, w
+    ee_twist: np.ndarray  # [v; ω], base axes
+    ee_wrench: np.ndarray  # h_e applied over the last step (the sensor; see rpr_interfaces.topics)
+
+
+class Plant:
+    """The simulated arm. ``apply(tau, contact_wrench)`` advances one control period."""
+
+    def __init__(self, model: RobotModel, q0: np.ndarray, qd0: np.ndarray, *, dt: float, substeps: int = 1,
+                 method: str = "rk4", effort_limit: np.ndarray | None = None,
+                 max_contact_force: float = 1e4, safe_damping: np.ndarray | None = None):
+        self.model = model
+        n = model.nq
+        self.q = np.array(q0, dtype=float).reshape(-1)
+        self.qd = np.array(qd0, dtype=float).reshape(-1)
+        if self.q.shape != (n,) or self.qd.shape != (n,):
+            raise ValueError(f"initial state: expected {n} positions and {n} velocities, "
+                             f"got {self.q.size} and {self.qd.size}")
+        if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.qd))):
+            raise ValueError("initial state: non-finite values")
+        dt_ns = round(dt * 1e9)
+        if dt_ns <= 0 or abs(dt_ns - dt * 1e9) > 1e-3:
+            raise ValueError(f"dt must be a positive whole number of nanoseconds, got {dt!r} s")
+        self.integrator = Integrator(model, dt_ns / 1e9, method=method, substeps=substeps)
+        self.period_ns = dt_ns * int(substeps)
+        self.effort_limit = model.effort_limit.copy() if effort_limit is None else np.asarray(effort_limit, float)
+        self.max_contact_force = float(max_contact_force)
+        self.safe_damping = (np.full(n, 5.0) if safe_damping is None else np.asarray(safe_damping, float))
+        self.k = 0
+        self.effort = np.zeros(n)
+        self.h_e = np.zeros(6)
+        self.counters = PlantCounters(saturation_events=[0] * n)
+
+    @property
+    def t_ns(self) -> int:
+        return self.k * self.period_ns
+
+    def outputs(self) -> PlantOutputs:
+        m = self.model
+        T = m.fk(self.q)
+        return PlantOutputs(k=self.k, t_ns=self.t_ns, q=self.q, qd=self.qd, effort=self.effort,
+                            ee_position=T[:3, 3].copy(), ee_quaternion=quaternion_from_matrix(T[:3, :3]),
+                            ee_twist=m.ee_velocity(self.q, self.qd), ee_wrench=self.h_e)
+
+    def check_command(self, tau: np.ndarray, names: list[str] | None = None) -> np.ndarray:
+        """A valid torque vector, or CommandError (wrong size, wrong joint names, non-finite)."""
+        n = self.model.nq
+        if names is not None and len(names) and list(names) != self.model.joint_names:
+            raise CommandError("wrong_names", f"joint names {list(names)} do not match "
+                                              f"{self.model.joint_names}")
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (n,):
+            raise CommandError("wrong_size", f"expected {n} efforts, got {tau.size}")
+        if not np.all(np.isfinite(tau)):
+            raise CommandError("non_finite", f"non-finite effort {tau.tolist()}")
+        return tau
+
+    def check_contact(self, wrench: np.ndarray) -> np.ndarray:
+        """The contact wrench (on the end effector) to apply: non-finite is refused (zero applied),
+        a force beyond max_contact_force is clamped to it (counted)."""
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            self.counters.reject_wrench("non_finite" if w.shape == (6,) else "wrong_size")
+            raise CommandError("bad_wrench", f"contact wrench refused: {w.tolist()}")
+        f = float(np.linalg.norm(w[:3]))
+        if f > self.max_contact_force:
+            self.counters.clamped_wrenches += 1
+            w = w * (self.max_contact_force / f)
+        return w
+
+    def safe_torque(self) -> np.ndarray:
+        """The safe hold: gravity compensation plus joint damping, τ = g(q) − D q̇, saturated."""
+        tau = self.model.gravity(self.q) - self.safe_damping * self.qd
+        return np.clip(tau, -self.effort_limit, self.effort_limit)
+
+    def saturate(self, tau: np.ndarray) -> np.ndarray:
+        over = np.abs(tau) > self.effort_limit
+        if over.any():
+            for i in np.nonzero(over)[0]:
+                self.counters.saturation_events[i] += 1
+            tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        return tau
+
+    def apply(self, tau: np.ndarray, contact_wrench: np.ndarray | None = None) -> None:
+        """Hold τ (saturated) and the contact wrench for one period; advance k. Raises DivergenceError."""
+        tau = self.saturate(tau)
+        h_e = np.zeros(6) if contact_wrench is None else -contact_wrench  # h_e = −(environment on ee)
+        wrench = h_e if contact_wrench is not None and np.any(contact_wrench) else None
+        try:
+            q, qd = self.integrator.step(self.q, self.qd, tau, wrench)
+        except DivergenceError as exc:
+            raise DivergenceError(f"the simulation diverged (control step {self.k} -> {self.k + 1})",
+                                  step=exc.step, q=exc.q, qd=exc.qd) from None
+        self.q, self.qd = q, qd
+        self.effort = tau
+        self.h_e = h_e
+        self.k += 1
+        self.counters.steps = self.k

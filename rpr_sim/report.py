@@ -1,0 +1,376 @@
+"""rpr-report: figures and metrics from a bag, the way the report draws them.
+
+    rpr-report runs/demo/bag [--out runs/demo] [--scenario demo]
+
+Writes figures/*.png (reference, actual and error per joint or axis; forces with their convention on
+the axis label; efforts; the controller's state), metrics.json and summary.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rpr_interfaces import topics as T
+from rpr_sim.cli import EXIT_OK, parser, run_cli
+
+
+@dataclass
+class Series:
+    t: np.ndarray  # s
+    values: np.ndarray  # (N, d)
+    labels: list[str] = field(default_factory=list)
+
+
+@dataclass
+class RunData:
+    """The topics of one bag as arrays on a common time base (the plant's steps)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    effort: np.ndarray
+    joint_names: list[str]
+    ee: np.ndarray | None = None
+    joint_ref: np.ndarray | None = None  # (N, n) q_d
+    joint_ref_vel: np.ndarray | None = None
+    cart_ref: np.ndarray | None = None  # (N, 3) x_d
+    force_ref: np.ndarray | None = None  # (N, 3) f_d (h_e convention)
+    ee_wrench: np.ndarray | None = None  # (N, 6) h_e (end effector on environment)
+    contact_wrench: np.ndarray | None = None  # (N, 6) environment on end effector
+    command: np.ndarray | None = None  # (N, n) /effort_command
+    controller: Series | None = None
+    counts: dict[str, int] = field(default_factory=dict)
+
+
+def _stamps(arr: dict[str, Any], key: str = "header.stamp") -> np.ndarray:
+    return np.asarray(arr[key], dtype=np.int64)
+
+
+def _align(t_ns: np.ndarray, stamps: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """values re-indexed onto t_ns by stamp (NaN where a step has no message)."""
+    out = np.full((t_ns.size, values.shape[1]), np.nan)
+    index = {int(s): i for i, s in enumerate(stamps)}
+    for j, s in enumerate(t_ns):
+        i = index.get(int(s))
+        if i is not None:
+            out[j] = values[i]
+    return out
+
+
+def _xyz(arr: dict[str, Any], prefix: str) -> np.ndarray:
+    return np.column_stack([np.asarray(arr[f"{prefix}.{a}"], dtype=float) for a in "xyz"])
+
+
+def load_run(bag_dir: str | Path) -> RunData:
+    """Read a bag written by the recorder or core_loop."""
+    import yaml
+
+    from rpr_sim.bag import read_arrays
+
+    bag_dir = Path(bag_dir)
+    meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    js = read_arrays(bag_dir, T.JOINT_STATES)
+    t_ns = _stamps(js)
+    order = np.argsort(t_ns, kind="stable")
+    t_ns = t_ns[order]
+    names = [str(x) for x in js["name"][0]]
+    data = RunData(t=t_ns / 1e9, q=js["position"][order], qd=js["velocity"][order], effort=js["effort"][order],
+                   joint_names=names, counts=counts)
+    if counts.get(T.EE_POSE):
+        a = read_arrays(bag_dir, T.EE_POSE)
+        data.ee = _align(t_ns, _stamps(a), _xyz(a, "pose.position"))
+    if counts.get(T.JOINT_REFERENCE):
+        a = read_arrays(bag_dir, T.JOINT_REFERENCE)
+        data.joint_ref = _align(t_ns, _stamps(a), a["points[0].positions"])
+        data.joint_ref_vel = _align(t_ns, _stamps(a), a["points[0].velocities"])
+    if counts.get(T.CARTESIAN_REFERENCE):
+        a = read_arrays(bag_dir, T.CARTESIAN_REFERENCE)
+        data.cart_ref = _align(t_ns, _stamps(a), _xyz(a, "points[0].transforms[0].translation"))
+    for topic, attr in ((T.FORCE_REFERENCE, "force_ref"), (T.EE_WRENCH, "ee_wrench"),
+                        (T.CONTACT_WRENCH, "contact_wrench")):
+        if counts.get(topic):
+            a = read_arrays(bag_dir, topic)
+            w = np.column_stack([_xyz(a, "wrench.force"), _xyz(a, "wrench.torque")])
+            aligned = _align(t_ns, _stamps(a), w)
+            setattr(data, attr, aligned[:, :3] if attr == "force_ref" else aligned)
+    if counts.get(T.EFFORT_COMMAND):
+        a = read_arrays(bag_dir, T.EFFORT_COMMAND)
+        data.command = _align(t_ns, _stamps(a), a["effort"])
+    if counts.get(T.CONTROLLER_STATE):
+        a = read_arrays(bag_dir, T.CONTROLLER_STATE)
+        if "position" in a and a["position"].size:
+            labels = [str(x) for x in a["name"][0]]
+            data.controller = Series(t=t_ns / 1e9, values=_align(t_ns, _stamps(a), a["position"]), labels=labels)
+    return data
+
+
+# --- metrics ---------------------------------------------------------------------------------------
+
+def settling_time(t: np.ndarray, e: np.ndarray, tol: float) -> float:
+    """The first time after which |e| stays within tol (NaN if it never settles)."""
+    outside = np.nonzero(np.abs(e) > tol)[0]
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    return float(t[last + 1]) if last + 1 < t.size else math.nan
+
+
+def overshoot(actual: np.ndarray, start: float, target: float) -> float:
+    """Overshoot past a set point, as a fraction of the step (0 when there is no step)."""
+    step = target - start
+    if abs(step) < 1e-9:
+        return 0.0
+    beyond = (actual - target) * np.sign(step)
+    return float(max(beyond.max(), 0.0) / abs(step))
+
+
+def axis_metrics(t: np.ndarray, e: np.ndarray, labels: list[str], tol: float, window: float,
+                 actual: np.ndarray | None = None, reference: np.ndarray | None = None) -> dict[str, Any]:
+    ok = ~np.isnan(e).any(axis=1)
+    t, e = t[ok], e[ok]
+    tail = t >= t[-1] - window
+    out: dict[str, Any] = {}
+    for i, name in enumerate(labels):
+        m = {"rms": float(np.sqrt(np.mean(e[:, i] ** 2))), "max_abs": float(np.abs(e[:, i]).max()),
+             "final": float(e[-1, i]), "steady_state_mean_abs": float(np.abs(e[tail, i]).mean()),
+             "settling_time": settling_time(t, e[:, i], tol)}
+        if actual is not None and reference is not None:
+            a, r = actual[ok][:, i], reference[ok][:, i]
+            if np.ptp(r) < 1e-12:  # a set point: overshoot is meaningful
+                m["overshoot"] = overshoot(a, float(a[0]), float(r[0]))
+        out[name] = m
+    return out
+
+
+def compute_metrics(d: RunData, settle_tolerance: float = 0.02, window: float = 1.0) -> dict[str, Any]:
+    m: dict[str, Any] = {"steps": int(d.t.size - 1), "sim_time": float(d.t[-1]),
+                         "settle_tolerance": settle_tolerance, "steady_state_window": window,
+                         "messages": d.counts}
+    if d.joint_ref is not None:
+        m["joint_error"] = axis_metrics(d.t, d.joint_ref - d.q, d.joint_names, settle_tolerance, window,
+                                        d.q, d.joint_ref)
+    if d.cart_ref is not None and d.ee is not None:
+        m["cartesian_error"] = axis_metrics(d.t, d.cart_ref - d.ee, ["x", "y", "z"], settle_tolerance, window,
+                                            d.ee, d.cart_ref)
+    if d.force_ref is not None and d.ee_wrench is not None:
+        m["force_error"] = axis_metrics(d.t, d.force_ref - d.ee_wrench[:, :3], ["fx", "fy", "fz"],
+                                        settle_tolerance * 10, window)
+    if d.ee_wrench is not None:
+        tail = d.t >= d.t[-1] - window
+        m["final_force"] = {"ee_on_environment": np.nanmean(d.ee_wrench[tail, :3], axis=0).tolist()}
+    if d.controller is not None and d.controller.labels:
+        m["controller_final"] = {k: float(v) for k, v in zip(d.controller.labels, d.controller.values[-1],
+                                                             strict=False)}
+    if d.command is not None:
+        m["max_abs_effort"] = np.nanmax(np.abs(d.command), axis=0).tolist()
+    return m
+
+
+# --- figures ---------------------------------------------------------------------------------------
+
+def _units(names: list[str]) -> list[str]:
+    return ["m" if "2" in n else "rad" for n in names]
+
+
+def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def tracking(actual, ref, labels, units, name, what):
+        n = len(labels)
+        fig, axes = plt.subplots(n, 2, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
+        for i in range(n):
+            ax = axes[i, 0]
+            ax.plot(d.t, ref[:, i], "--", color="C1", label="reference")
+            ax.plot(d.t, actual[:, i], color="C0", label="actual")
+            ax.set_ylabel(f"{labels[i]} [{units[i]}]")
+            ax.grid(alpha=0.3)
+            ax2 = axes[i, 1]
+            ax2.plot(d.t, ref[:, i] - actual[:, i], color="C3")
+            ax2.set_ylabel(f"error {labels[i]} [{units[i]}]")
+            ax2.grid(alpha=0.3)
+        axes[0, 0].legend(loc="best", fontsize=8)
+        axes[0, 0].set_title(f"{what}: reference and actual")
+        axes[0, 1].set_title(f"{what}: error = reference - actual")
+        for ax in axes[-1]:
+            ax.set_xlabel("t [s]")
+        fig.suptitle(title)
+        fig.tight_layout()
+        p = out / name
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+
+    if d.joint_ref is not None:
+        tracking(d.q, d.joint_ref, d.joint_names, _units(d.joint_names), "joint_tracking.png", "joint space")
+    if d.cart_ref is not None and d.ee is not None:
+        tracking(d.ee, d.cart_ref, ["x", "y", "z"], ["m"] * 3, "cartesian_tracking.png", "operational space")
+    if d.ee_wrench is not None and (np.nanmax(np.abs(d.ee_wrench)) > 0 or d.force_ref is not None):
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for i, a in enumerate("xyz"):
+            ax = axes[i]
+            ax.plot(d.t, d.ee_wrench[:, i], label="h_e: end effector on environment (/ee_wrench)")
+            if d.contact_wrench is not None:
+                ax.plot(d.t, d.contact_wrench[:, i], ":", label="environment on end effector (/contact_wrench)")
+            if d.force_ref is not None:
+                ax.plot(d.t, d.force_ref[:, i], "--", label="f_d (h_e convention)")
+            ax.set_ylabel(f"f{a} [N]")
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7, loc="best")
+        axes[-1].set_xlabel("t [s]")
+        fig.suptitle(f"{title}: forces")
+        fig.tight_layout()
+        p = out / "forces.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    if d.command is not None:
+        fig, ax = plt.subplots(figsize=(9, 3.2))
+        for i, n in enumerate(d.joint_names):
+            ax.plot(d.t, d.command[:, i], label=f"{n} [{'N' if '2' in n else 'N m'}]")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("commanded effort")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(f"{title}: /effort_command")
+        fig.tight_layout()
+        p = out / "efforts.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    if d.controller is not None and d.controller.labels:
+        labels = d.controller.labels
+        groups: dict[str, list[int]] = {}
+        for i, lab in enumerate(labels):
+            groups.setdefault(lab.split("_")[0], []).append(i)
+        g = list(groups.items())[:8]
+        fig, axes = plt.subplots(len(g), 1, figsize=(9, 2.0 * len(g) + 0.6), sharex=True, squeeze=False)
+        for ax, (key, idx) in zip(axes[:, 0], g, strict=False):
+            for i in idx[:12]:
+                ax.plot(d.controller.t, d.controller.values[:, i], label=labels[i])
+            ax.set_ylabel(key)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6, ncol=3, loc="best")
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.suptitle(f"{title}: /controller/state")
+        fig.tight_layout()
+        p = out / "controller_state.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None = None,
+                 figures: bool = True) -> dict[str, Any]:
+    d = load_run(bag_dir)
+    tol = sc.metrics["settle_tolerance"] if sc is not None else 0.02
+    window = sc.metrics["steady_state_window"] if sc is not None else 1.0
+    metrics = compute_metrics(d, tol, window)
+    if info:
+        metrics.update({k: info[k] for k in ("wall_time", "real_time_factor", "mode") if k in info})
+        if info.get("counters"):
+            metrics["plant_counters"] = info["counters"]
+    name = sc.name if sc is not None else Path(bag_dir).parent.name
+    metrics["scenario"] = name
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
+    paths = draw_figures(d, out / "figures", f"{name}" + (f" (report figure {sc.figure})" if sc and sc.figure
+                                                           else "")) if figures else []
+    lines = [f"# {name}", ""]
+    if sc is not None:
+        lines += [sc.description, "", f"- scheme: `{sc.scheme}`, robot: `{sc.robot}`, duration {sc.duration:g} s, "
+                  f"period {sc.period * 1e3:g} ms"]
+    lines += [f"- steps: {metrics['steps']}, mode: {metrics.get('mode', '?')}, wall time: "
+              f"{metrics.get('wall_time', float('nan')):.2f} s, real-time factor: "
+              f"{metrics.get('real_time_factor', float('nan')):.2f}", ""]
+    for key in ("joint_error", "cartesian_error", "force_error"):
+        if key in metrics:
+            lines += [f"## {key.replace('_', ' ')}", "", "| axis | rms | max | final | settling time [s] |",
+                      "|---|---|---|---|---|"]
+            for axis, v in metrics[key].items():
+                lines.append(f"| {axis} | {v['rms']:.3g} | {v['max_abs']:.3g} | {v['final']:.3g} | "
+                             f"{v['settling_time']:.3g} |")
+            lines.append("")
+    lines += [f"![{p.stem}](figures/{p.name})" for p in paths]
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    return metrics
+
+
+def run_all(out: Path, jobs: int = 1, in_process: bool = False) -> int:
+    """Run every scenario that reproduces a report figure, then print a table of their metrics."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rpr_sim.config import config_dir, load_yaml
+    from rpr_sim.runner import run_scenario
+
+    names = [p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"))
+             if load_yaml(p).get("figure")]
+    results: dict[str, Any] = {}
+    failed: dict[str, str] = {}
+    done = 0
+
+    def show():
+        bar = "#" * int(24 * done / max(len(names), 1))
+        print(f"[{bar:<24}] {done}/{len(names)} scenarios", file=sys.stderr, flush=True)
+
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True): n for n in names}
+        for fut, n in futures.items():
+            try:
+                results[n] = fut.result()
+            except Exception as exc:
+                failed[n] = str(exc).splitlines()[0]
+            done += 1
+            show()
+    print("\n| scenario | figure | mode | wall [s] | RTF | status |\n|---|---|---|---|---|---|")
+    for n in names:
+        fig = load_yaml(config_dir() / "scenarios" / f"{n}.yaml").get("figure", "")
+        if n in results:
+            r = results[n]
+            print(f"| {n} | {fig} | {r['mode']} | {r['wall_time']:.1f} | {r['real_time_factor']:.2f} | ok |")
+        else:
+            print(f"| {n} | {fig} | - | - | - | FAILED: {failed[n]} |")
+    return 1 if failed else EXIT_OK
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = parser("rpr-report", "Redraw figures and metrics from a bag.")
+    p.add_argument("bag", type=Path, help="a bag directory (with metadata.yaml)")
+    p.add_argument("--out", type=Path, help="output directory (default: the bag's parent)")
+    p.add_argument("--scenario", help="the scenario it came from (for tolerances and titles)")
+    a = p.parse_args(argv)
+    if not (a.bag / "metadata.yaml").exists():
+        raise ValueError(f"{a.bag} is not a bag directory (no metadata.yaml); for a killed recording run "
+                         f"rpr-bag-recover first")
+    sc = None
+    if a.scenario:
+        from rpr_sim.scenario import load_scenario
+
+        sc = load_scenario(a.scenario)
+    out = a.out or a.bag.parent
+    out.mkdir(parents=True, exist_ok=True)
+    write_report(a.bag, out, sc)
+    print(f"figures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    sys.exit(run_cli("rpr-report", _main, argv))
+
+
+if __name__ == "__main__":
+    main()

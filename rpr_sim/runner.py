@@ -1,0 +1,430 @@
+"""rpr-run: run a scenario on the node graph (one process per node) or in-process, then report.
+
+    rpr-run config/scenarios/demo.yaml [--out runs/demo] [--mode lockstep|realtime] [--in-process]
+    rpr-run --list
+    rpr-run --all [--out runs] [--jobs 2]
+
+Each node starts through its own entry point with a generated params file and a fresh ROS_DOMAIN_ID.
+The runner waits for the graph (every node announces ready once its topics are matched; the plant
+waits for all of them), follows the run on /plant/diagnostics, stops every node with SIGINT when the
+plant says done, checks exit codes and that the bag holds every message published, then writes
+figures/*.png, metrics.json and summary.md next to bag/.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from rpr_interfaces import topics as T
+from rpr_sim.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
+from rpr_sim.config import ConfigError
+
+EPILOG = """examples:
+  rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
+  rpr-run joint_inverse_dynamics --in-process         # the same scenario without middleware
+  rpr-run demo --mode realtime                        # wall-clock plant with a watchdog
+  rpr-run --list                                      # every scenario with its description
+  rpr-run --all --jobs 2                              # every figure of the report
+
+exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130 interrupted
+"""
+
+
+@dataclass
+class NodeSpec:
+    name: str  # ROS node name
+    exe: str  # entry point
+    params: dict[str, Any]
+    process: subprocess.Popen | None = None
+    log: Path | None = None
+    summary: Path | None = None
+
+
+@dataclass
+class GraphRun:
+    out: Path
+    nodes: list[NodeSpec] = field(default_factory=list)
+    domain_id: int = 0
+
+
+def _floats(values) -> list[float]:
+    return [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
+
+
+def law_ros_params(scheme: str, params: dict[str, Any]) -> dict[str, Any]:
+    """Scenario controller params -> ROS parameter values of the declared types."""
+    from rpr_controllers.base import load_law
+
+    out: dict[str, Any] = {}
+    for spec in load_law(scheme).PARAMS:
+        if spec.name not in params:
+            continue
+        v = params[spec.name]
+        if spec.kind in ("bool", "choice"):
+            out[spec.name] = v
+        elif spec.kind == "scalar":
+            out[spec.name] = float(v)
+        else:
+            out[spec.name] = _floats(v)
+    return out
+
+
+def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
+    """The nodes of a scenario's graph and their parameters (what a launch file would hold)."""
+    from rpr_controllers.base import load_law
+    from rpr_sim.core_loop import build_world, recorded_topics
+
+    world = build_world(sc)
+    law_cls = load_law(sc.scheme)
+    has_env = world.contact is not None
+    summaries = out / "summaries"
+    nodes: list[NodeSpec] = []
+    ref_topics = {"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}
+    subscribers: dict[str, int] = {}
+
+    def sub(topic: str, n: int = 1) -> None:
+        subscribers[topic] = subscribers.get(topic, 0) + n
+
+    topics = recorded_topics(world)
+    if record:
+        for t in topics:
+            sub(t)
+    sub(T.JOINT_STATES)
+    sub(T.EFFORT_COMMAND)
+    if world.references:
+        sub(T.CLOCK)
+    if has_env:
+        sub(T.EE_POSE)
+        sub(T.EE_TWIST)
+        sub(T.CONTACT_WRENCH)
+    if "wrench" in law_cls.NEEDS:
+        sub(T.EE_WRENCH)
+    for kind in world.references:
+        if kind in law_cls.NEEDS:
+            sub(ref_topics[kind])
+
+    def expected(*names: str) -> list[str]:
+        return [f"{n}={subscribers[n]}" for n in names if subscribers.get(n)] or [""]
+
+    common = {"executor": "events", "ready_timeout": 30.0}
+    peers = []
+    if world.references:
+        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
+                  "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
+        for kind in world.references:
+            params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()
+        nodes.append(NodeSpec("trajectory", "trajectory", params))
+    if has_env:
+        nodes.append(NodeSpec("environment", "environment", {
+            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
+            "expected_subscribers": expected(T.CONTACT_WRENCH)}))
+    nodes.append(NodeSpec(sc.scheme, sc.scheme, {
+        "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
+        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE),
+        **law_ros_params(sc.scheme, sc.controller_params)}))
+    if record:
+        nodes.append(NodeSpec("recorder", "recorder", {
+            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True}))
+    peers = [n.name for n in nodes]
+    nodes.append(NodeSpec("plant", "plant", {
+        "robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
+        "substeps": sc.substeps, "integrator": sc.integrator, "mode": mode, "duration": sc.duration,
+        "effort_limit": _floats(sc.plant["effort_limit"]), "watchdog_timeout": sc.plant["watchdog_timeout"],
+        "max_contact_force": sc.plant["max_contact_force"], "safe_damping": _floats(sc.plant["safe_damping"]),
+        "use_contact": has_env, "peers": peers, "use_sim_time": False,
+        "expected_subscribers": expected(T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH,
+                                         T.PLANT_DIAGNOSTICS)}))
+    for n in nodes:
+        n.params = {**common, **n.params, "summary_file": str(summaries / f"{n.name}.json")}
+        n.summary = summaries / f"{n.name}.json"
+    return nodes
+
+
+def find_executable(exe: str) -> str:
+    """The entry point's script: next to this Python (venv / pip), in lib/rpr_arm (colcon), or on PATH."""
+    here = Path(sys.executable).parent / exe
+    if here.exists():
+        return str(here)
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        colcon = Path(get_package_prefix("rpr_arm")) / "lib" / "rpr_arm" / exe
+        if colcon.exists():
+            return str(colcon)
+    except Exception:
+        pass
+    found = shutil.which(exe)
+    if not found:
+        raise RunFailed(f"cannot find the entry point '{exe}' (is rpr_arm installed? try `make venv`)")
+    return found
+
+
+def child_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+class Progress:
+    """One progress line with an ETA (rewritten in place on a terminal)."""
+
+    def __init__(self, label: str, total: int, stream=sys.stderr):
+        self.label, self.total, self.stream = label, max(total, 1), stream
+        self.start = time.monotonic()
+        self.last = -1.0
+        self.tty = stream.isatty()
+
+    def update(self, done: int, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last < (0.2 if self.tty else 5.0):
+            return
+        self.last = now
+        frac = min(done / self.total, 1.0)
+        elapsed = now - self.start
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(frac * 24)
+        line = (f"{self.label} [{bar:<24}] {frac * 100:5.1f}%  step {done}/{self.total}  "
+                f"{elapsed:5.1f} s elapsed, ETA {eta:5.1f} s")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.update(self.total, force=True)
+        if self.tty:
+            self.stream.write("\n")
+
+
+def _tail(path: Path | None, lines: int = 6) -> str:
+    if path is None or not path.exists():
+        return ""
+    text = path.read_text(errors="replace").strip().splitlines()
+    return "\n".join("    " + ln for ln in text[-lines:])
+
+
+def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return p.returncode
+
+
+def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
+              timeout: float = 60.0, quiet: bool = False) -> dict[str, Any]:
+    """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from rpr_sim.domain import claim_domain
+
+    claim = claim_domain(domain_id)
+    nodes = graph_spec(sc, out, mode, record)
+    for d in ("params", "logs", "summaries"):
+        (out / d).mkdir(parents=True, exist_ok=True)
+    env = child_env(claim.domain_id)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=claim.domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    watcher = rclpy.create_node("rpr_run", context=ctx)
+    status = {"text": "", "step": 0}
+    watcher.create_subscription(String, T.STATUS, lambda m: status.__setitem__("text", m.data),
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def on_diag(msg) -> None:
+        for st in msg.status:
+            for kv in st.values:
+                if kv.key == "step":
+                    status["step"] = int(kv.value)
+
+    watcher.create_subscription(DiagnosticArray, T.PLANT_DIAGNOSTICS, on_diag, 10)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(watcher)
+    progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps)
+    wall0 = time.monotonic()
+    interrupted = False
+    failure = None
+    try:
+        for n in nodes:
+            pfile = out / "params" / f"{n.name}.yaml"
+            pfile.write_text(yaml.safe_dump({n.name: {"ros__parameters": n.params}}, sort_keys=False))
+            n.log = out / "logs" / f"{n.name}.log"
+            with open(n.log, "w") as log:
+                n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
+                                             stdout=log, stderr=subprocess.STDOUT, env=env,
+                                             start_new_session=True)
+        last_step, last_change = -1, time.monotonic()
+        while True:
+            ex.spin_once(timeout_sec=0.05)
+            if status["text"] == "done":
+                break
+            if status["text"].startswith("failed"):
+                failure = f"the plant stopped: {status['text'][8:]}"
+                break
+            dead = [n for n in nodes if n.process.poll() is not None]
+            if dead:
+                n = dead[0]
+                failure = (f"node {n.name} exited with code {n.process.returncode} before the run was done"
+                           f"\n{_tail(n.log)}")
+                break
+            if status["step"] != last_step:
+                last_step, last_change = status["step"], time.monotonic()
+            elif time.monotonic() - last_change > timeout:
+                failure = f"no progress for {timeout:g} s at step {last_step} (see {out / 'logs'})"
+                break
+            if not quiet:
+                progress.update(max(status["step"], 0))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        wall = time.monotonic() - wall0
+        if not quiet and failure is None and not interrupted:
+            progress.close()
+        # stop the data producers first, the recorder last so that it drains everything
+        codes = {}
+        for n in nodes:
+            if n.process is not None and n.name != "recorder":
+                codes[n.name] = stop_process(n.process)
+        for n in nodes:
+            if n.process is not None and n.name == "recorder":
+                codes[n.name] = stop_process(n.process, timeout=30.0)
+        ex.shutdown()
+        watcher.destroy_node()
+        rclpy.shutdown(context=ctx)
+        claim.release()
+    if interrupted:
+        raise KeyboardInterrupt
+    info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes}
+    summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
+    info["summaries"] = summaries
+    if failure:
+        raise RunFailed(f"{sc.name}: {failure}")
+    bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
+    if bad:
+        name = sorted(bad)[0]
+        node = next(n for n in nodes if n.name == name)
+        raise RunFailed(f"{sc.name}: node {name} exited with code {bad[name]}\n{_tail(node.log)}")
+    if record:
+        verify_no_loss(out / "bag", summaries)
+    plant = summaries.get("plant", {})
+    info["counters"] = plant.get("counters", {})
+    return info
+
+
+def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
+    """Every message a node published is in the bag, or RunFailed names the topic and the counts."""
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    in_bag = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    published: dict[str, int] = {}
+    for s in summaries.values():
+        for topic, count in s.get("published", {}).items():
+            published[topic] = published.get(topic, 0) + count
+    lost = {t: (c, in_bag.get(t, 0)) for t, c in published.items() if t in in_bag and in_bag[t] != c}
+    if lost:
+        t, (pub, got) = sorted(lost.items())[0]
+        raise RunFailed(f"the bag lost messages: {t} published {pub}, recorded {got}")
+    return in_bag
+
+
+def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
+                 record: bool = True, quiet: bool = False, figures: bool = True) -> dict[str, Any]:
+    from rpr_sim.scenario import load_scenario
+
+    sc = load_scenario(name)
+    mode = mode or sc.mode
+    out = Path(out) if out is not None else Path("runs") / sc.name
+    if (out / "bag").exists():
+        shutil.rmtree(out / "bag")
+    out.mkdir(parents=True, exist_ok=True)
+    if in_process:
+        from rpr_sim import core_loop
+
+        if mode != "lockstep":
+            raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
+        progress = Progress(f"{sc.name} (in-process)", sc.steps)
+        res = core_loop.run(sc, out / "bag" if record else None,
+                            progress=None if quiet else (lambda k, n: progress.update(k)))
+        if not quiet:
+            progress.close()
+        info = {"mode": "in-process", "wall_time": res.wall_time}
+    else:
+        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet)
+    info["scenario"] = sc.name
+    info["steps"] = sc.steps
+    info["sim_time"] = sc.steps * sc.period
+    info["real_time_factor"] = info["sim_time"] / info["wall_time"] if info["wall_time"] > 0 else 0.0
+    (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    if record:
+        from rpr_sim import report
+
+        report.write_report(out / "bag", out, sc, info, figures=figures)
+    return info
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = parser("rpr-run", __doc__.strip().splitlines()[0], EPILOG)
+    p.add_argument("scenario", nargs="?", help="scenario name (config/scenarios) or YAML path")
+    p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>)")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], help="override the scenario's time mode")
+    p.add_argument("--in-process", action="store_true", help="run through rpr_sim.core_loop, no middleware")
+    p.add_argument("--domain-id", type=int, help="use this ROS_DOMAIN_ID instead of a free one")
+    p.add_argument("--no-record", action="store_true", help="do not record a bag (no figures either)")
+    p.add_argument("--no-figures", action="store_true", help="write metrics but skip the PNG figures")
+    p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
+    p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
+    p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
+    a = p.parse_args(argv)
+    from rpr_sim.scenario import list_scenarios
+
+    if a.list:
+        rows = list_scenarios()
+        width = max(len(n) for n, _ in rows)
+        for name, desc in rows:
+            print(f"{name:<{width}}  {desc}")
+        return EXIT_OK
+    if a.all:
+        from rpr_sim.report import run_all
+
+        return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process)
+    if not a.scenario:
+        p.error("a scenario is required (or --list / --all)")
+    info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
+                        figures=not a.no_figures)
+    out = a.out or Path("runs") / info["scenario"]
+    print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
+          f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")
+    if not a.no_record:
+        print(f"bag:     {out / 'bag'}\nfigures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}\n"
+              f"summary: {out / 'summary.md'}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    code = run_cli("rpr-run", _main, argv)
+    sys.exit(EXIT_INTERRUPTED if code == EXIT_INTERRUPTED else code)
+
+
+if __name__ == "__main__":
+    main()
