@@ -1,0 +1,141 @@
+"""Inverse dynamics (computed torque) in the joint space (section 3.2, eq 3.2).
+
+    τ = B(q) [q̈_d + K_D (q̇_d − q̇) + K_P (q_d − q)] + n(q, q̇),   n = C(q, q̇) q̇ + F_v q̇ + F_s sgn(q̇) + g(q)
+
+with B, C, g and the friction from the CONTROLLER's model. With a perfect model the closed loop is
+the linear error system q̃̈ + K_D q̃̇ + K_P q̃ = 0 (eq 3.3), q̃ = q_d − q, whose exact solution is
+:func:`error_ode_solution`.
+
+Model mismatch (figure 3.5), all per joint:
+
+- ``B_scale``, ``C_scale``, ``g_scale``, ``friction_scale``: diag(s) applied to one term,
+  τ = diag(s_B) B v + diag(s_C) C q̇ + diag(s_F) f(q̇) + diag(s_g) g. Figure 3.5 is C_scale = [1.1, 1.2, −1.2]
+  ("a gain in series" on each row of C). Changeable at run time.
+- ``mass_scale``: wrong link masses. The controller's model is rebuilt with each link's 10 inertial
+  parameters times its factor (``mismatch.scaled_model``: a physical body, COM unchanged). The rebuild
+  (a fresh Pinocchio model, well under a millisecond) happens in ``on_param_change``, so it is
+  changeable at run time too: the new model is swapped in whole between two compute() calls.
+  All ones means the plant's own model object (bit-identical perfect model).
+
+Pure numpy + the model: never imports rclpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from rpr_controllers.base import ControlLaw, ParameterError, ParamSpec, References, State
+from rpr_controllers.mismatch import scaled_model
+from rpr_sim.model import RobotModel
+
+__all__ = ["JointInverseDynamics", "error_ode_solution"]
+
+
+class JointInverseDynamics(ControlLaw):
+    NAME = "joint_inverse_dynamics"
+    NEEDS = frozenset({"joint"})
+    PARAMS = (
+        ParamSpec("KP", "vector", 100.0, "K_P of eq 3.2 on q_d - q, per joint (1/s^2)", min=0.0),
+        ParamSpec("KD", "vector", 20.0, "K_D of eq 3.2 on q̇_d - q̇, per joint (1/s)", min=0.0),
+        ParamSpec("B_scale", "vector", 1.0, "mismatch: diag(s) on the controller's B(q) v term, per joint"),
+        ParamSpec("C_scale", "vector", 1.0,
+                  "mismatch: diag(s) on the controller's C(q, q̇) q̇ (figure 3.5: [1.1, 1.2, -1.2])"),
+        ParamSpec("g_scale", "vector", 1.0, "mismatch: diag(s) on the controller's g(q), per joint"),
+        ParamSpec("friction_scale", "vector", 1.0,
+                  "mismatch: diag(s) on the controller's F_v q̇ + F_s sgn(q̇), per joint"),
+        ParamSpec("mass_scale", "vector", 1.0,
+                  "mismatch: factor on each link's mass and inertia in the controller's model (rebuilds it)",
+                  min=1e-3),
+    )
+
+    def __init__(self, model: RobotModel, params: Mapping[str, Any] | None = None):
+        self.ctrl_model = model  # replaced by reset() when mass_scale is not all ones
+        super().__init__(model, params)
+
+    def _rebuild(self) -> None:
+        try:
+            self.ctrl_model = scaled_model(self.model, self.p["mass_scale"])
+        except ValueError as exc:
+            raise ParameterError(f"mass_scale: {exc}") from None
+
+    def on_param_change(self, name: str) -> None:
+        if name == "mass_scale":
+            self._rebuild()
+
+    def reset(self) -> None:
+        self._rebuild()
+        self.error = np.zeros(self.nq)
+        self.error_rate = np.zeros(self.nq)
+
+    def compute(self, t: float, state: State, reference: References, wrench: np.ndarray | None) -> np.ndarray:
+        q_d, qd_d, qdd_d = reference.joint
+        p, m = self.p, self.ctrl_model
+        q, qd = state.q, state.qd
+        e = q_d - q                                   # q̃
+        ed = qd_d - qd                                # q̃̇
+        self.error, self.error_rate = e, ed
+        v = qdd_d + p["KD"] * ed + p["KP"] * e        # the outer loop, in brackets in eq 3.2
+        tau = p["B_scale"] * (m.mass_matrix(q) @ v)
+        tau += p["C_scale"] * (m.coriolis_matrix(q, qd) @ qd)
+        tau += p["g_scale"] * m.gravity(q)
+        tau += p["friction_scale"] * m.friction(qd)
+        return tau
+
+    def diagnostics(self) -> tuple[list[str], np.ndarray]:
+        names = self.model.joint_names
+        labels = [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names]
+        return labels, np.concatenate([self.error, self.error_rate])
+
+
+def error_ode_solution(t: Any, e0: Any, ed0: Any, KP: Any, KD: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The exact solution (e(t), ė(t)) of ë + K_D ė + K_P e = 0 (eq 3.3) from e(0) = e0, ė(0) = ed0.
+
+    ``e0``, ``ed0``, ``KP``, ``KD`` broadcast together (one value per joint, or scalars); the result has
+    shape ``np.shape(t) + that shape``. With α = K_D/2 and Δ = α² − K_P:
+
+    - Δ < 0 (under-damped, ω = √−Δ): e = e^{−αt} [e0 cos ωt + (ė0 + α e0) sin(ωt)/ω];
+    - Δ = 0 (critically damped):     e = e^{−αt} [e0 + (ė0 + α e0) t];
+    - Δ > 0 (over-damped, β = √Δ):   e = e0 e^{−αt} cosh βt + (ė0 + α e0) e^{−αt} sinh(βt)/β,
+      evaluated as e^{(β−α)t} (1 ± e^{−2βt})/2 with expm1, so that it neither overflows for large βt
+      nor cancels for small βt.
+
+    Every form is continuous in Δ, so the critical case is taken for |Δ| <= 1e-12 (α² + K_P) only.
+    K_P, K_D >= 0 is assumed (a stable or marginally stable error system).
+    """
+    t = np.asarray(t, dtype=float)
+    e0, ed0, KP, KD = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (e0, ed0, KP, KD)))
+    tt = t.reshape(t.shape + (1,) * e0.ndim)
+    a = 0.5 * KD
+    disc = a * a - KP
+    k = ed0 + a * e0
+    crit = np.abs(disc) <= 1e-12 * (a * a + np.abs(KP))
+    under = (disc < 0) & ~crit
+    over = (disc > 0) & ~crit
+    decay = np.exp(-a * tt)
+    e = np.zeros(np.broadcast_shapes(tt.shape, e0.shape))
+    ed = np.zeros_like(e)
+    # critically damped
+    ec = decay * (e0 + k * tt)
+    e = np.where(crit, ec, e)
+    ed = np.where(crit, -a * ec + decay * k, ed)
+    # under-damped
+    w = np.sqrt(np.where(under, -disc, 1.0))
+    c, s = np.cos(w * tt), np.sin(w * tt)
+    eu = decay * (e0 * c + k * s / w)
+    e = np.where(under, eu, e)
+    ed = np.where(under, -a * eu + decay * (k * c - e0 * w * s), ed)
+    # over-damped: E_c = e^{−αt} cosh βt, E_s/β = e^{−αt} sinh(βt)/β
+    b = np.where(over, np.sqrt(np.abs(disc)), np.where(a > 0, a, 1.0))  # off-branch: finite, unused
+    lead = np.exp((b - a) * tt)
+    Ec = 0.5 * lead * (1.0 + np.exp(-2.0 * b * tt))
+    Es_b = -0.5 * lead * np.expm1(-2.0 * b * tt) / b
+    eo = e0 * Ec + k * Es_b
+    e = np.where(over, eo, e)
+    ed = np.where(over, -a * eo + e0 * b * b * Es_b + k * Ec, ed)
+    return e, ed
+
+
+LAW = JointInverseDynamics
