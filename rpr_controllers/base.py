@@ -144,12 +144,16 @@ class ControlLaw:
                 return s
         raise ParameterError(f"{cls.NAME}: unknown parameter '{name}'")
 
-    def set_param(self, name: str, value: Any) -> None:
-        """Change one parameter at run time, validated; raises ParameterError with the reason."""
+    def check_param(self, name: str, value: Any) -> Any:
+        """Every check set_param makes, without storing: the coerced value, or ParameterError."""
         spec = self.spec(name)
         if not spec.runtime:
             raise ParameterError(f"{name}: cannot be changed while running")
-        self.p[name] = coerce_param(spec, value, self.nq)
+        return coerce_param(spec, value, self.nq)
+
+    def set_param(self, name: str, value: Any) -> None:
+        """Change one parameter at run time, validated; raises ParameterError with the reason."""
+        self.p[name] = self.check_param(name, value)
         self.on_param_change(name)
 
     def on_param_change(self, name: str) -> None:

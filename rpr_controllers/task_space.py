@@ -45,7 +45,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rpr_controllers.base import ControlLaw, ParameterError, ParamSpec, References, check_vector, coerce_param
+from rpr_controllers.base import ControlLaw, ParameterError, ParamSpec, References, check_vector
 from rpr_sim.model import RobotModel
 
 __all__ = [
@@ -355,17 +355,11 @@ class TaskSpaceLaw(ControlLaw):
     def check_param(self, name: str, value: Any) -> Any:
         """Every check set_param makes (coerce_param plus the matrix rules), without storing the value;
         returns the coerced value or raises ParameterError with the reason."""
-        spec = self.spec(name)
-        out = coerce_param(spec, value, self.nq)
+        out = super().check_param(name, value)
         rules = dict(self.MATRIX_RULES)
         if name in rules:
             check_gain_matrix(name, out, rules[name])
         return out
-
-    def set_param(self, name: str, value: Any) -> None:
-        if self.spec(name).runtime:
-            self.check_param(name, value)
-        super().set_param(name, value)
 
     # inputs
     def cartesian(self, reference: References) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

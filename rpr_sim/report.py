@@ -287,6 +287,10 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
             metrics["plant_counters"] = info["counters"]
     name = sc.name if sc is not None else Path(bag_dir).parent.name
     metrics["scenario"] = name
+    if sc is not None and sc.metrics.get("experiment"):
+        from rpr_sim.experiments import compute
+
+        metrics["experiment"] = compute(sc.metrics["experiment"], d, sc, sc.metrics.get("options", {}))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
     paths = draw_figures(d, out / "figures", f"{name}" + (f" (report figure {sc.figure})" if sc and sc.figure
                                                            else "")) if figures else []

@@ -32,6 +32,8 @@ from rpr_interfaces import topics as T
 from rpr_sim.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
 from rpr_sim.config import ConfigError
 
+USE_SIM_TIME = os.environ.get("RPR_NO_SIM_TIME") is None
+
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
   rpr-run joint_inverse_dynamics --in-process         # the same scenario without middleware
@@ -122,22 +124,22 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     common = {"executor": "events", "ready_timeout": 30.0}
     peers = []
     if world.references:
-        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
+        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": USE_SIM_TIME,
                   "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
         for kind in world.references:
             params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()
         nodes.append(NodeSpec("trajectory", "trajectory", params))
     if has_env:
         nodes.append(NodeSpec("environment", "environment", {
-            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
+            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": USE_SIM_TIME,
             "expected_subscribers": expected(T.CONTACT_WRENCH)}))
     nodes.append(NodeSpec(sc.scheme, sc.scheme, {
-        "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
+        "robot": sc.controller_robot, "mode": mode, "use_sim_time": USE_SIM_TIME,
         "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE),
         **law_ros_params(sc.scheme, sc.controller_params)}))
     if record:
         nodes.append(NodeSpec("recorder", "recorder", {
-            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True}))
+            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": USE_SIM_TIME}))
     peers = [n.name for n in nodes]
     nodes.append(NodeSpec("plant", "plant", {
         "robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,

@@ -146,7 +146,14 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     metrics = {
         "settle_tolerance": ms.number("settle_tolerance", 0.02, min=0.0),
         "steady_state_window": ms.number("steady_state_window", 1.0, min=0.0),
+        "experiment": ms.string("experiment", ""),
+        "options": dict(ms.raw("options", {}) or {}),
     }
+    if metrics["experiment"]:
+        from rpr_sim.experiments import EXPERIMENTS
+
+        if metrics["experiment"] not in EXPERIMENTS:
+            raise ms.error("experiment", f"unknown experiment (known: {', '.join(sorted(EXPERIMENTS))})")
     ms.done()
     s.done()
     return Scenario(name=name, file=str(path), description=description, robot=robot_name, duration=duration,

@@ -93,23 +93,21 @@ def build_node(scheme: str):
             self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0}
             self.refused = 0
             self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
+            self.gain_names = {s.name for s in law_cls.PARAMS}
             self.add_on_set_parameters_callback(self.on_set_parameters)
 
         def on_set_parameters(self, params) -> SetParametersResult:
-            for p in params:
-                if p.name not in {s.name for s in law_cls.PARAMS}:
-                    continue
-                try:
-                    self.law.spec(p.name)
-                    from rpr_controllers.base import coerce_param
-
-                    coerce_param(self.law.spec(p.name), p.value, self.model.nq)
-                except ParameterError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-            for p in params:
-                if p.name in {s.name for s in law_cls.PARAMS}:
-                    self.law.set_param(p.name, p.value)
-                    self.get_logger().info(f"parameter {p.name} set to {p.value}")
+            """Validate every gain change with the law's own rules before applying any of them."""
+            mine = [p for p in params if p.name in self.gain_names]
+            try:
+                for p in mine:
+                    self.law.check_param(p.name, p.value)
+            except ParameterError as exc:
+                self.get_logger().warning(f"parameter change refused: {exc}")
+                return SetParametersResult(successful=False, reason=str(exc))
+            for p in mine:
+                self.law.set_param(p.name, p.value)
+                self.get_logger().info(f"parameter {p.name} set to {p.value}")
             return SetParametersResult(successful=True)
 
         def start(self, executor) -> None:
@@ -130,7 +128,8 @@ def build_node(scheme: str):
                 subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q)
             self.wait_until_matched(executor, {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub},
                                     subs)
-            self.get_logger().info(f"{scheme}: {self.law.__doc__.strip().splitlines()[0] if self.law.__doc__ else ''}")
+            doc = (sys.modules[law_cls.__module__].__doc__ or "").strip().splitlines()
+            self.get_logger().info(f"{scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
             self.announce_ready()
 
         # --- inputs: each is checked, then the step is tried --------------------------------

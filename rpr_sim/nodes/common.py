@@ -142,6 +142,9 @@ def make_node_class():
                                       f"got {value!r}", file=f"node {self.get_name()}")
                 self.values[p.name] = value
 
+        def request_stop(self) -> None:
+            self.stop_requested = True
+
         def param(self, name: str) -> Any:
             return self.values[name]
 
@@ -250,7 +253,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
 
         def on_signal(signum, _frame):
             stop["signal"] = signum
-            node.stop_requested = True
+            node.request_stop()
             try:
                 executor.wake()
             except Exception:

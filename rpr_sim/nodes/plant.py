@@ -179,9 +179,8 @@ def build_node():
         def publish_state(self) -> None:
             o = self.plant.outputs()
             t = o.t_ns
-            if self.realtime:
-                self.wall_published[o.k] = time.monotonic()
-                self.wall_published.pop(o.k - 10000, None)
+            self.wall_published[o.k] = time.monotonic()
+            self.wall_published.pop(o.k - 10000, None)
             clock = Clock()
             clock.clock = C.stamp(t)
             self.pub[T.CLOCK].publish(clock)
@@ -203,11 +202,13 @@ def build_node():
             out: dict[str, float] = dict(self.plant.counters.values())
             source = self.recent_latencies if window else self.latencies
             lat = np.array(source) if source else np.zeros(1)
+            latency = {"latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
+                       "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
+                       "latency_max_ms": float(lat.max()) * 1e3}
+            if not window or self.realtime:  # lockstep diagnostics stay deterministic: no wall-clock figures
+                out.update(latency)
             if self.realtime:
                 out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
-                            "latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
-                            "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
-                            "latency_max_ms": float(lat.max()) * 1e3,
                             "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6})
             return out
 
@@ -241,14 +242,14 @@ def build_node():
                 self.reject("future_stamp" if exact else "bad_stamp",
                             f"stamp {C.stamp_ns(msg.header.stamp)} ns is not a past or current step (now {now_k})")
                 return
+            sent = self.wall_published.get(k)
+            if sent is not None and tau is not None:
+                latency = time.monotonic() - sent
+                self.latencies.append(latency)
+                self.recent_latencies.append(latency)
             if self.realtime:
                 if k < now_k:
                     self.stale_commands += 1
-                sent = self.wall_published.get(k)
-                if sent is not None and tau is not None:
-                    latency = time.monotonic() - sent
-                    self.latencies.append(latency)
-                    self.recent_latencies.append(latency)
                 if tau is not None and (self.latest_cmd is None or k >= self.latest_cmd[0]):
                     self.latest_cmd = (k, tau)
                 return
@@ -345,7 +346,7 @@ def build_node():
             self.failure = message
             self.get_logger().error(message)
             self.set_status(f"failed: {message}")
-            self.stop_requested = True
+            self.request_stop()
 
         def finish(self) -> None:
             self.summary.update({"published": dict(self.published), "counters": self.counters(window=False),
