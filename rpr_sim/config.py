@@ -47,7 +47,10 @@ def config_dir() -> Path:
         candidates.append(Path(get_package_share_directory(PACKAGE)) / "config")
     except Exception:
         pass
-    candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")  # pip install .
+    here = Path(__file__).resolve()
+    if len(here.parents) > 4:  # <prefix>/lib/pythonX.Y/site-packages/rpr_sim/config.py: pip install [--prefix]
+        candidates.append(here.parents[4] / "share" / PACKAGE / "config")
+    candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")
     for c in candidates:
         if (c / "robots").is_dir():
             return c
