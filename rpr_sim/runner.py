@@ -32,8 +32,6 @@ from rpr_interfaces import topics as T
 from rpr_sim.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
 from rpr_sim.config import ConfigError
 
-USE_SIM_TIME = os.environ.get("RPR_NO_SIM_TIME") is None
-
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
   rpr-run joint_inverse_dynamics --in-process         # the same scenario without middleware
@@ -44,7 +42,6 @@ EPILOG = """examples:
 exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130 interrupted
 """
 
-
 @dataclass
 class NodeSpec:
     name: str  # ROS node name
@@ -54,17 +51,14 @@ class NodeSpec:
     log: Path | None = None
     summary: Path | None = None
 
-
 @dataclass
 class GraphRun:
     out: Path
     nodes: list[NodeSpec] = field(default_factory=list)
     domain_id: int = 0
 
-
 def _floats(values) -> list[float]:
     return [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
-
 
 def law_ros_params(scheme: str, params: dict[str, Any]) -> dict[str, Any]:
     """Scenario controller params -> ROS parameter values of the declared types."""
@@ -82,7 +76,6 @@ def law_ros_params(scheme: str, params: dict[str, Any]) -> dict[str, Any]:
         else:
             out[spec.name] = _floats(v)
     return out
-
 
 def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     """The nodes of a scenario's graph and their parameters (what a launch file would hold)."""
@@ -124,22 +117,22 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     common = {"executor": "events", "ready_timeout": 30.0}
     peers = []
     if world.references:
-        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": USE_SIM_TIME,
+        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
                   "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
         for kind in world.references:
             params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()
         nodes.append(NodeSpec("trajectory", "trajectory", params))
     if has_env:
         nodes.append(NodeSpec("environment", "environment", {
-            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": USE_SIM_TIME,
+            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
             "expected_subscribers": expected(T.CONTACT_WRENCH)}))
     nodes.append(NodeSpec(sc.scheme, sc.scheme, {
-        "robot": sc.controller_robot, "mode": mode, "use_sim_time": USE_SIM_TIME,
+        "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
         "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE),
         **law_ros_params(sc.scheme, sc.controller_params)}))
     if record:
         nodes.append(NodeSpec("recorder", "recorder", {
-            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": USE_SIM_TIME}))
+            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True}))
     peers = [n.name for n in nodes]
     nodes.append(NodeSpec("plant", "plant", {
         "robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
@@ -153,7 +146,6 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
         n.params = {**common, **n.params, "summary_file": str(summaries / f"{n.name}.json")}
         n.summary = summaries / f"{n.name}.json"
     return nodes
-
 
 def find_executable(exe: str) -> str:
     """The entry point's script: next to this Python (venv / pip), in lib/rpr_arm (colcon), or on PATH."""
@@ -173,14 +165,12 @@ def find_executable(exe: str) -> str:
         raise RunFailed(f"cannot find the entry point '{exe}' (is rpr_arm installed? try `make venv`)")
     return found
 
-
 def child_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                 "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env
-
 
 class Progress:
     """One progress line with an ETA (rewritten in place on a terminal)."""
@@ -210,13 +200,11 @@ class Progress:
         if self.tty:
             self.stream.write("\n")
 
-
 def _tail(path: Path | None, lines: int = 6) -> str:
     if path is None or not path.exists():
         return ""
     text = path.read_text(errors="replace").strip().splitlines()
     return "\n".join("    " + ln for ln in text[-lines:])
-
 
 def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
     if p.poll() is None:
@@ -227,7 +215,6 @@ def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
             p.kill()
             p.wait()
     return p.returncode
-
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
               timeout: float = 60.0, quiet: bool = False) -> dict[str, Any]:
@@ -334,7 +321,6 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     info["counters"] = plant.get("counters", {})
     return info
 
-
 def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
     """Every message a node published is in the bag, or RunFailed names the topic and the counts."""
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -348,7 +334,6 @@ def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
         t, (pub, got) = sorted(lost.items())[0]
         raise RunFailed(f"the bag lost messages: {t} published {pub}, recorded {got}")
     return in_bag
-
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True) -> dict[str, Any]:
@@ -383,7 +368,6 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
 
         report.write_report(out / "bag", out, sc, info, figures=figures)
     return info
-
 
 def _main(argv: Sequence[str] | None) -> int:
     p = parser("rpr-run", __doc__.strip().splitlines()[0], EPILOG)
@@ -422,11 +406,9 @@ def _main(argv: Sequence[str] | None) -> int:
               f"summary: {out / 'summary.md'}")
     return EXIT_OK
 
-
 def main(argv: Sequence[str] | None = None) -> None:
     code = run_cli("rpr-run", _main, argv)
     sys.exit(EXIT_INTERRUPTED if code == EXIT_INTERRUPTED else code)
-
 
 if __name__ == "__main__":
     main()

@@ -90,8 +90,10 @@ def test_pip_installed_package_finds_its_config(tmp_path: Path) -> None:
     prefix = tmp_path / "prefix"
     src = tmp_path / "src"
     shutil.copytree(SOURCE, src, ignore=IGNORE)
+    # --ignore-installed: never uninstall the venv's own (editable) rpr_arm while installing elsewhere
     proc = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                           "--prefix", str(prefix), str(src)], capture_output=True, text=True, timeout=300)
+                           "--ignore-installed", "--prefix", str(prefix), str(src)],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     site = next(prefix.glob("lib/python3*/site-packages"))
     env = {k: v for k, v in os.environ.items() if not k.startswith("AMENT_")}
