@@ -39,6 +39,9 @@ def build_node():
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 
     from rpr_interfaces import convert as C
+    from rpr_interfaces import wire as W
+
+    WRENCH_T = T.TOPICS[T.CONTACT_WRENCH].type
 
     RprNode = make_node_class()
 
@@ -74,7 +77,7 @@ def build_node():
         def respond(self, t: int) -> None:
             if t in self.pose and t in self.twist:
                 w = self.model.wrench_on_ee(self.pose.pop(t), self.twist.pop(t))
-                self.pub.publish(C.wrench_stamped(t, w))
+                self.pub.publish(W.encode(WRENCH_T, W.wrench_stamped(t, w)))  # serialised bytes (wire.py)
                 self.published += 1
 
         def finish(self) -> None:

@@ -51,6 +51,7 @@ def build_node():
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
     from rpr_interfaces import convert as C
+    from rpr_interfaces import wire as W
     from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
 
@@ -94,12 +95,12 @@ def build_node():
                 p, v, a = ref.sample(t)
                 topic = self.topic_of[kind]
                 if kind == "joint":
-                    m = C.joint_reference(t_ns, self.model.joint_names, p, v, a)
+                    m = W.joint_reference(t_ns, self.model.joint_names, p, v, a)
                 elif kind == "cartesian":
-                    m = C.cartesian_reference(t_ns, p, v, a)
+                    m = W.cartesian_reference(t_ns, p, v, a)
                 else:
-                    m = C.wrench_stamped(t_ns, p)
-                self.pub[topic].publish(m)
+                    m = W.wrench_stamped(t_ns, p)
+                self.pub[topic].publish(W.encode(T.TOPICS[topic].type, m))  # serialised bytes (wire.py)
                 self.published[topic] += 1
 
         def finish(self) -> None:
