@@ -61,8 +61,11 @@ def build_node(scheme: str):
 
     from rpr_controllers.base import Controller, ParameterError, References, State, load_law
     from rpr_interfaces import convert as C
+    from rpr_interfaces import wire as W
     from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
+
+    JS_T = T.TOPICS[T.EFFORT_COMMAND].type
 
     law_cls = load_law(scheme)
     RprNode = make_node_class()
@@ -216,9 +219,9 @@ def build_node(scheme: str):
                 self.refuse("command", str(exc))
                 return
             names = self.model.joint_names
-            self.cmd_pub.publish(C.joint_state(t, names, None, None, tau))
+            self.cmd_pub.publish(W.encode(JS_T, W.joint_state(t, names, None, None, tau)))  # bytes (wire.py)
             labels, values = self.law.diagnostics()
-            self.state_pub.publish(C.joint_state(t, labels, values, None, None))
+            self.state_pub.publish(W.encode(JS_T, W.joint_state(t, labels, values, None, None)))
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
             newly = self.law.saturated & ~self.saturation_reported

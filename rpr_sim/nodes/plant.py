@@ -54,12 +54,15 @@ def build_node():
     from std_msgs.msg import String
 
     from rpr_interfaces import convert as C
+    from rpr_interfaces import wire as W
     from rpr_sim.config import ConfigError
     from rpr_sim.integrate import DivergenceError
     from rpr_sim.model import load_robot
     from rpr_sim.plant import CommandError, Plant
 
     RprNode = make_node_class()
+    CLOCK_T, JS_T, POSE_T, TWIST_T, WRENCH_T = (T.TOPICS[t].type for t in (
+        T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH))
 
     class PlantNode(RprNode):
         PARAMS = PARAMS
@@ -181,13 +184,13 @@ def build_node():
             t = o.t_ns
             self.wall_published[o.k] = time.monotonic()
             self.wall_published.pop(o.k - 10000, None)
-            clock = Clock()
-            clock.clock = C.stamp(t)
-            self.pub[T.CLOCK].publish(clock)
-            self.pub[T.JOINT_STATES].publish(C.joint_state(t, self.model.joint_names, o.q, o.qd, o.effort))
-            self.pub[T.EE_POSE].publish(C.pose_stamped(t, o.ee_position, o.ee_quaternion))
-            self.pub[T.EE_TWIST].publish(C.twist_stamped(t, o.ee_twist))
-            self.pub[T.EE_WRENCH].publish(C.wrench_stamped(t, o.ee_wrench))
+            # serialised once by the fast CDR encoders (rpr_interfaces.wire): the same bytes core_loop records
+            pub, enc = self.pub, W.encode
+            pub[T.CLOCK].publish(enc(CLOCK_T, W.clock(t)))
+            pub[T.JOINT_STATES].publish(enc(JS_T, W.joint_state(t, self.model.joint_names, o.q, o.qd, o.effort)))
+            pub[T.EE_POSE].publish(enc(POSE_T, W.pose_stamped(t, o.ee_position, o.ee_quaternion)))
+            pub[T.EE_TWIST].publish(enc(TWIST_T, W.twist_stamped(t, o.ee_twist)))
+            pub[T.EE_WRENCH].publish(enc(WRENCH_T, W.wrench_stamped(t, o.ee_wrench)))
             for k in self.published:
                 self.published[k] += 1
             if o.k % self.param("diagnostics_every") == 0:
