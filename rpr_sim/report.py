@@ -309,6 +309,11 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
                 lines.append(f"| {axis} | {v['rms']:.3g} | {v['max_abs']:.3g} | {v['final']:.3g} | "
                              f"{v['settling_time']:.3g} |")
             lines.append("")
+    counters = metrics.get("plant_counters") or {}
+    if counters:
+        lines += ["## plant", "", "| counter | value |", "|---|---|"]
+        lines += [f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in counters.items()]
+        lines.append("")
     lines += [f"![{p.stem}](figures/{p.name})" for p in paths]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return metrics
