@@ -68,6 +68,7 @@ __all__ = [
     "message_definition",
     "normalize_type",
     "qos_profile_yaml",
+    "read_all_arrays",
     "read_arrays",
     "read_bag",
     "register_definition",
@@ -1426,9 +1427,20 @@ def read_arrays(directory: str | os.PathLike[str], topic: str) -> dict[str, Any]
     ``points[0].positions``. For JointState this gives ``name`` (N, J) and ``position``/``velocity``/
     ``effort`` (N, J) float arrays.
     """
+
+    return arrays_from_messages(read_bag(directory, [topic]).get(topic, []))
+
+
+def read_all_arrays(directory: str | os.PathLike[str], topics: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """:func:`read_arrays` for several topics in one pass over the file."""
+    msgs = read_bag(directory, list(topics))
+    return {t: arrays_from_messages(m) for t, m in msgs.items()}
+
+
+def arrays_from_messages(msgs: list[tuple[int, Any]]) -> dict[str, Any]:
+    """The arrays of :func:`read_arrays` from already decoded (log_time_ns, message) pairs."""
     import numpy as np
 
-    msgs = read_bag(directory, [topic]).get(topic, [])
     rows: list[dict[str, Any]] = []
     keys: dict[str, None] = {}
     for _t, m in msgs:

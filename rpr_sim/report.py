@@ -73,11 +73,18 @@ def load_run(bag_dir: str | Path) -> RunData:
     """Read a bag written by the recorder or core_loop."""
     import yaml
 
-    from rpr_sim.bag import read_arrays
+    from rpr_sim.bag import read_all_arrays
 
     bag_dir = Path(bag_dir)
     meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    wanted = [T.JOINT_STATES, T.EE_POSE, T.JOINT_REFERENCE, T.CARTESIAN_REFERENCE, T.FORCE_REFERENCE, T.EE_WRENCH,
+              T.CONTACT_WRENCH, T.EFFORT_COMMAND, T.CONTROLLER_STATE]
+    arrays = read_all_arrays(bag_dir, [t for t in wanted if counts.get(t)])
+
+    def read_arrays(_bag, topic):
+        return arrays[topic]
+
     js = read_arrays(bag_dir, T.JOINT_STATES)
     t_ns = _stamps(js)
     order = np.argsort(t_ns, kind="stable")
