@@ -345,6 +345,7 @@ class RobotModel:
         self._has_stops = bool(np.any(self.stop_stiffness) or np.any(self.stop_damping))
         self._zero = np.zeros(self.nq)
         self._fext = [pin.Force.Zero() for _ in range(self.pin_model.njoints)]
+        self._ee_joint = self.pin_model.frames[self.ee_frame].parentJoint
 
     # --- kinematics ---------------------------------------------------------------------------
     def fk(self, q: np.ndarray) -> np.ndarray:
@@ -496,28 +497,36 @@ class RobotModel:
         """n(q, q̇) = C q̇ + g (friction not included)."""
         return pin.nonLinearEffects(self.pin_model, self.data, q, qd).copy()
 
-    def _external_forces(self, q: np.ndarray, wrench: np.ndarray) -> list[pin.Force]:
-        """−h_e (what the environment applies) as a per-joint force list, in the last joint's frame."""
-        pin.forwardKinematics(self.pin_model, self.data, q)
-        pin.updateFramePlacement(self.pin_model, self.data, self.ee_frame)
-        p = self.data.oMf[self.ee_frame].translation
-        f = -np.asarray(wrench[:3], dtype=float)
-        mu = -np.asarray(wrench[3:6], dtype=float)
-        world = pin.Force(f, mu + np.cross(p, f))  # about the base origin
-        fext = self._fext
-        for k in range(len(fext)):
-            fext[k] = pin.Force.Zero()
-        jid = self.pin_model.frames[self.ee_frame].parentJoint
-        fext[jid] = self.data.oMi[jid].actInv(world)
-        return fext
+    def wrench_torque(self, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+        """Jᵀ(q) h_e: the joint torques that balance the end-effector wrench h_e (eq 2.3).
+
+        inverse_dynamics and forward_dynamics apply h_e this way: one frame Jacobian (~2 µs). It equals
+        passing −h_e to Pinocchio's rnea/aba as a per-joint external force (``external_forces``, ~25 µs
+        through the Python bindings); test_dynamics checks the two agree.
+        """
+        J = pin.computeFrameJacobian(self.pin_model, self.data, q, self.ee_frame, LWA)
+        return J.T @ np.asarray(wrench, dtype=float)[:6]
+
+    def external_forces(self, q: np.ndarray, wrench: np.ndarray) -> list[pin.Force]:
+        """−h_e (what the environment applies) as Pinocchio's per-joint force list (last joint's frame)."""
+        m, d = self.pin_model, self.data
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacement(m, d, self.ee_frame)
+        px, py, pz = d.oMf[self.ee_frame].translation
+        fx, fy, fz = -float(wrench[0]), -float(wrench[1]), -float(wrench[2])
+        mx, my, mz = -float(wrench[3]), -float(wrench[4]), -float(wrench[5])
+        # the moment about the base origin: μ + p × f (written out: np.cross costs ~10 µs here)
+        world = pin.Force(np.array([fx, fy, fz]),
+                          np.array([mx + py * fz - pz * fy, my + pz * fx - px * fz, mz + px * fy - py * fx]))
+        self._fext[self._ee_joint] = d.oMi[self._ee_joint].actInv(world)  # every other entry stays zero
+        return self._fext
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                          wrench: np.ndarray | None = None) -> np.ndarray:
         """τ = B q̈ + C q̇ + F_v q̇ + F_s sgn(q̇) + g + Jᵀ h_e (eq 2.3), by Newton-Euler (RNEA)."""
-        if wrench is None:
-            tau = pin.rnea(self.pin_model, self.data, q, qd, qdd).copy()
-        else:
-            tau = pin.rnea(self.pin_model, self.data, q, qd, qdd, self._external_forces(q, wrench)).copy()
+        tau = pin.rnea(self.pin_model, self.data, q, qd, qdd).copy()
+        if wrench is not None:
+            tau += self.wrench_torque(q, wrench)
         if self._has_friction:
             tau += self.friction(qd)
         return tau
@@ -527,9 +536,9 @@ class RobotModel:
         """q̈ = B⁻¹(τ − Jᵀh_e − C q̇ − F_v q̇ − F_s sgn(q̇) − g) (eq 2.4, corrected), by ABA."""
         if self._has_friction:
             tau = tau - self.friction(qd)
-        if wrench is None:
-            return pin.aba(self.pin_model, self.data, q, qd, tau).copy()
-        return pin.aba(self.pin_model, self.data, q, qd, tau, self._external_forces(q, wrench)).copy()
+        if wrench is not None:
+            tau = tau - self.wrench_torque(q, wrench)
+        return pin.aba(self.pin_model, self.data, q, qd, tau).copy()
 
     def joint_stop_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The end stops: a unilateral spring-damper beyond each limit that has one (zero inside)."""

@@ -277,3 +277,22 @@ def test_pendulum_inverse_dynamics_is_the_reports_equation(pendulum, rng):
         assert tau[0] == pytest.approx(I * qdd + F * qd + G * math.sin(q), abs=1e-12)
         qdd_back = pendulum.forward_dynamics(np.array([q]), np.array([qd]), tau)
         assert qdd_back[0] == pytest.approx(qdd, abs=1e-10)
+
+
+def test_wrench_as_generalised_force_equals_pinocchio_external_force() -> None:
+    """The model applies h_e as Jᵀh_e; Pinocchio's rnea/aba with the per-joint force −h_e agree."""
+    import pinocchio as pin
+
+    from rpr_sim.model import load_robot as _load
+
+    m = _load("rpr")
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.uniform(m.lower, m.upper)
+        qd, qdd, tau = rng.normal(size=(3, m.nq))
+        w = rng.normal(size=6) * 5
+        fext = m.external_forces(q, w)
+        rnea = pin.rnea(m.pin_model, m.data, q, qd, qdd, fext)
+        np.testing.assert_allclose(m.inverse_dynamics(q, qd, qdd, w), rnea, atol=1e-10)
+        aba = pin.aba(m.pin_model, m.data, q, qd, tau, fext)
+        np.testing.assert_allclose(m.forward_dynamics(q, qd, tau, w), aba, atol=1e-9)
