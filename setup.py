@@ -34,6 +34,7 @@ TOOLS = {
     "rpr-run": "rpr_sim.runner:main",
     "rpr-report": "rpr_sim.report:main",
     "rpr-bag-recover": "rpr_sim.bag_recover:main",
+    "rpr-urdf": "rpr_sim.urdf:main",
 }
 
 setup(

@@ -48,6 +48,17 @@ TOPICS: dict[str, Topic] = {t.name: t for t in [
           "counters: rejected commands and wrenches, saturation, latency, deadline misses, watchdog"),
     Topic("/controller/state", "sensor_msgs/msg/JointState", "controller",
           "self-describing diagnostics: name[i] labels position[i] (errors, estimates, frames)"),
+    Topic("/robot_description", "std_msgs/msg/String", "plant",
+          "the URDF of the simulated robot (rpr_sim.urdf), transient local, once"),
+    Topic("/environment/markers", "visualization_msgs/msg/MarkerArray", "environment",
+          "the contact plane and its spring axis (rpr_interfaces.markers), transient local, once"),
+    Topic("/controller/markers", "visualization_msgs/msg/MarkerArray", "controller",
+          "T_d (cube), the compliant frame x_t, the measured force arrow; every 20th step"),
+    # "bag": not on the graph (tf2_msgs is not among the PyPI wheels); the recorder and core_loop write them
+    Topic("/tf", "tf2_msgs/msg/TFMessage", "bag",
+          "the arm's link transforms, one per /joint_states message, at its stamp (rpr_sim.tf)"),
+    Topic("/tf_static", "tf2_msgs/msg/TFMessage", "bag",
+          "the fixed transforms (link3 -> ee), once"),
 ]}
 
 CLOCK = "/clock"
@@ -62,6 +73,13 @@ FORCE_REFERENCE = "/force_reference"
 EFFORT_COMMAND = "/effort_command"
 PLANT_DIAGNOSTICS = "/plant/diagnostics"
 CONTROLLER_STATE = "/controller/state"
+ROBOT_DESCRIPTION = "/robot_description"
+ENVIRONMENT_MARKERS = "/environment/markers"
+CONTROLLER_MARKERS = "/controller/markers"
+TF = "/tf"  # written into the bag by the recorder (and core_loop): tf2_msgs is not among the PyPI wheels
+TF_STATIC = "/tf_static"
+#: recorded with transient-local durability: published once, for late joiners (as robot_state_publisher does)
+LATCHED_TOPICS = frozenset({ROBOT_DESCRIPTION, ENVIRONMENT_MARKERS, TF_STATIC})
 READY = "/rpr/ready"  # std_msgs/String, transient local: a node's name once its topics are matched
 STATUS = "/rpr/status"  # std_msgs/String, transient local: the plant's "running" / "done" / "failed: ..."
 

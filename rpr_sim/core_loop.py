@@ -10,7 +10,10 @@ same order as the lockstep protocol (DESIGN.md), so the joint states agree bit f
         controller answers state k + references k (+ /ee_wrench k) with /effort_command stamped t_k
         plant applies command k and contact k over one period (k < N)
 
-With a bag directory it writes the same topics and message contents as the recorder would.
+With a bag directory it writes the same topics and message contents as the recorder would, and what
+the recorder adds itself: /tf per joint state and /tf_static once (rpr_sim.tf), /robot_description
+(the plant's URDF), /environment/markers once and /controller/markers every MARKERS_EVERY steps
+(rpr_interfaces.markers, the bytes the nodes publish).
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from rpr_controllers.base import Controller, References, State, load_law
+from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
-from rpr_sim.bag import BagWriter
+from rpr_sim.bag import BagWriter, encode_cdr
 from rpr_sim.contact import contact_from_config
 from rpr_sim.model import load_robot
 from rpr_sim.plant import Plant
@@ -73,7 +77,11 @@ def recorded_topics(world: World) -> dict[str, str]:
         names.append(T.CONTACT_WRENCH)
     names += [{"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}[k]
               for k in ("joint", "cartesian", "force") if k in world.references]
-    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE]
+    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.ROBOT_DESCRIPTION]
+    if world.contact is not None:
+        names.append(T.ENVIRONMENT_MARKERS)
+    if MK.has_markers(world.controller.law.NEEDS):
+        names.append(T.CONTROLLER_MARKERS)
     return {n: T.TOPICS[n].type for n in names}
 
 
@@ -114,12 +122,29 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
     needs_wrench = "wrench" in controller.law.NEEDS
     N = sc.steps
     writer = None
+    topics = recorded_topics(world)
+    markers = T.CONTROLLER_MARKERS in topics
     if bag_dir is not None and record:
+        from rpr_sim.tf import TfTree
+        from rpr_sim.urdf import urdf_from_model
+
         writer = BagWriter(bag_dir)
-        for name, type_name in recorded_topics(world).items():
-            writer.add_topic(name, type_name, T.offered_qos_yaml())
+        for name, type_name in {**topics, T.TF: T.TOPICS[T.TF].type, T.TF_STATIC: T.TOPICS[T.TF_STATIC].type}.items():
+            writer.add_topic(name, type_name, T.offered_qos_yaml(T.LATCHED_QOS if name in T.LATCHED_TOPICS
+                                                                 else T.DATA_QOS))
+        tf = TfTree(model)
+        writer.write(T.TF_STATIC, tf.encode_static(0), 0)
+        urdf = encode_cdr(T.TOPICS[T.ROBOT_DESCRIPTION].type, {"data": urdf_from_model(model)})
+        writer.write(T.ROBOT_DESCRIPTION, urdf + b"\0" * (-len(urdf) & 3), 0)  # padded as on the wire
+        if contact is not None:
+            writer.write(T.ENVIRONMENT_MARKERS, MK.encode(MK.environment_markers(contact.describe())), 0)
+        marker_model = load_robot(sc.controller_robot)  # fk for the markers, apart from the law's model
     write = writer.write_message if writer else None
-    counts: dict[str, int] = dict.fromkeys(recorded_topics(world), 0)
+    counts: dict[str, int] = dict.fromkeys(topics, 0)
+    if writer is not None:
+        counts.update({T.TF: 0, T.TF_STATIC: 1, T.ROBOT_DESCRIPTION: 1})
+        if contact is not None:
+            counts[T.ENVIRONMENT_MARKERS] = 1
     ref_topics = {"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}
     start = time.perf_counter()
     try:
@@ -138,6 +163,7 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
                 write(T.CLOCK, {"clock": h["stamp"]}, t_ns)
                 write(T.JOINT_STATES, {"header": hs, "name": names, "position": o.q, "velocity": o.qd,
                                        "effort": o.effort}, t_ns)
+                writer.write(T.TF, tf.encode(t_ns, o.q), t_ns)  # what the recorder derives from /joint_states
                 write(T.EE_POSE, {"header": h, "pose": {"position": _vec3(o.ee_position),
                                                         "orientation": tuple(float(x) for x in o.ee_quaternion)}},
                       t_ns)
@@ -165,8 +191,13 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
                 write(T.EFFORT_COMMAND, {"header": hs, "name": names, "effort": tau}, t_ns)
                 labels, values = controller.law.diagnostics()
                 write(T.CONTROLLER_STATE, {"header": hs, "name": labels, "position": values}, t_ns)
+                if markers and (controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as the controller node does
+                    writer.write(T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
+                        t_ns, law=controller.law, model=marker_model, q=o.q, reference=reference,
+                        wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values)), t_ns)
+                    counts[T.CONTROLLER_MARKERS] += 1
                 for topic in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.EFFORT_COMMAND,
-                              T.CONTROLLER_STATE):
+                              T.CONTROLLER_STATE, T.TF):
                     counts[topic] += 1
             if k < N:
                 plant.apply(tau, plant.check_contact(contact_w) if contact_w is not None else None)

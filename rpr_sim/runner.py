@@ -125,14 +125,15 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     if has_env:
         nodes.append(NodeSpec("environment", "environment", {
             "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
-            "expected_subscribers": expected(T.CONTACT_WRENCH)}))
+            "expected_subscribers": expected(T.CONTACT_WRENCH, T.ENVIRONMENT_MARKERS)}))
     nodes.append(NodeSpec(sc.scheme, sc.scheme, {
         "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
-        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE),
+        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_MARKERS),
         **law_ros_params(sc.scheme, sc.controller_params)}))
     if record:
         nodes.append(NodeSpec("recorder", "recorder", {
-            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True}))
+            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True, "robot": sc.robot,
+            "latched_topics": [t for t in topics if t in T.LATCHED_TOPICS] or [""]}))
     peers = [n.name for n in nodes]
     nodes.append(NodeSpec("plant", "plant", {
         "robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
@@ -141,7 +142,7 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
         "max_contact_force": sc.plant["max_contact_force"], "safe_damping": _floats(sc.plant["safe_damping"]),
         "use_contact": has_env, "peers": peers, "use_sim_time": False,
         "expected_subscribers": expected(T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH,
-                                         T.PLANT_DIAGNOSTICS)}))
+                                         T.PLANT_DIAGNOSTICS, T.ROBOT_DESCRIPTION)}))
     for n in nodes:
         n.params = {**common, **n.params, "summary_file": str(summaries / f"{n.name}.json")}
         n.summary = summaries / f"{n.name}.json"

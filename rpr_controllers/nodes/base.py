@@ -58,9 +58,11 @@ def build_node(scheme: str):
     from rcl_interfaces.msg import SetParametersResult
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+    from visualization_msgs.msg import MarkerArray
 
     from rpr_controllers.base import Controller, ParameterError, References, State, load_law
     from rpr_interfaces import convert as C
+    from rpr_interfaces import markers as MK
     from rpr_interfaces import wire as W
     from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
@@ -94,6 +96,10 @@ def build_node(scheme: str):
             self.wrench: dict[int, np.ndarray] = {}
             self.latest: dict[str, Any] = {}
             self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0}
+            self.markers = MK.has_markers(self.needs)  # /controller/markers every MK.MARKERS_EVERY answers
+            if self.markers:
+                self.published[T.CONTROLLER_MARKERS] = 0
+                self.marker_model = load_robot(self.param("robot"))  # its own fk data, apart from the law's
             self.refused = 0
             self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
             self.gain_names = {s.name for s in law_cls.PARAMS}
@@ -129,8 +135,11 @@ def build_node(scheme: str):
                                                                    self.on_force, q)
             if "wrench" in self.needs:
                 subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q)
-            self.wait_until_matched(executor, {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub},
-                                    subs)
+            pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub}
+            if self.markers:
+                self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
+                    MarkerArray, T.CONTROLLER_MARKERS, q)
+            self.wait_until_matched(executor, pubs, subs)
             doc = (sys.modules[law_cls.__module__].__doc__ or "").strip().splitlines()
             self.get_logger().info(f"{scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
             self.announce_ready()
@@ -224,6 +233,11 @@ def build_node(scheme: str):
             self.state_pub.publish(W.encode(JS_T, W.joint_state(t, labels, values, None, None)))
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
+            if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
+                self.markers_pub.publish(MK.encode(MK.controller_markers_for(
+                    t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
+                    labels=labels, values=values)))
+                self.published[T.CONTROLLER_MARKERS] += 1
             newly = self.law.saturated & ~self.saturation_reported
             if newly.any():
                 self.saturation_reported |= newly
@@ -243,7 +257,7 @@ def run_controller(scheme: str, argv: list[str] | None = None) -> None:
     law_cls = load_law(scheme)
     doc = (sys.modules[law_cls.__module__].__doc__ or "").strip()
     description = f"{scheme}: {doc}\n\n{__doc__.strip()}"
-    topics = ["  publishes  /effort_command /controller/state", "  subscribes /joint_states"
+    topics = ["  publishes  /effort_command /controller/state /controller/markers", "  subscribes /joint_states"
               + "".join(f" {t}" for k, t in (("joint", T.JOINT_REFERENCE), ("cartesian", T.CARTESIAN_REFERENCE),
                                              ("force", T.FORCE_REFERENCE), ("wrench", T.EE_WRENCH))
                         if k in law_cls.NEEDS)]

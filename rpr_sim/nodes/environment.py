@@ -1,5 +1,7 @@
 """environment: the contact model of the scenario (rpr_sim.contact), from /ee_pose and /ee_twist to
-/contact_wrench, the wrench the environment applies on the end effector, stamped with the state's step."""
+/contact_wrench, the wrench the environment applies on the end effector, stamped with the state's step.
+At start it publishes /environment/markers once (transient local): the contact plane and its spring axis
+(rpr_interfaces.markers)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ from rpr_sim.nodes.common import Param, make_node_class, run_node
 
 PROG = "environment"
 DESCRIPTION = __doc__
-TOPICS_HELP = """  publishes  /contact_wrench
+TOPICS_HELP = """  publishes  /contact_wrench /environment/markers (transient local, once)
   subscribes /ee_pose /ee_twist"""
 PARAMS = (
     Param("contact", "{type: none}", "the contact model as a YAML mapping, e.g. "
@@ -37,8 +39,10 @@ def parse_contact(text: str):
 
 def build_node():
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from visualization_msgs.msg import MarkerArray
 
     from rpr_interfaces import convert as C
+    from rpr_interfaces import markers as MK
     from rpr_interfaces import wire as W
 
     WRENCH_T = T.TOPICS[T.CONTACT_WRENCH].type
@@ -60,7 +64,10 @@ def build_node():
             self.pub = self.create_publisher(WrenchStamped, T.CONTACT_WRENCH, q)
             subs = {T.EE_POSE: self.create_subscription(PoseStamped, T.EE_POSE, self.on_pose, q),
                     T.EE_TWIST: self.create_subscription(TwistStamped, T.EE_TWIST, self.on_twist, q)}
-            self.wait_until_matched(executor, {T.CONTACT_WRENCH: self.pub}, subs)
+            self.markers_pub = self.latched_publisher(MarkerArray, T.ENVIRONMENT_MARKERS)
+            self.markers_pub.publish(MK.encode(MK.environment_markers(self.model.describe())))  # CDR bytes
+            self.wait_until_matched(executor, {T.CONTACT_WRENCH: self.pub, T.ENVIRONMENT_MARKERS: self.markers_pub},
+                                    subs)
             self.get_logger().info(f"contact model: {self.model.describe()}")
             self.announce_ready()
 
@@ -81,7 +88,7 @@ def build_node():
                 self.published += 1
 
         def finish(self) -> None:
-            self.summary["published"] = {T.CONTACT_WRENCH: self.published}
+            self.summary["published"] = {T.CONTACT_WRENCH: self.published, T.ENVIRONMENT_MARKERS: 1}
 
     return EnvironmentNode()
 

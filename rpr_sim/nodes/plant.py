@@ -21,6 +21,7 @@ from rpr_sim.nodes.common import NodeExit, Param, make_node_class, run_node
 PROG = "plant"
 DESCRIPTION = __doc__
 TOPICS_HELP = """  publishes  /clock /joint_states /ee_pose /ee_twist /ee_wrench /plant/diagnostics /rpr/status
+             /robot_description (the URDF, transient local, once)
   subscribes /effort_command /contact_wrench (with use_contact) /rpr/ready"""
 
 PARAMS = (
@@ -138,6 +139,11 @@ def build_node():
                 T.PLANT_DIAGNOSTICS: self.create_publisher(DiagnosticArray, T.PLANT_DIAGNOSTICS, q),
             }
             self.status_pub = self.latched_publisher(String, T.STATUS)
+            from rpr_sim.urdf import urdf_from_model  # /robot_description, latched as robot_state_publisher does
+
+            self.pub[T.ROBOT_DESCRIPTION] = self.latched_publisher(String, T.ROBOT_DESCRIPTION)
+            self.pub[T.ROBOT_DESCRIPTION].publish(String(data=urdf_from_model(self.model)))
+            self.description_published = 1
             self.DiagnosticArray, self.DiagnosticStatus, self.KeyValue = DiagnosticArray, DiagnosticStatus, KeyValue
             subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q)}
             if self.use_contact:
@@ -352,7 +358,9 @@ def build_node():
             self.request_stop()
 
         def finish(self) -> None:
-            self.summary.update({"published": dict(self.published), "counters": self.counters(window=False),
+            self.summary.update({"published": {**self.published,
+                                               T.ROBOT_DESCRIPTION: getattr(self, "description_published", 0)},
+                                 "counters": self.counters(window=False),
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})
 

@@ -4,7 +4,12 @@ ros2, ros2msg schemas, cdr), losing no message.
 Subscriptions are raw (no deserialisation) and reliable with a deep history. Each message is logged at
 its own sim-time stamp (its header stamp; the newest one seen for unstamped topics). On SIGINT or
 SIGTERM it drains what is still in flight, then closes the bag (summary + metadata.yaml). Chunks are
-flushed every ``flush_period`` s, so a SIGKILL loses at most that much (see rpr-bag-recover)."""
+flushed every ``flush_period`` s, so a SIGKILL loses at most that much (see rpr-bag-recover).
+
+With ``robot`` set it also writes /tf (tf2_msgs/msg/TFMessage: the arm's link transforms, computed from
+the positions of each /joint_states message, at its stamp) and /tf_static (the fixed end-effector
+transform, once), so that Foxglove's 3D panel shows the arm from the bag alone (rpr_sim.tf). tf2_msgs is
+not among the PyPI wheels: the messages are encoded here, from the built-in definition in rpr_sim.bag."""
 
 from __future__ import annotations
 
@@ -17,7 +22,8 @@ from rpr_sim.nodes.common import Param, make_node_class, run_node
 
 PROG = "recorder"
 DESCRIPTION = __doc__
-TOPICS_HELP = "  subscribes every topic in the 'topics' parameter"
+TOPICS_HELP = """  subscribes every topic in the 'topics' parameter
+  writes     /tf /tf_static into the bag (with 'robot'; derived from /joint_states, never subscribed)"""
 PARAMS = (
     Param("bag_dir", "", "the rosbag2 directory to create (must not exist or be empty)"),
     Param("topics", [""], "topics to record: names from the rpr_arm graph, or name=pkg/msg/Type for others"),
@@ -26,6 +32,8 @@ PARAMS = (
     Param("drain_idle", 0.3, "on shutdown: close once no message arrived for this long (s)", min=0.0, max=60.0),
     Param("drain_timeout", 10.0, "on shutdown: close after this long at most (s)", min=0.0, max=600.0),
     Param("compression", "none", "chunk compression", choices=("none", "zstd", "lz4")),
+    Param("robot", "", "robot name or YAML: write /tf per /joint_states message and /tf_static for it "
+          "(empty: no TF)"),
 )
 
 _STAMP = struct.Struct("<iI")
@@ -33,6 +41,9 @@ _STAMP = struct.Struct("<iI")
 _STAMPED_PREFIXES = ("sensor_msgs/", "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TwistStamped",
                      "geometry_msgs/msg/WrenchStamped", "trajectory_msgs/", "rosgraph_msgs/msg/Clock",
                      "diagnostic_msgs/msg/DiagnosticArray", "visualization_msgs/msg/Marker")
+#: types whose first element's header stamp follows the uint32 element count (when there is one)
+_ARRAY_STAMPED = ("visualization_msgs/msg/MarkerArray",)
+_U32 = struct.Struct("<I")
 
 
 def _import_type(type_name: str):
@@ -77,6 +88,17 @@ def build_node():
             except (OSError, ValueError) as exc:
                 raise ConfigError(f"parameter 'bag_dir': {exc}", file="node recorder") from None
             self.counts = dict.fromkeys(self.topics, 0)
+            self.tf = None
+            if self.param("robot"):
+                from rpr_sim.model import load_robot
+                from rpr_sim.tf import TfTree
+
+                try:
+                    self.tf = TfTree(load_robot(self.param("robot")))
+                except (ConfigError, ValueError) as exc:
+                    raise ConfigError(f"parameter 'robot': {exc}", file="node recorder") from None
+            self.tf_written = {T.TF: 0, T.TF_STATIC: 0}
+            self.tf_errors = 0
             self.last_stamp = 0
             self.last_receive = time.monotonic()
             self.closed = False
@@ -93,21 +115,30 @@ def build_node():
                     raise ConfigError(f"parameter 'topics': message type '{type_name}' of {name} is not installed",
                                       file="node recorder") from None
                 self.writer.add_topic(name, type_name, T.offered_qos_yaml(spec))
-                stamped = type_name.startswith(_STAMPED_PREFIXES)
+                stamped = 2 if type_name in _ARRAY_STAMPED else int(type_name.startswith(_STAMPED_PREFIXES))
                 subs[name] = self.create_subscription(msg_type, name, self._callback(name, stamped), qos, raw=True)
+            if self.tf is not None:
+                self.writer.add_topic(T.TF, T.TOPICS[T.TF].type, T.offered_qos_yaml(T.DATA_QOS))
+                self.writer.add_topic(T.TF_STATIC, T.TOPICS[T.TF_STATIC].type, T.offered_qos_yaml(T.LATCHED_QOS))
+                self.writer.write(T.TF_STATIC, self.tf.encode_static(0), 0, 0)
+                self.tf_written[T.TF_STATIC] += 1
             self.create_timer(self.param("flush_period"), self.writer.flush)
             self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
             self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
             self.announce_ready()
 
-        def _callback(self, topic: str, stamped: bool):
+        def _callback(self, topic: str, stamped: int):
+            """stamped: 0 no stamp (log at the newest stamp seen), 1 a stamp at the start, 2 an array
+            whose first element starts with one."""
             write = self.writer.write
             counts = self.counts
             unpack = _STAMP.unpack_from
+            tf = self.tf if topic == T.JOINT_STATES else None
+            tf_written = self.tf_written
 
             def on_message(data: bytes) -> None:
-                if stamped:
-                    sec, nsec = unpack(data, 4)
+                if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
+                    sec, nsec = unpack(data, 4 if stamped == 1 else 8)
                     t = sec * 1_000_000_000 + nsec
                     if t > self.last_stamp:
                         self.last_stamp = t
@@ -115,6 +146,15 @@ def build_node():
                     t = self.last_stamp
                 write(topic, data, t, t)
                 counts[topic] += 1
+                if tf is not None:  # /tf at the joint state's stamp, from its positions
+                    try:
+                        _, tf_data = tf.encode_from_joint_state(data)
+                    except ValueError as exc:
+                        self.tf_errors += 1
+                        self.get_logger().warning(f"no /tf for a joint state: {exc}", throttle_duration_sec=1.0)
+                    else:
+                        write(T.TF, tf_data, t, t)
+                        tf_written[T.TF] += 1
                 self.last_receive = time.monotonic()
 
             return on_message
@@ -134,6 +174,8 @@ def build_node():
             total = sum(self.counts.values())
             self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
             self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})
+            if self.tf is not None:  # what the recorder wrote itself (the runner checks it against the bag)
+                self.summary.update({"published": dict(self.tf_written), "tf_errors": self.tf_errors})
 
     return RecorderNode()
 

@@ -1,0 +1,354 @@
+"""TF for the arm: what robot_state_publisher would broadcast for our URDF, computed from q. Pure.
+
+The tree follows the arm's joints, with the URDF's names (:mod:`rpr_sim.urdf` builds its joints from
+:func:`kinematic_chain` too, so the two cannot disagree)::
+
+    base_link --joint1--> link1 --joint2--> link2 --joint3--> link3 --ee_joint (fixed)--> ee
+
+Each moving joint's transform is its placement in the parent link times the joint's motion (a rotation
+about, or a translation along, its axis); they go on ``/tf`` once per joint state. Fixed joints (the end
+effector) go on ``/tf_static`` once. Composed from ``base_link``, they equal
+:meth:`rpr_sim.model.RobotModel.frame_placements` (test_tf).
+
+:class:`TfTree` computes them with a few float operations per joint (no Pinocchio call), and encodes
+``tf2_msgs/msg/TFMessage`` CDR itself, byte for byte what :func:`rpr_sim.bag.encode_cdr` gives from the
+built-in definition, in about 3 µs (the dynamic encoder takes about 60). :func:`joint_positions` reads
+the stamp and the positions out of a raw ``sensor_msgs/msg/JointState`` CDR buffer (what the recorder
+receives) without decoding the rest.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rpr_interfaces.topics import BASE_FRAME, NS_PER_S, TF, TF_STATIC
+
+__all__ = ["TF", "TF_STATIC", "TF_TYPE", "JointSpec", "JointStateReader", "TfTree", "joint_positions",
+           "kinematic_chain"]
+
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+EE_JOINT_SUFFIX = "_joint"  # the fixed joint to the frame 'ee' is 'ee_joint'
+
+
+def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method), w >= 0."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
+        q = (0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s)
+    elif R[1, 1] > R[2, 2]:
+        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
+        q = ((R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s)
+    else:
+        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
+        q = ((R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s)
+    q = tuple(float(x) for x in q)
+    return q if q[3] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+
+
+def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product of (x, y, z, w) quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint of the URDF / one transform of the TF tree.
+
+    ``rotation``/``translation``: the joint's placement in the parent link (the transform at q = 0);
+    ``axis``: a unit vector in the child frame (zero for fixed joints); ``q_index``: its entry in q.
+    """
+
+    name: str
+    type: str  # "revolute", "prismatic" or "fixed"
+    parent: str
+    child: str
+    rotation: np.ndarray
+    translation: np.ndarray
+    axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    q_index: int = -1
+    lower: float = 0.0
+    upper: float = 0.0
+    effort: float = 0.0
+    velocity: float = 0.0
+
+    def transform(self, q: Any = 0.0) -> np.ndarray:
+        """The 4x4 parent -> child transform at joint value q."""
+        T = np.eye(4)
+        a = np.array(self.axis)
+        if self.type == "revolute":
+            c, s = math.cos(q), math.sin(q)
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            T[:3, :3] = self.rotation @ (np.eye(3) + s * K + (1 - c) * (K @ K))
+            T[:3, 3] = self.translation
+        elif self.type == "prismatic":
+            T[:3, :3] = self.rotation
+            T[:3, 3] = self.translation + self.rotation @ (a * q)
+        else:
+            T[:3, :3] = self.rotation
+            T[:3, 3] = self.translation
+        return T
+
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+def kinematic_chain(model, base_frame: str = BASE_FRAME) -> list[JointSpec]:
+    """The joints of a :class:`rpr_sim.model.RobotModel` as URDF joints, root first.
+
+    Moving joints take their name from the model and their child link from the BODY frame on them
+    (link1 ...); every other frame (the end effector 'ee') hangs off its joint's link by a fixed joint.
+    """
+    import pinocchio as pin
+
+    pm = model.pin_model
+    link_of = {0: base_frame}
+    for f in pm.frames:
+        if f.type == pin.FrameType.BODY and f.parentJoint > 0 and f.parentJoint not in link_of:
+            link_of[f.parentJoint] = f.name
+    chain: list[JointSpec] = []
+    for j in range(1, pm.njoints):
+        short = pm.joints[j].shortname()  # JointModelRZ, JointModelPX, ...
+        kind = short[-2]
+        if kind not in "RP" or short[-1] not in _AXES:
+            raise ValueError(f"joint {pm.names[j]}: {short} is not a revolute or prismatic joint about x, y or z")
+        M = pm.jointPlacements[j]
+        k = pm.idx_qs[j]
+        chain.append(JointSpec(
+            name=pm.names[j], type="revolute" if kind == "R" else "prismatic",
+            parent=link_of[pm.parents[j]], child=link_of.get(j, f"link{j}"),
+            rotation=M.rotation.copy(), translation=M.translation.copy(), axis=_AXES[short[-1]], q_index=k,
+            lower=float(pm.lowerPositionLimit[k]), upper=float(pm.upperPositionLimit[k]),
+            effort=float(pm.effortLimit[pm.idx_vs[j]]), velocity=float(pm.velocityLimit[pm.idx_vs[j]])))
+    for f in pm.frames:
+        if f.type != pin.FrameType.BODY and f.parentJoint > 0:
+            chain.append(JointSpec(name=f.name + EE_JOINT_SUFFIX, type="fixed", parent=link_of[f.parentJoint],
+                                   child=f.name, rotation=f.placement.rotation.copy(),
+                                   translation=f.placement.translation.copy()))
+    return chain
+
+
+def _cdr_string(s: str) -> bytes:
+    e = s.encode("utf-8")
+    return struct.pack("<I", len(e) + 1) + e + b"\0"
+
+
+def _tf_packer(pairs: list[tuple[str, str]]) -> tuple[struct.Struct, list[bytes]]:
+    """A struct for a whole TFMessage with these (parent, child) frames: its arguments are, per
+    transform, sec, nanosec, the two CDR strings and 7 doubles. Offsets count the 4-byte
+    encapsulation header, as in rpr_sim.bag: 8-byte alignment is relative to its end."""
+    fmt = "<4sI"
+    o = 8
+    strings: list[bytes] = []
+    for parent, child in pairs:
+        fid, cid = _cdr_string(parent), _cdr_string(child)
+        strings += [fid, cid]
+        fmt += "x" * (-o & 3) + "iI"
+        o += (-o & 3) + 8
+        fmt += f"{len(fid)}s"
+        o += len(fid)
+        fmt += "x" * (-o & 3) + f"{len(cid)}s"
+        o += (-o & 3) + len(cid)
+        fmt += "x" * ((4 - o) & 7) + "7d"
+        o += ((4 - o) & 7) + 56
+    return struct.Struct(fmt), strings
+
+
+_HDR = b"\x00\x01\x00\x00"
+
+
+class TfTree:
+    """The arm's transforms from q, as values, TFMessage dicts or CDR bytes.
+
+    ``transforms(q)`` -> [(parent, child, (x, y, z), (qx, qy, qz, qw))] for the moving joints;
+    ``static_transforms()`` the same for the fixed ones. ``message``/``static_message`` give TFMessage
+    dicts for :meth:`rpr_sim.bag.BagWriter.write_message`; ``encode``/``encode_static`` the CDR bytes
+    for :meth:`rpr_sim.bag.BagWriter.write` (the fast path).
+    """
+
+    def __init__(self, model, base_frame: str = BASE_FRAME):
+        self.base_frame = base_frame
+        self.chain = kinematic_chain(model, base_frame)
+        self.nq = int(model.nq)
+        self.moving = [j for j in self.chain if j.type != "fixed"]
+        self.fixed = [j for j in self.chain if j.type == "fixed"]
+        self.frames = [base_frame, *(j.child for j in self.chain)]
+        # per moving joint: (is_revolute, q index, translation, quaternion of the placement, and for a
+        # revolute joint placement ⊗ (axis, 0), so that the rotation at q is cos(q/2) qp + sin(q/2) qa;
+        # for a prismatic one R_placement axis, so that the translation at q is p + q R a)
+        self._steps = []
+        for j in self.moving:
+            qp = _quaternion(j.rotation)
+            p = tuple(float(x) for x in j.translation)
+            if j.type == "revolute":
+                self._steps.append((True, j.q_index, p, qp, _qmul(qp, (*j.axis, 0.0))))
+            else:
+                self._steps.append((False, j.q_index, p, qp, tuple(float(x) for x in j.rotation @ np.array(j.axis))))
+        self._pack, strings = _tf_packer([(j.parent, j.child) for j in self.moving])
+        self._encode_steps = [(*step, strings[2 * i], strings[2 * i + 1]) for i, step in enumerate(self._steps)]
+        self._pack_static, self._strings_static = _tf_packer([(j.parent, j.child) for j in self.fixed])
+        self._read = JointStateReader()
+
+    # --- values ---------------------------------------------------------------------------------
+    def transforms(self, q) -> list[tuple[str, str, tuple[float, ...], tuple[float, ...]]]:
+        vals = self._values(q)
+        return [(j.parent, j.child, vals[i][0], vals[i][1]) for i, j in enumerate(self.moving)]
+
+    def static_transforms(self) -> list[tuple[str, str, tuple[float, ...], tuple[float, ...]]]:
+        return [(j.parent, j.child, tuple(float(x) for x in j.translation), _quaternion(j.rotation))
+                for j in self.fixed]
+
+    def _values(self, q) -> list[tuple[tuple[float, float, float], tuple[float, float, float, float]]]:
+        if len(q) != self.nq:
+            raise ValueError(f"expected {self.nq} joint positions, got {len(q)}")
+        out = []
+        cos, sin = math.cos, math.sin
+        for revolute, k, p, qp, extra in self._steps:
+            v = float(q[k])
+            if revolute:
+                c, s = cos(0.5 * v), sin(0.5 * v)
+                out.append((p, (c * qp[0] + s * extra[0], c * qp[1] + s * extra[1], c * qp[2] + s * extra[2],
+                                c * qp[3] + s * extra[3])))
+            else:
+                out.append(((p[0] + v * extra[0], p[1] + v * extra[1], p[2] + v * extra[2]), qp))
+        return out
+
+    def placements(self, q) -> dict[str, np.ndarray]:
+        """Every frame's 4x4 pose in the base frame, by composing the tree (what a TF listener gets)."""
+        out = {self.base_frame: np.eye(4)}
+        for j in self.chain:
+            out[j.child] = out[j.parent] @ j.transform(0.0 if j.type == "fixed" else float(q[j.q_index]))
+        return out
+
+    # --- messages -------------------------------------------------------------------------------
+    @staticmethod
+    def _message(t_ns: int, items) -> dict[str, Any]:
+        st = {"sec": t_ns // NS_PER_S, "nanosec": t_ns % NS_PER_S}
+        return {"transforms": [{"header": {"stamp": st, "frame_id": parent}, "child_frame_id": child,
+                                "transform": {"translation": p, "rotation": r}}
+                               for parent, child, p, r in items]}
+
+    def message(self, t_ns: int, q) -> dict[str, Any]:
+        """The /tf TFMessage dict at stamp t_ns (plain-Python form of rpr_sim.bag)."""
+        return self._message(t_ns, self.transforms(q))
+
+    def static_message(self, t_ns: int = 0) -> dict[str, Any]:
+        """The /tf_static TFMessage dict (the fixed joints)."""
+        return self._message(t_ns, self.static_transforms())
+
+    def encode(self, t_ns: int, q) -> bytes:
+        """The /tf message's CDR bytes (== rpr_sim.bag.encode_cdr(TF_TYPE, self.message(t_ns, q))).
+        The hot path of the recorder: about 2 µs for the 3 joints (q a tuple of floats)."""
+        if len(q) != self.nq:
+            raise ValueError(f"expected {self.nq} joint positions, got {len(q)}")
+        sec, nsec = divmod(int(t_ns), NS_PER_S)
+        args: list[Any] = [_HDR, len(self._encode_steps)]
+        ext = args.extend
+        cos, sin = math.cos, math.sin
+        for revolute, k, p, qp, ex, fid, cid in self._encode_steps:
+            v = float(q[k])
+            if revolute:
+                c, s = cos(0.5 * v), sin(0.5 * v)
+                ext((sec, nsec, fid, cid, p[0], p[1], p[2], c * qp[0] + s * ex[0], c * qp[1] + s * ex[1],
+                     c * qp[2] + s * ex[2], c * qp[3] + s * ex[3]))
+            else:
+                ext((sec, nsec, fid, cid, p[0] + v * ex[0], p[1] + v * ex[1], p[2] + v * ex[2], *qp))
+        return self._pack.pack(*args)
+
+    def encode_static(self, t_ns: int = 0) -> bytes:
+        sec, nsec = divmod(int(t_ns), NS_PER_S)
+        args: list[Any] = []
+        s = self._strings_static
+        for i, (_parent, _child, p, r) in enumerate(self.static_transforms()):
+            args += (sec, nsec, s[2 * i], s[2 * i + 1], *p, *r)
+        return self._pack_static.pack(_HDR, len(self.fixed), *args)
+
+    def encode_from_joint_state(self, data: bytes) -> tuple[int, bytes]:
+        """(stamp, /tf bytes) for a raw JointState CDR buffer: the recorder's per-message path."""
+        t_ns, q = self._read(data)
+        return t_ns, self.encode(t_ns, q)
+
+
+_u32 = struct.Struct("<I").unpack_from
+_stamp = struct.Struct("<iI").unpack_from
+_f64s: dict[int, Any] = {}
+
+
+def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
+    """(header stamp in ns, position) of a CDR ``sensor_msgs/msg/JointState`` (little endian), reading
+    only the header, the names' lengths and the positions. Raises ValueError on a malformed buffer."""
+    try:
+        if data[1] != 1:
+            raise ValueError("JointState CDR: only little-endian plain CDR is supported")
+        sec, nsec = _stamp(data, 4)
+        o = 12
+        o += 4 + _u32(data, o)[0]  # frame_id
+        o += -o & 3
+        n_names = _u32(data, o)[0]
+        o += 4
+        for _ in range(n_names):
+            o += -o & 3
+            o += 4 + _u32(data, o)[0]
+        o += -o & 3
+        n = _u32(data, o)[0]
+        o += 4
+        if not n:
+            return sec * NS_PER_S + nsec, ()
+        o += (4 - o) & 7
+        unpack = _f64s.get(n)
+        if unpack is None:
+            unpack = _f64s[n] = struct.Struct(f"<{n}d").unpack_from
+        return sec * NS_PER_S + nsec, unpack(data, o)
+    except (struct.error, IndexError):
+        raise ValueError(f"JointState CDR: truncated buffer ({len(data)} bytes)") from None
+
+
+class JointStateReader:
+    """:func:`joint_positions` with a fast path for a stream of JointStates of one publisher: while the
+    bytes between the stamp and the positions (frame_id, names) repeat, one struct call reads the stamp
+    and the positions (about 0.5 µs instead of 2-3)."""
+
+    def __init__(self) -> None:
+        self._prefix: bytes | None = None
+        self._unpack: Any = None
+        self._n = -1
+
+    def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]]:
+        pre = self._prefix
+        if pre is not None and data.startswith(pre, 12) and len(data) >= self._size:
+            vals = self._unpack(data, 0)
+            if vals[2] == self._n:
+                return vals[0] * NS_PER_S + vals[1], vals[3:]
+        t_ns, q = joint_positions(data)
+        self._learn(data, len(q))
+        return t_ns, q
+
+    def _learn(self, data: bytes, n: int) -> None:
+        o = 12
+        o += 4 + _u32(data, o)[0]
+        o += -o & 3
+        n_names = _u32(data, o)[0]
+        o += 4
+        for _ in range(n_names):
+            o += -o & 3
+            o += 4 + _u32(data, o)[0]
+        o += -o & 3  # the position count is at o
+        self._prefix = bytes(data[12:o])
+        pad = (4 - (o + 4)) & 7 if n else 0
+        fmt = f"<4xiI{o - 12}xI{pad}x{n}d"
+        self._unpack = struct.Struct(fmt).unpack_from
+        self._size = struct.calcsize(fmt)
+        self._n = n

@@ -1,0 +1,217 @@
+"""rpr-urdf: a URDF of a robot YAML, built from the same Pinocchio model the simulator runs.
+
+    rpr-urdf config/robots/rpr.yaml -o rpr.urdf      # or a robot name: rpr-urdf pendulum
+
+Joints, their placements and limits come from :func:`rpr_sim.tf.kinematic_chain` (so the URDF's links
+are the TF frames the bags carry: base_link, link1 ..., ee), the inertials (mass, centre of mass,
+inertia about it) from the model's bodies, viscous and Coulomb friction go into <dynamics>. Numbers are
+written with 17 significant digits: Pinocchio builds from this file the model the YAML builds (B, g,
+fk, Jacobian equal to rounding, test_urdf). The visuals are simple shapes sized from the link lengths:
+a cylinder from each revolute joint to the next joint (radius from the YAML's link inertia shape), a
+box for the prismatic bar, a pedestal, joint hubs and a sphere at the end effector.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from rpr_interfaces.topics import BASE_FRAME
+from rpr_sim.cli import EXIT_OK, parser, run_cli
+
+__all__ = ["main", "urdf_from_model", "urdf_from_robot"]
+
+MATERIALS = {"rpr_grey": "0.55 0.57 0.6 1", "rpr_orange": "0.95 0.55 0.15 1", "rpr_blue": "0.2 0.45 0.85 1",
+             "rpr_dark": "0.2 0.2 0.22 1", "rpr_red": "0.85 0.15 0.15 1"}
+
+
+def _f(x: float) -> str:
+    """A float that reads back to the same double (repr), with -0 written as 0."""
+    x = float(x)
+    return "0" if x == 0.0 else repr(x)
+
+
+def _v(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
+def _rpy(R: np.ndarray) -> np.ndarray:
+    import pinocchio as pin
+
+    return pin.rpy.matrixToRpy(np.asarray(R, dtype=float))
+
+
+def _origin(R: np.ndarray, p) -> str:
+    return f'<origin xyz="{_v(p)}" rpy="{_v(_rpy(R))}"/>'
+
+
+def _z_onto(u: np.ndarray) -> np.ndarray:
+    """A rotation taking the z axis onto the unit vector u (the smallest one)."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ u)
+    if c > 1 - 1e-12:
+        return np.eye(3)
+    if c < -1 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    a = np.cross(z, u)
+    s = float(np.linalg.norm(a))
+    a /= s
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def _visual(name: str, geometry: str, material: str, R=None, p=(0.0, 0.0, 0.0)) -> str:
+    R = np.eye(3) if R is None else R
+    return (f'    <visual name="{name}">\n      {_origin(R, p)}\n      <geometry>{geometry}</geometry>\n'
+            f'      <material name="{material}"/>\n    </visual>')
+
+
+def _segment(name: str, tip: np.ndarray, radius: float, box: bool, material: str) -> str | None:
+    """A cylinder (or a square box) from the link's origin to ``tip``."""
+    length = float(np.linalg.norm(tip))
+    if length < 1e-9:
+        return None
+    R = _z_onto(tip / length)
+    geom = (f'<box size="{_v((2 * radius, 2 * radius, length))}"/>' if box
+            else f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>')
+    return _visual(name, geom, material, R, tip / 2)
+
+
+def _link_radius(model, k: int, length: float) -> tuple[float, bool]:
+    """(radius or half width, is a box) of link k from its YAML inertia shape, else from its length."""
+    links = model.description.links
+    if k < len(links):
+        inertia = links[k]["section"].data.get("inertia", {})
+        if isinstance(inertia, dict):
+            if "outer_radius" in inertia:
+                return float(inertia["outer_radius"]), False
+            if "width" in inertia:
+                return 0.5 * float(inertia["width"]), True
+    return max(0.01, 0.04 * length), False
+
+
+def urdf_from_model(model, *, source: str = "") -> str:
+    """The URDF text of a :class:`rpr_sim.model.RobotModel`."""
+    from rpr_sim.tf import kinematic_chain
+
+    pm = model.pin_model
+    chain = kinematic_chain(model, BASE_FRAME)
+    moving = [j for j in chain if j.type != "fixed"]
+    body_of = {j.child: i + 1 for i, j in enumerate(moving)}  # Pinocchio joint id of each moving link
+    # where each link ends: the next moving joint, or else the fixed frame (the end effector) on it
+    tip_of: dict[str, np.ndarray] = {}
+    for j in sorted(chain, key=lambda j: j.type == "fixed"):
+        tip_of.setdefault(j.parent, j.translation)
+    # a prismatic joint's guide (the sleeve its bar slides in) belongs to the parent link
+    extra: dict[str, list[str]] = {}
+    for j in moving:
+        if j.type == "prismatic":
+            r, _ = _link_radius(model, body_of[j.child] - 1, float(np.linalg.norm(tip_of.get(j.child, np.zeros(3)))))
+            R = j.rotation @ _z_onto(np.array(j.axis))
+            extra.setdefault(j.parent, []).append(_visual(
+                f"{j.name}_guide", f'<box size="{_v((3 * r, 3 * r, 6 * r))}"/>', "rpr_grey", R, j.translation))
+    source = source or Path(model.description.file).name
+    out = ['<?xml version="1.0"?>', f"<!-- generated by rpr-urdf from {source}; regenerate, do not edit -->",
+           f"<robot name={quoteattr(model.name)}>"]
+    out += [f'  <material name="{n}"><color rgba="{c}"/></material>' for n, c in MATERIALS.items()]
+    # the base: a plate and a pedestal up to the first joint
+    first = moving[0]
+    reach = sum(float(np.linalg.norm(j.translation)) for j in chain) or 0.5
+    base_r = max(0.03, 0.06 * reach)
+    base = [_visual("base_plate", f'<cylinder radius="{_f(1.6 * base_r)}" length="{_f(0.2 * base_r)}"/>',
+                    "rpr_dark", p=(0.0, 0.0, 0.1 * base_r))]
+    pedestal = _segment("pedestal", first.translation, 0.6 * base_r, False, "rpr_grey")
+    if pedestal:
+        base.append(pedestal)
+    out += [f'  <link name="{BASE_FRAME}">', *base, *extra.get(BASE_FRAME, []), "  </link>"]
+    for j in chain:
+        child = [f"  <link name={quoteattr(j.child)}>"]
+        if j.type != "fixed":
+            jid = body_of[j.child]
+            I = pm.inertias[jid]
+            M = I.inertia
+            child.append(f'    <inertial>\n      <origin xyz="{_v(I.lever)}" rpy="0 0 0"/>\n'
+                         f'      <mass value="{_f(I.mass)}"/>\n'
+                         f'      <inertia ixx="{_f(M[0, 0])}" ixy="{_f(M[0, 1])}" ixz="{_f(M[0, 2])}" '
+                         f'iyy="{_f(M[1, 1])}" iyz="{_f(M[1, 2])}" izz="{_f(M[2, 2])}"/>\n    </inertial>')
+            tip = tip_of.get(j.child, np.zeros(3))
+            r, box = _link_radius(model, jid - 1, float(np.linalg.norm(tip)))
+            if j.type == "prismatic":
+                box = True
+            seg = _segment(f"{j.child}_body", tip, r, box, "rpr_blue" if box else "rpr_orange")
+            if seg:
+                child.append(seg)
+            if j.type == "revolute":  # a hub along the joint axis
+                child.append(_visual(f"{j.child}_hub", f'<cylinder radius="{_f(1.5 * r)}" length="{_f(3 * r)}"/>',
+                                     "rpr_grey", _z_onto(np.array(j.axis))))
+            child += extra.get(j.child, [])
+        else:
+            r = 0.5 * _link_radius(model, len(moving) - 1, 0.1)[0] + 0.01
+            child.append(_visual(f"{j.child}_marker", f'<sphere radius="{_f(r)}"/>', "rpr_red"))
+        child.append("  </link>")
+        out += child
+        joint = [f"  <joint name={quoteattr(j.name)} type=\"{j.type}\">",
+                 f"    <parent link={quoteattr(j.parent)}/>", f"    <child link={quoteattr(j.child)}/>",
+                 f"    {_origin(j.rotation, j.translation)}"]
+        if j.type != "fixed":
+            k = j.q_index
+            joint += [f'    <axis xyz="{_v(j.axis)}"/>',
+                      f'    <limit effort="{_f(j.effort)}" velocity="{_f(j.velocity)}" lower="{_f(j.lower)}" '
+                      f'upper="{_f(j.upper)}"/>',
+                      f'    <dynamics damping="{_f(model.viscous_friction[k])}" '
+                      f'friction="{_f(model.coulomb_friction[k])}"/>']
+        joint.append("  </joint>")
+        out += joint
+    out.append("</robot>")
+    return "\n".join(out) + "\n"
+
+
+def urdf_from_robot(name_or_path: str) -> str:
+    """The URDF of a robot YAML (a path, or a name in config/robots). Raises ConfigError."""
+    from rpr_sim.model import load_robot
+
+    return urdf_from_model(load_robot(name_or_path))
+
+
+EPILOG = """examples:
+  rpr-urdf config/robots/rpr.yaml -o rpr.urdf    # the 3-DOF arm
+  rpr-urdf pendulum                              # to stdout
+  rpr-urdf rpr -o rpr.urdf && check_urdf rpr.urdf  # urdfdom's checker, on a full ROS install
+
+exit codes: 0 ok, 2 bad input (no such robot, an invalid YAML, an unwritable output)
+"""
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    p = parser("rpr-urdf", "Write the URDF of a robot YAML (links, joints with limits, inertials, visuals).",
+               EPILOG)
+    p.add_argument("robot", help="robot name in config/robots, or a path to a robot YAML")
+    p.add_argument("-o", "--output", type=Path, help="write the URDF here (default: stdout)")
+    a = p.parse_args(argv)
+    text = urdf_from_robot(a.robot)
+    if a.output is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    try:
+        a.output.write_text(text)
+    except OSError as exc:
+        raise ValueError(f"cannot write {a.output}: {exc.strerror or exc}") from None
+    print(f"wrote {a.output} ({model_summary(text)})", file=sys.stderr)
+    return EXIT_OK
+
+
+def model_summary(text: str) -> str:
+    return f"{text.count('<link ')} links, {text.count('<joint ')} joints"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    sys.exit(run_cli("rpr-urdf", _main, argv))
+
+
+if __name__ == "__main__":
+    main()
+
