@@ -371,21 +371,62 @@ def test_plotjuggler_layout(default_bags):
 # --- the node graph ----------------------------------------------------------------------------------
 
 @pytest.mark.ros
-def test_plant_publishes_robot_description_transient_local(ros):
+def test_plant_publishes_robot_description_transient_local(tmp_path, monkeypatch):
     """A subscriber that joins after the plant published (robot_state_publisher's QoS) gets the URDF,
-    and Pinocchio builds the robot from it."""
+    and Pinocchio builds the robot from it. (Self-contained: its own domain, process and probe.)"""
+    import signal
+    import subprocess
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    # no controller: the plant waits in start() for /effort_command, with its description already out
-    ros.launch("plant", {"robot": "rpr", "initial_q": [0.0, 0.0, 0.0], "mode": "lockstep", "ready_timeout": 300.0},
-               ready=ros.publishes(T.ROBOT_DESCRIPTION))
-    ros.wait_for(ros.publishes(T.CLOCK))  # start() is past the description
+    from rpr_sim.domain import claim_domain
+    from rpr_sim.runner import child_env, find_executable
+
+    claim = claim_domain()
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    # no controller: the plant waits in start() for an /effort_command publisher, its description already out
+    params = tmp_path / "plant.yaml"
+    params.write_text(yaml.safe_dump({"plant": {"ros__parameters": {
+        "robot": "rpr", "initial_q": [0.0, 0.0, 0.0], "ready_timeout": 300.0}}}))
+    log = open(tmp_path / "plant.log", "w")  # closed below
+    proc = subprocess.Popen([find_executable("plant"), "--ros-args", "--params-file", str(params)], stdout=log,
+                            stderr=subprocess.STDOUT, env=child_env(claim.domain_id), start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=claim.domain_id)
+    node = rclpy.create_node("viz_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
     got: list[str] = []
-    ros.node.create_subscription(String, T.ROBOT_DESCRIPTION, lambda m: got.append(m.data),
+    try:
+        deadline = time.monotonic() + 60.0
+        while node.count_publishers(T.ROBOT_DESCRIPTION) < 1:  # the plant has published it by now
+            assert proc.poll() is None, (tmp_path / "plant.log").read_text()
+            assert time.monotonic() < deadline, "no publisher on /robot_description"
+            ex.spin_once(timeout_sec=0.05)
+        node.create_subscription(String, T.ROBOT_DESCRIPTION, lambda m: got.append(m.data),
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    ros.wait_for(ros.condition("the URDF on /robot_description", lambda: bool(got)))
+        while not got:
+            assert time.monotonic() < deadline, "the late subscriber got no URDF"
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        log.close()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        claim.release()
     assert got == [urdf_from_robot("rpr")]
     assert pin.buildModelFromXML(got[0]).nq == 3
 
