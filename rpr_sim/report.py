@@ -188,7 +188,23 @@ def _units(names: list[str]) -> list[str]:
     return ["m" if "2" in n else "rad" for n in names]
 
 
-def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
+def _label_group(label: str, suffixes: set[str]) -> str:
+    """'error_rate_joint1' -> 'error_rate', 'theta_m_1' -> 'theta', 'x_t_x' -> 'x_t'."""
+    if label.startswith("theta_") and label != "theta_error_norm":
+        return "theta"
+    head, _, tail = label.rpartition("_")
+    return head if head and tail in suffixes else label
+
+
+def _min_span(ax, values: np.ndarray, span: float) -> None:
+    """Keep an axis with (numerically) nothing on it from zooming into 1e-16 noise."""
+    v = values[np.isfinite(values)]
+    if v.size and np.ptp(v) < span:
+        mid = float(v.mean())
+        ax.set_ylim(mid - span, mid + span)
+
+
+def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -197,17 +213,23 @@ def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
 
-    def tracking(actual, ref, labels, units, name, what):
+    def tracking(actual, ref, labels, units, name, what, extra=None):
         n = len(labels)
         fig, axes = plt.subplots(n, 2, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
         for i in range(n):
             ax = axes[i, 0]
-            ax.plot(d.t, ref[:, i], "--", color="C1", label="reference")
+            if ref is not None:
+                ax.plot(d.t, ref[:, i], "--", color="C1", label="reference")
+            if extra is not None:
+                ax.plot(d.t, extra[1][:, i], ":", color="C2", label=extra[0])
             ax.plot(d.t, actual[:, i], color="C0", label="actual")
             ax.set_ylabel(f"{labels[i]} [{units[i]}]")
             ax.grid(alpha=0.3)
+            _min_span(ax, actual[:, i], 1e-3)
             ax2 = axes[i, 1]
-            ax2.plot(d.t, ref[:, i] - actual[:, i], color="C3")
+            if ref is not None:
+                ax2.plot(d.t, ref[:, i] - actual[:, i], color="C3")
+                _min_span(ax2, ref[:, i] - actual[:, i], 1e-6)
             ax2.set_ylabel(f"error {labels[i]} [{units[i]}]")
             ax2.grid(alpha=0.3)
         axes[0, 0].legend(loc="best", fontsize=8)
@@ -224,8 +246,12 @@ def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
 
     if d.joint_ref is not None:
         tracking(d.q, d.joint_ref, d.joint_names, _units(d.joint_names), "joint_tracking.png", "joint space")
-    if d.cart_ref is not None and d.ee is not None:
-        tracking(d.ee, d.cart_ref, ["x", "y", "z"], ["m"] * 3, "cartesian_tracking.png", "operational space")
+    x_t = None
+    if d.controller is not None and all(f"x_t_{a}" in d.controller.labels for a in "xyz"):
+        idx = [d.controller.labels.index(f"x_t_{a}") for a in "xyz"]
+        x_t = ("compliant frame x_t", d.controller.values[:, idx])
+    if d.ee is not None and (d.cart_ref is not None or d.force_ref is not None):
+        tracking(d.ee, d.cart_ref, ["x", "y", "z"], ["m"] * 3, "cartesian_tracking.png", "operational space", x_t)
     if d.ee_wrench is not None and (np.nanmax(np.abs(d.ee_wrench)) > 0 or d.force_ref is not None):
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for i, a in enumerate("xyz"):
@@ -237,6 +263,7 @@ def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
                 ax.plot(d.t, d.force_ref[:, i], "--", label="f_d (h_e convention)")
             ax.set_ylabel(f"f{a} [N]")
             ax.grid(alpha=0.3)
+            _min_span(ax, d.ee_wrench[:, i], 1e-2)
         axes[0].legend(fontsize=7, loc="best")
         axes[-1].set_xlabel("t [s]")
         fig.suptitle(f"{title}: forces")
@@ -261,24 +288,57 @@ def draw_figures(d: RunData, out: Path, title: str) -> list[Path]:
         paths.append(p)
     if d.controller is not None and d.controller.labels:
         labels = d.controller.labels
+        suffixes = {*d.joint_names, "x", "y", "z", "fx", "fy", "fz"}
         groups: dict[str, list[int]] = {}
         for i, lab in enumerate(labels):
-            groups.setdefault(lab.split("_")[0], []).append(i)
-        g = list(groups.items())[:8]
-        fig, axes = plt.subplots(len(g), 1, figsize=(9, 2.0 * len(g) + 0.6), sharex=True, squeeze=False)
-        for ax, (key, idx) in zip(axes[:, 0], g, strict=False):
-            for i in idx[:12]:
-                ax.plot(d.controller.t, d.controller.values[:, i], label=labels[i])
-            ax.set_ylabel(key)
+            groups.setdefault(_label_group(lab, suffixes), []).append(i)
+        groups.pop("theta", None)  # the estimates get their own figure
+        g = list(groups.items())[:10]
+        if g:
+            fig, axes = plt.subplots(len(g), 1, figsize=(9, 1.9 * len(g) + 0.6), sharex=True, squeeze=False)
+            for ax, (key, idx) in zip(axes[:, 0], g, strict=False):
+                for i in idx:
+                    ax.plot(d.controller.t, d.controller.values[:, i], label=labels[i])
+                ax.set_ylabel(key, fontsize=8)
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=6, ncol=3, loc="best")
+            axes[-1, 0].set_xlabel("t [s]")
+            fig.suptitle(f"{title}: /controller/state")
+            fig.tight_layout()
+            p = out / "controller_state.png"
+            fig.savefig(p, dpi=90)
+            plt.close(fig)
+            paths.append(p)
+        theta = [i for i, lab in enumerate(labels) if lab.startswith("theta_") and lab != "theta_error_norm"]
+        if theta:
+            norm = labels.index("theta_error_norm") if "theta_error_norm" in labels else None
+            fig, axes = plt.subplots(2 if norm is not None else 1, 1, figsize=(9, 6), sharex=True, squeeze=False)
+            ax = axes[0, 0]
+            true = true_parameters or {}
+            if len(theta) <= 6:
+                shown = theta
+            else:  # the arm's 33: the ones whose true value is not zero, largest first, at most 8
+                shown = sorted((i for i in theta if abs(true.get(labels[i][6:], 0.0)) > 1e-9),
+                               key=lambda i: -abs(true.get(labels[i][6:], 0.0)))[:8]
+            for c, i in enumerate(shown):
+                name = labels[i][6:]
+                ax.plot(d.controller.t, d.controller.values[:, i], color=f"C{c}", label=f"θ̂ {name}")
+                if name in true:
+                    ax.axhline(true[name], color=f"C{c}", ls="--", lw=1, label=f"true {name} = {true[name]:.4g}")
+            ax.set_ylabel("parameter estimates θ̂")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=6, ncol=3, loc="best")
-        axes[-1, 0].set_xlabel("t [s]")
-        fig.suptitle(f"{title}: /controller/state")
-        fig.tight_layout()
-        p = out / "controller_state.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+            ax.legend(fontsize=6, ncol=2, loc="best")
+            if norm is not None:
+                axes[1, 0].plot(d.controller.t, d.controller.values[:, norm], color="k")
+                axes[1, 0].set_ylabel("‖θ̂ − θ‖")
+                axes[1, 0].grid(alpha=0.3)
+            axes[-1, 0].set_xlabel("t [s]")
+            fig.suptitle(f"{title}: parameter estimates (dashed: the plant's true values)")
+            fig.tight_layout()
+            p = out / "parameters.png"
+            fig.savefig(p, dpi=90)
+            plt.close(fig)
+            paths.append(p)
     return paths
 
 
@@ -299,8 +359,14 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
 
         metrics["experiment"] = compute(sc.metrics["experiment"], d, sc, sc.metrics.get("options", {}))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
-    paths = draw_figures(d, out / "figures", f"{name}" + (f" (report figure {sc.figure})" if sc and sc.figure
-                                                           else "")) if figures else []
+    true = None
+    if sc is not None and sc.scheme == "adaptive":
+        from rpr_sim.model import load_robot
+
+        robot = load_robot(sc.robot)
+        true = dict(zip(robot.parameter_names(), robot.parameters().tolist(), strict=True))
+    title = name + (f" (report figure {sc.figure})" if sc and sc.figure else "")
+    paths = draw_figures(d, out / "figures", title, true) if figures else []
     lines = [f"# {name}", ""]
     if sc is not None:
         lines += [sc.description, "", f"- scheme: `{sc.scheme}`, robot: `{sc.robot}`, duration {sc.duration:g} s, "
