@@ -63,7 +63,7 @@ def config_dir() -> Path:
 def resolve(name_or_path: str | os.PathLike, kind: str) -> Path:
     """A path to a YAML file, given a path or a bare name looked up in config/<kind>/."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if p.suffix in (".yaml", ".yml") or p.is_file():  # not a folder of that name in the working directory
         if not p.exists():
             raise ConfigError("file not found", file=p)
         return p

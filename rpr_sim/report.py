@@ -392,6 +392,41 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
     return metrics
 
 
+#: per scenario: (what the scenario test asserts, the metrics.json path of the measured value, format)
+HEADLINES: dict[str, tuple[str, str, str]] = {
+    "joint_pd_gravity": ("settles (2% band), no steady-state error", "experiment.settling_time_max", "{:.2f} s"),
+    "joint_pd_integral": ("settles slower, more overshoot", "experiment.overshoot_max", "overshoot {:.0%}"),
+    "joint_inverse_dynamics": ("error = eq 3.3 closed form", "experiment.max_deviation", "max dev {}"),
+    "joint_inverse_dynamics_mismatch": ("persistent, bounded error", "experiment.late_rms", "late RMS {}"),
+    "adaptive_pendulum_sine": ("error → 0, θ̂ settles off θ", "experiment.theta_error_end", "‖θ̂−θ‖ = {:.2f}"),
+    "adaptive_pendulum_square": ("persistent excitation: θ̂ → θ", "experiment.theta_error_end", "‖θ̂−θ‖ = {:.2f}"),
+    "op_pd_gravity": ("zero steady-state error", "experiment.final_error_norm", "|x̃| = {:.1e} m"),
+    "op_inverse_dynamics": ("error = double integrator", "experiment.ode_max_deviation", "max dev {:.1e} m"),
+    "compliance": ("h_e = K_P x̃ = k δ; ratio", "experiment.force_ratio", "ratio {:.3f}"),
+    "force_pi": ("zero force error (PI)", "experiment.final_force.x", "f_x = {:.4f} N"),
+    "force_p": ("steady force error (P)", "experiment.final_force.x", "f_x = {:.4f} N"),
+    "force_md": ("slower x rise than M_d = I", "experiment.rise_time_position", "rise {:.3f} s"),
+    "parallel_force_position": ("x: f_d, not x_d", "experiment.final_force.x", "f_x = {:.4f} N"),
+    "admittance": ("x_t follows its ODE; tracks x_t", "experiment.tracking_max_abs_x_minus_x_t",
+                   "|x − x_t| ≤ {:.1e} m"),
+}
+
+
+def headline(name: str, metrics: dict[str, Any]) -> tuple[str, str]:
+    """(what is asserted, the measured value) for the reproduction table."""
+    if name not in HEADLINES:
+        return "", ""
+    what, path, fmt = HEADLINES[name]
+    value: Any = metrics
+    for part in path.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    if value is None:
+        return what, "(missing)"
+    if isinstance(value, list):
+        return what, fmt.format("[" + ", ".join(f"{v:.2g}" for v in value) + "]")
+    return what, fmt.format(value)
+
+
 def run_all(out: Path, jobs: int = 1, in_process: bool = False) -> int:
     """Run every scenario that reproduces a report figure, then print a table of their metrics."""
     from concurrent.futures import ProcessPoolExecutor

@@ -231,6 +231,7 @@ def build_node():
                          for k, v in self.counters().items()]
             arr.status = [st]
             self.pub[T.PLANT_DIAGNOSTICS].publish(arr)
+            self.diagnostics_published = getattr(self, "diagnostics_published", 0) + 1  # for the no-loss check
 
         # --- inputs ---------------------------------------------------------------------------
         def reject(self, reason: str, message: str) -> None:
@@ -331,6 +332,9 @@ def build_node():
             due = self.t0_wall + self.plant.k * self.period_s
             if now - due > self.period_s:
                 self.deadline_misses += 1
+                # the timer skips the periods it missed, so the schedule restarts here: otherwise one slip
+                # would count every later step as a miss
+                self.t0_wall = now - self.plant.k * self.period_s
             k = self.plant.k
             timeout_steps = self.param("watchdog_timeout") * 1e9 / self.plant.period_ns
             if self.latest_cmd is None or k - self.latest_cmd[0] > timeout_steps:
@@ -359,7 +363,8 @@ def build_node():
 
         def finish(self) -> None:
             self.summary.update({"published": {**self.published,
-                                               T.ROBOT_DESCRIPTION: getattr(self, "description_published", 0)},
+                                               T.ROBOT_DESCRIPTION: getattr(self, "description_published", 0),
+                                               T.PLANT_DIAGNOSTICS: getattr(self, "diagnostics_published", 0)},
                                  "counters": self.counters(window=False),
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})

@@ -1,0 +1,123 @@
+"""Realtime mode: the plant steps on the wall clock (zero-order hold). Its summary and /plant/diagnostics
+report command latency, deadline misses and stale commands; its watchdog holds the arm safe (g(q) - D qd)
+while no command arrives, and lets go once commands resume.
+
+Only sanity bounds on the statistics: this is a shared 2-core machine."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rpr_interfaces import topics as T
+from rpr_sim.runner import run_scenario
+
+SECONDS = 3.0
+STAT_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "deadline_misses", "stale_commands",
+             "max_command_age_ms")
+
+
+@pytest.mark.ros
+def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_path, demo_yaml):
+    scenario = demo_yaml(tmp_path, SECONDS, name="demo_rt")
+    out = tmp_path / "run"
+    info = run_scenario(str(scenario), out, "realtime", False, quiet=True, figures=False)
+    assert info["mode"] == "realtime" and all(c == 0 for c in info["exit_codes"].values()), info["exit_codes"]
+    plant = json.loads((out / "summaries" / "plant.json").read_text())
+    assert plant["mode"] == "realtime" and plant["done"] and plant["failure"] is None
+    steps = plant["steps"]
+    assert steps == round(SECONDS / 0.001)
+    c = plant["counters"]
+    print("realtime counters:", json.dumps({k: c[k] for k in (*STAT_KEYS, "safe_hold_steps", "watchdog_trips")}))
+    for k in STAT_KEYS:
+        assert k in c, f"summaries/plant.json counters lack {k}: {sorted(c)}"
+        assert isinstance(c[k], int | float) and math.isfinite(c[k]) and c[k] >= 0, (k, c[k])
+    assert 0 < c["latency_p50_ms"] <= c["latency_p99_ms"] <= c["latency_max_ms"]
+    assert c["latency_max_ms"] < 10_000.0
+    # measured 8-31 % with the machine's load average at 8 (other runs on both cores); a plant that
+    # cannot keep the pace at all, or that counts every step after its first slip, is at 100 %
+    assert c["deadline_misses"] < 0.5 * steps, f"{c['deadline_misses']} deadline misses in {steps} steps"
+    assert c["stale_commands"] <= steps
+    assert c["max_command_age_ms"] <= 1000 * plant_watchdog(out) + 1.0  # beyond the timeout: safe hold
+    # the same statistics on /plant/diagnostics, in the bag
+    from rpr_sim.bag import read_bag
+
+    diags = read_bag(out / "bag", [T.PLANT_DIAGNOSTICS])[T.PLANT_DIAGNOSTICS]
+    assert len(diags) == steps // 100 + 1
+    keys = {kv.key for kv in diags[-1][1].status[0].values}
+    assert {"latency_p50_ms", "latency_p99_ms", "deadline_misses", "stale_commands"} <= keys, keys
+    # the controller kept the arm on track most of the time: commands did arrive
+    assert c["safe_hold_steps"] < 0.5 * steps
+
+
+def plant_watchdog(out) -> float:
+    import yaml
+
+    return yaml.safe_load((out / "params" / "plant.yaml").read_text())["plant"]["ros__parameters"]["watchdog_timeout"]
+
+
+def diag_values(msg) -> dict[str, str]:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+@pytest.mark.ros
+def test_watchdog_holds_the_arm_safe_without_commands_and_recovers_when_they_resume(ros):
+    from rpr_sim.model import load_robot
+
+    model = load_robot("rpr")
+    q0 = np.array([0.3, 0.05, -0.4])
+    target = q0 + np.array([0.2, 0.0, 0.0])
+    silent = ros.publisher(T.EFFORT_COMMAND)  # a controller that never answers: the plant may start
+    states = ros.subscribe(T.JOINT_STATES)
+    diags = ros.subscribe(T.PLANT_DIAGNOSTICS)
+    # a 5 ms control period (5 x 1 ms physics steps) keeps the probe, which follows every state, light.
+    # The damping of the safe hold (and the controller's KD) is held over a period: on joint 3
+    # (B33 = 0.005 kg m2) h D / B33 must stay below 2, hence 0.5 there (the default 5 is for 1 ms).
+    plant = ros.launch("plant", {
+        "robot": "rpr", "initial_q": q0.tolist(), "mode": "realtime", "dt": 0.001, "substeps": 5,
+        "safe_damping": [5.0, 5.0, 0.5], "watchdog_timeout": 0.1, "diagnostics_every": 20,
+        "expected_subscribers": [f"{T.JOINT_STATES}=1", f"{T.PLANT_DIAGNOSTICS}=1"],
+    }, ready=[ros.status_is("running"), ros.got(T.JOINT_STATES), ros.matched(silent)])
+
+    def safe_hold() -> int:
+        return int(diag_values(diags[-1])["safe_hold_steps"]) if diags else 0
+
+    ros.wait_for(ros.condition("200 steps of safe hold", lambda: safe_hold() >= 200), watch=[plant])
+    status = diags[-1].status[0]
+    assert status.message == "safe hold" and status.level in (1, b"\x01"), (status.message, status.level)  # WARN
+    assert diag_values(diags[-1])["watchdog_trips"] == "0"  # no command ever came: nothing to trip from
+    q = np.array([m.position for m in states])
+    qd = np.array([m.velocity for m in states])
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+    # gravity compensation + damping from rest: the arm stays where it started
+    assert np.max(np.abs(q - q0)) < 1e-6 and np.max(np.abs(qd)) < 1e-5, (np.max(np.abs(q - q0)), np.max(np.abs(qd)))
+    effort = np.array(states[-1].effort)
+    np.testing.assert_allclose(effort, model.gravity(np.array(states[-2].position)), rtol=0, atol=1e-6)
+
+    # now a controller and its reference: commands resume, the safe hold stops growing
+    gains = {"KP": [400.0, 2000.0, 4.0], "KD": [40.0, 120.0, 0.4]}
+    ros.launch("trajectory", {"robot": "rpr", "duration": 60.0, "use_sim_time": True,
+                              "joint_reference": f"{{type: setpoint, value: {target.tolist()}}}"})
+    ros.launch("joint_pd_gravity", {"robot": "rpr", "mode": "realtime", "use_sim_time": True, **gains})
+    ros.wait_for(ros.log_contains(plant, "commands resumed"))
+    ros.wait_for(ros.condition("joint1 near its new setpoint", lambda: abs(states[-1].position[0] - target[0]) < 0.02))
+    n0, held0 = len(diags), safe_hold()
+    step0 = int(diag_values(diags[-1])["step"])
+    ros.wait_for(ros.condition("400 more steps", lambda: int(diag_values(diags[-1])["step"]) >= step0 + 400))
+    held1, step1 = safe_hold(), int(diag_values(diags[-1])["step"])
+    assert len(diags) > n0
+    # commands flow: the safe hold grows by a small fraction at most (a long scheduling hiccup may trip it)
+    assert held1 - held0 < 0.25 * (step1 - step0), f"safe hold grew by {held1 - held0} in {step1 - step0} steps"
+    assert abs(states[-1].position[1] - q0[1]) < 0.01 and abs(states[-1].position[2] - q0[2]) < 0.05
+
+    codes = ros.stop_all()
+    assert codes == {"plant": 0, "trajectory": 0, "joint_pd_gravity": 0}, ros.tails()
+    summary = plant.summary()
+    c = summary["counters"]
+    assert summary["mode"] == "realtime" and c["safe_hold_steps"] >= 200
+    for k in STAT_KEYS:
+        assert k in c and math.isfinite(c[k]), k
+    assert "commands resumed" in plant.output()
