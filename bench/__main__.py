@@ -1,0 +1,608 @@
+"""python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
+
+    python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling
+    python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
+
+Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
+2 the node graph against a minimal rclpy lockstep ceiling; 3 realtime mode; 4 RobotModel call overhead;
+5 scaling with physics sub-steps and ``rpr-run --all --jobs``. A miss is reported as MISS, never
+hidden; the exit code is 0 when every section ran (misses included) and 1 when one of them crashed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+import traceback
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import REPO, loadavg, machine_info, machine_line, scenario_copy
+
+SCENARIO = "bench_inverse_dynamics"
+SECTIONS = ("core", "graph", "realtime", "model", "scaling")
+TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
+           "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0}
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+# ------------------------------------------------------------------------------------------------ table
+
+class Table:
+    COLUMNS = ("#", "measurement", "ours", "reference", "ratio", "target", "result", "notes")
+
+    def __init__(self):
+        self.rows: list[dict[str, str]] = []
+
+    def add(self, section: str, name: str, ours: str = "", ref: str = "", ratio: str = "", target: str = "",
+            result: str = "", notes: str = "") -> None:
+        self.rows.append(dict(zip(self.COLUMNS, (section, name, ours, ref, ratio, target, result, notes),
+                                  strict=True)))
+
+    def render(self) -> str:
+        widths = {c: max(len(c), *(len(r[c]) for r in self.rows)) if self.rows else len(c) for c in self.COLUMNS}
+        widths["notes"] = min(widths["notes"], 200)
+
+        def line(cells: dict[str, str]) -> str:
+            return "| " + " | ".join(cells[c].ljust(widths[c]) for c in self.COLUMNS) + " |"
+
+        out = [line({c: c for c in self.COLUMNS}), "|" + "|".join("-" * (widths[c] + 2) for c in self.COLUMNS) + "|"]
+        out += [line(r) for r in self.rows]
+        return "\n".join(out)
+
+    def misses(self) -> list[dict[str, str]]:
+        return [r for r in self.rows if r["result"] == "MISS"]
+
+
+def _x(v: float | None) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.2f}x"
+
+
+def _n(v: float | None, digits: int = 0) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:,.{digits}f}"
+
+
+def _e(v: float | None) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.2e}"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "-" if ok is None else ("ok" if ok else "MISS")
+
+
+# ------------------------------------------------------------------------------------------------ 1 core
+
+def _median(xs: list[float]) -> float:
+    return float(np.median(xs)) if xs else float("nan")
+
+
+def _exact_error(spec, n: int) -> np.ndarray:
+    """q̃(t_k) of the ideal continuous closed loop (eq 3.3) from q̃(0), q̃̇(0): what a perfect run follows."""
+    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+
+    t = np.arange(n) * spec.dt
+    q_d, qd_d, _ = spec.reference(0.0)
+    e, _ = error_ode_solution(t, q_d - spec.q0, qd_d - spec.qd0, spec.KP, spec.KD)
+    return e
+
+
+def _profile_core_child(mode: str, seconds: float) -> int:
+    """--profile-core: run core_loop over and over for ``seconds`` (py-spy attaches from outside)."""
+    import tempfile
+
+    from rpr_sim import core_loop
+    from rpr_sim.scenario import load_scenario
+
+    sc = load_scenario(SCENARIO)
+    core_loop.run(sc, None, record=False)  # warm
+    print("ready", flush=True)
+    end = time.monotonic() + seconds
+    with tempfile.TemporaryDirectory() as tmp:
+        i = 0
+        while time.monotonic() < end:
+            core_loop.run(sc, Path(tmp) / f"bag{i}" if mode == "on" else None, record=mode == "on")
+            i += 1
+    return 0
+
+
+def profile_core(mode: str, work: Path, seconds: float = 4.0) -> dict[str, Any]:
+    from bench.graph import _py_spy
+
+    p = subprocess.Popen([sys.executable, "-m", "bench", "--profile-core", mode, "--seconds", str(seconds + 3)],
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = p.stdout.readline()
+        if "ready" not in line:
+            return {"error": f"the profiled child did not start: {line.strip()}"}
+        return _py_spy(p.pid, seconds, work / f"pyspy_core_{mode}.txt")
+    finally:
+        p.kill()
+        p.wait()
+
+
+def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
+    from bench.peers import PEERS, TITLES, TOLERANCE, BenchSpec, load_peer, tracking_error, validate
+    from rpr_sim import core_loop
+    from rpr_sim.bag import read_arrays
+    from rpr_sim.model import load_robot
+
+    model = load_robot(sc.robot)
+    spec = BenchSpec.from_scenario(sc)
+    q_table = spec.reference_table()
+    e_exact = _exact_error(spec, spec.steps + 1)
+    res: dict[str, Any] = {"scenario": sc.name, "steps": spec.steps, "repeats": repeats, "peers": {}}
+    peers = {}
+    for name in PEERS:
+        mod = load_peer(name)
+        ok, why = mod.available()
+        entry: dict[str, Any] = {"available": ok, "library": why}
+        res["peers"][name] = entry
+        if not ok:
+            table.add("1", f"{TITLES[name]}: not installed", result="-", notes=why + "; compared without it")
+            continue
+        t0 = time.perf_counter()
+        peer = mod.Peer(model)
+        entry["build_s"] = time.perf_counter() - t0
+        errs = validate(peer, model)
+        if name == "drake" and max(errs.values()) > TOLERANCE and "URDF" in peer.how:
+            entry["urdf_validation"] = errs
+            entry["urdf_how"] = peer.how
+            peer = mod.Peer(model, prefer_urdf=False)
+            errs = validate(peer, model)
+        entry["validation_max_abs"] = errs
+        entry["valid"] = max(errs.values()) <= TOLERANCE
+        entry["how"] = getattr(peer, "how", "")
+        note = entry["how"] + ("; its URDF plant differed, see results.json" if "urdf_validation" in entry else "")
+        table.add("1", f"same robot as ours: {TITLES[name]} (max |dB|, |dg|, |d rnea|, 20 states)",
+                  "/".join(f"{v:.0e}" for v in errs.values()), f"tol {TOLERANCE:.0e}", "", f"<= {TOLERANCE:.0e}",
+                  "ok" if entry["valid"] else "INVALID", note)
+        if entry["valid"]:
+            peers[name] = peer
+
+    times: dict[str, list[float]] = {k: [] for k in ("core_off", "core_on", *peers, "drake_logged")}
+    q_runs: dict[str, np.ndarray] = {}
+    first_bag = None
+    finals = []
+    for r in range(repeats):  # interleaved: a busy moment of the machine hits every contender alike
+        out = core_loop.run(sc, None, record=False)
+        times["core_off"].append(out.steps / out.wall_time)
+        finals.append(out.final_q)
+        bag = work / f"core_bag_{r}"
+        if bag.exists():
+            shutil.rmtree(bag)
+        out_on = core_loop.run(sc, bag)
+        times["core_on"].append(out_on.steps / out_on.wall_time)
+        if first_bag is None:
+            first_bag = bag
+        for name, peer in peers.items():
+            run = peer.run(spec, log=False) if name == "drake" else peer.run(spec)
+            times[name].append(run.steps_per_s)
+            if name != "drake":
+                q_runs.setdefault(name, run.q)
+            else:
+                res["peers"]["drake"]["setup_s"] = run.setup_time
+                logged = peer.run(spec, log=True)
+                times["drake_logged"].append(logged.steps_per_s)
+                q_runs.setdefault("drake", logged.q)
+    if "drake" not in peers:
+        times.pop("drake_logged")
+    js = read_arrays(first_bag, "/joint_states")
+    q_ours = js["position"]
+    res["bag_messages"] = len(q_ours)
+    res["recording_off_on_same_final_q"] = bool(np.array_equal(finals[0], q_ours[-1]))
+    rates = {k: _median(v) for k, v in times.items()}
+    res["steps_per_s"] = rates
+    res["steps_per_s_all"] = times
+
+    def accuracy(q: np.ndarray) -> dict[str, Any]:
+        err = tracking_error(q, q_table)
+        dev = np.abs((q_table - q) - e_exact)
+        err["max_dev_from_eq3_3"] = np.nanmax(dev, axis=0).tolist()
+        return err
+
+    res["tracking"] = {"ours": accuracy(q_ours)}
+    for name, q in q_runs.items():
+        res["tracking"][name] = accuracy(q)
+        res["tracking"][name]["max_abs_diff_from_ours"] = np.nanmax(np.abs(q - q_ours), axis=0).tolist()
+
+    def tnote(name: str) -> str:
+        a, b = res["tracking"]["ours"], res["tracking"].get(name)
+        if b is None:
+            return ""
+        return (f"max|q~| ours {max(a['max_abs']):.3e} vs {max(b['max_abs']):.3e}; "
+                f"max|q~ - q~eq3.3| ours {max(a['max_dev_from_eq3_3']):.1e} vs {max(b['max_dev_from_eq3_3']):.1e}; "
+                f"max|q - q_ours| {max(b['max_abs_diff_from_ours']):.1e}")
+
+    off, on = rates["core_off"], rates["core_on"]
+    res["ratios"] = {}
+    if "drake" in peers:
+        d = rates["drake"]
+        res["ratios"]["core_vs_drake"] = off / d
+        res["ratios"]["core_rec_vs_drake"] = on / d
+        table.add("1", "core_loop steps/s, recording off vs Drake", _n(off), _n(d), _x(off / d),
+                  f">= {TARGETS['core_vs_drake']:.1f}x", _verdict(off / d >= TARGETS["core_vs_drake"]), tnote("drake"))
+        table.add("1", "core_loop steps/s, recording on (bag) vs Drake", _n(on), _n(d), _x(on / d),
+                  f">= {TARGETS['core_rec_vs_drake']:.1f}x", _verdict(on / d >= TARGETS["core_rec_vs_drake"]),
+                  f"bag of {res['bag_messages']} steps; Drake with a VectorLogSink every step: "
+                  f"{_n(rates['drake_logged'])} steps/s")
+    else:
+        table.add("1", "core_loop vs Drake", _n(off), "-", "-", ">= 1.0x", "-", "pydrake is not available here")
+    if "lean" in peers:
+        lean = rates["lean"]
+        res["ratios"]["core_vs_lean"] = off / lean
+        table.add("1", "core_loop steps/s, recording off vs lean Pinocchio loop", _n(off), _n(lean), _x(off / lean),
+                  f">= {TARGETS['core_vs_lean']:.1f}x", _verdict(off / lean >= TARGETS["core_vs_lean"]), tnote("lean"))
+    if "rtb" in peers:
+        rt = rates["rtb"]
+        res["ratios"]["core_vs_rtb"] = off / rt
+        table.add("1", "core_loop steps/s, recording off vs Robotics Toolbox (rne + accel)", _n(off), _n(rt),
+                  _x(off / rt), "(info)", "-", tnote("rtb"))
+    for mode in ("off", "on"):
+        prof = profile_core(mode, work)
+        res[f"profile_recording_{mode}"] = prof
+        if "self" in prof:
+            top = "; ".join(f"{f['pct']}% {f['frame']}" for f in prof["self"][:4])
+            table.add("1", f"core_loop hot frames, recording {mode} (py-spy, self time)", "", "", "", "", "-", top)
+    return res
+
+
+# ------------------------------------------------------------------------------------------------ 2 graph
+
+def _bag_counts(bag: Path) -> dict[str, int]:
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+
+
+def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag: Path | None) -> dict[str, Any]:
+    from bench.graph import run_ceiling, run_node_graph
+    from rpr_sim.runner import graph_spec
+
+    nodes = graph_spec(sc, work / "spec", "lockstep", record=True)
+    procs = len(nodes)
+    res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
+    mirrored = procs == 4 and [n.name for n in nodes if n.name not in ("plant", "recorder")] == ["trajectory",
+                                                                                                 sc.scheme]
+    variants = ["minimal", *(("traffic", "traffic_prefetch") if mirrored else ())]
+    runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+    for v in variants:  # before the graph run, and again after it: a busy moment shows as a spread
+        runs[v].append(run_ceiling(v, procs, sc.steps, work / "ceiling"))
+    graph = run_node_graph(sc, work / "graph", full_run=True)
+    for v in variants:
+        runs[v].append(run_ceiling(v, procs, sc.steps, work / "ceiling"))
+    ceilings = runs["minimal"]
+
+    def mean_of(v: str) -> dict[str, Any] | None:
+        if v not in runs:
+            return None
+        rates = [r["steps_per_s"] for r in runs[v] if r.get("steps_per_s")]
+        out = dict(runs[v][0])
+        out["steps_per_s"] = float(np.mean(rates)) if rates else None
+        out["steps_per_s_runs"] = [r.get("steps_per_s") for r in runs[v]]
+        out["lost"] = {k: n for r in runs[v] for k, n in r.get("lost", {}).items()}
+        return out
+
+    traffic, prefetch = mean_of("traffic"), mean_of("traffic_prefetch")
+    prof = run_node_graph(sc, work / "graph_profile", full_run=False, profile_seconds=profile_seconds) \
+        if profile_seconds > 0 else None
+    res["ceiling_runs"] = ceilings
+    res["traffic"] = traffic
+    res["traffic_prefetch"] = prefetch
+    res["graph"] = graph
+    res["profile_run"] = prof
+    good = [c["steps_per_s"] for c in ceilings if c.get("steps_per_s")]
+    ceiling = float(np.mean(good)) if good else None
+    res["ceiling_steps_per_s"] = ceiling
+    rate, rtf = graph.get("steps_per_s"), graph.get("rtf")
+    ratio = rate / ceiling if rate and ceiling else None
+    res["ratio_vs_ceiling"] = ratio
+    lost = {k: v for c in ceilings for k, v in c.get("lost", {}).items()}
+    table.add("2", f"node graph lockstep steps/s vs minimal ping-pong ceiling ({procs} processes)", _n(rate),
+              _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
+              _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
+              (f"steady rate (10-90% of the run, from /plant/diagnostics); ceiling runs "
+               f"{', '.join(_n(c.get('steps_per_s')) for c in ceilings)} (before/after)"
+               + (f"; ceiling recorder LOST {lost}" if lost else "; ceiling recorder got every message")
+               + ("" if graph.get("ok") else f"; graph run FAILED: {graph.get('error')}")
+               + (f"; rpr-run's report step after the run failed: {graph['report_error']}"
+                  if graph.get("report_error") else "")))
+    table.add("2", "node graph real-time factor at 1 kHz (steady stepping)", _n(rtf, 2), "", "",
+              f">= {TARGETS['graph_rtf']:.1f}", _verdict(None if rtf is None else rtf >= TARGETS["graph_rtf"]),
+              f"end to end as rpr-run reports it (start-up and shutdown included): {_n(graph.get('runner_rtf'), 2)} "
+              f"in {_n(graph.get('runner_wall_s'), 1)} s")
+    # every message in the bag
+    bag = work / "graph" / "bag"
+    bag_ok, note = None, ""
+    if (bag / "metadata.yaml").exists():
+        counts = _bag_counts(bag)
+        published: dict[str, int] = {}
+        for s in graph.get("summaries", {}).values():
+            for topic, n in s.get("published", {}).items():
+                published[topic] = published.get(topic, 0) + n
+        missing = {t: (published.get(t, 0), counts.get(t, 0)) for t in published if counts.get(t, 0) != published[t]}
+        per_step = ("/clock", "/joint_states", "/effort_command")  # one per step, k = 0..N, at least these
+        short = {t: counts.get(t, 0) for t in per_step if counts.get(t, 0) != sc.steps + 1}
+        bag_ok = graph.get("ok", False) and not missing and not short
+        res["bag"] = {"counts": counts, "published": published, "missing": missing}
+        note = f"{sum(counts.values()):,} messages on {len(counts)} topics"
+        if missing:
+            note += f"; LOST (published, recorded) {missing}"
+        if short:
+            note += f"; expected {sc.steps + 1} on {short}"
+        if core_bag is not None and (core_bag / "metadata.yaml").exists():
+            from rpr_sim.bag import read_arrays
+
+            a = read_arrays(bag, "/joint_states")
+            b = read_arrays(core_bag, "/joint_states")
+            same = a["position"].shape == b["position"].shape and np.array_equal(a["position"], b["position"]) \
+                and np.array_equal(a["velocity"], b["velocity"])
+            res["bag"]["joint_states_equal_core_loop"] = bool(same)
+            note += ("; /joint_states bit-identical to core_loop's" if same
+                     else "; /joint_states DIFFER from core_loop's")
+    else:
+        note = f"no bag: {graph.get('error')}"
+    table.add("2", "every message in the bag (graph run)", "all" if bag_ok else "NOT all", "", "", "all",
+              _verdict(bag_ok), note)
+    if traffic and traffic.get("steps_per_s"):
+        t = traffic["steps_per_s"]
+        pub = {topic: us for role in traffic.get("publish_us", {}).values() for topic, us in role.items()}
+        table.add("2", "(diagnostic) same-traffic stand-ins: the graph's 9 core topics, types, dependencies; no work",
+                  _n(rate), _n(t), _x(rate / t if rate else None), "(info)", "-",
+                  f"ceiling {_n(ceiling)} -> same traffic {_n(t)} (runs "
+                  f"{', '.join(_n(x) for x in traffic['steps_per_s_runs'])}) -> real graph {_n(rate)} steps/s; "
+                  f"stand-in CPU us/step {_fmt_cpu(traffic.get('cpu_us_per_step'))}; us per publish {_fmt_cpu(pub)}")
+    if prefetch and prefetch.get("steps_per_s") and traffic and traffic.get("steps_per_s"):
+        t, pf = traffic["steps_per_s"], prefetch["steps_per_s"]
+        table.add("2", "(diagnostic) same traffic, trajectory hop off the critical path (reference of k+1 on /clock k)",
+                  _n(pf), _n(t), _x(pf / t), "(info)", "-",
+                  "what taking /joint_reference off the plant -> trajectory -> controller chain is worth (runs "
+                  f"{', '.join(_n(x) for x in prefetch['steps_per_s_runs'])})"
+                  + (f"; LOST {prefetch['lost']}" if prefetch.get("lost") else ""))
+    topics = graph.get("graph_topics") or {}
+    fan = {t: len(v["subscriptions"]) for t, v in topics.items()
+           if v["publishers"] and not t.startswith(("/rosout", "/parameter_events", "/rpr/"))}
+    if fan:
+        res["subscriptions_per_topic"] = fan
+        per_step = {}
+        for summ in graph.get("summaries", {}).values():
+            for topic, count in summ.get("published", {}).items():
+                per_step[topic] = per_step.get(topic, 0) + count / (sc.steps + 1)
+        pubs = sum(per_step.values())
+        deliveries = sum(n * fan.get(t, 0) for t, n in per_step.items())
+        res["publishes_per_step"] = pubs
+        res["deliveries_per_step"] = deliveries
+        table.add("2", "(diagnostic) publishes and deliveries (publish x subscriptions) per step, graph vs ceiling",
+                  f"{pubs:.2f} / {deliveries:.2f}", f"{1 + procs - 2} / {procs - 1 + 2 * (procs - 2)}", "", "(info)",
+                  "-", "the ceiling: 1 tick to every responder and the recorder, 1 answer each to the plant and "
+                  "the recorder")
+        table.add("2", "(diagnostic) subscriptions per topic in the running graph (what each publish fans out to)",
+                  "", "", "", "(info)", "-",
+                  ", ".join(f"{t} {n}" for t, n in sorted(fan.items()))
+                  + (f"; /clock goes to {', '.join(topics['/clock']['subscriptions'])}" if "/clock" in topics else ""))
+    if graph.get("cpu_us_per_step"):
+        ceiling_cpu = ceilings[0].get("cpu_us_per_step", {})
+        g_cpu, c_cpu = graph["cpu_us_per_step"], ceiling_cpu
+        g_sum, c_sum = sum(g_cpu.values()), sum(c_cpu.values())
+        res["cpu_us_per_step_total"] = {"graph": g_sum, "ceiling": c_sum}
+        table.add("2", "(diagnostic) CPU us per step per process (all threads, /proc), graph vs minimal ceiling",
+                  _n(g_sum), _n(c_sum), _x(g_sum / c_sum if c_sum else None), "(info)", "-",
+                  f"graph {_fmt_cpu(g_cpu)}; ceiling {_fmt_cpu(c_cpu)}; cores busy in the graph "
+                  f"{sum(graph.get('cpu_utilisation', {}).values()):.2f} of {os.cpu_count()}")
+    if prof and prof.get("profiles"):
+        for node, p in sorted(prof["profiles"].items()):
+            if "self" not in p:
+                table.add("2", f"hot frames: {node}", "", "", "", "", "-", p.get("error", ""))
+                continue
+            top = "; ".join(f"{f['pct']}% {f['frame']}" for f in p["self"][:4])
+            nat = p.get("native") or {}
+            if nat.get("by_library"):
+                top += " | native leaf by library: " + ", ".join(f"{x['library']} {x['pct']}%"
+                                                                  for x in nat["by_library"][:4])
+            table.add("2", f"hot frames (py-spy, deepest Python frame): {node}, busy {100 * p['busy_fraction']:.0f}%",
+                      "", "", "", "", "-", top)
+    return res
+
+
+def _fmt_cpu(d: dict[str, float] | None) -> str:
+    return ", ".join(f"{k} {v:.0f}" for k, v in (d or {}).items()) or "-"
+
+
+# ------------------------------------------------------------------------------------------------ 3 realtime
+
+def realtime_section(sc, work: Path, table: Table, duration: float) -> dict[str, Any]:
+    from bench import realtime
+
+    r = realtime.run(sc, work / "realtime", duration)
+    steps = r.get("steps") or 0
+    frac = r.get("deadline_miss_fraction")
+    ok_run = r.get("ok")
+    fail = "" if ok_run else f"; the run FAILED: {r.get('error')}"
+    table.add("3", f"realtime 1 kHz, {duration:g} s, with recorder: deadline misses",
+              f"{r.get('deadline_misses')} ({_n(None if frac is None else 100 * frac, 2)}%)", f"{steps:,} ticks", "",
+              "< 1%", _verdict(None if frac is None else (frac < TARGETS["deadline_miss_fraction"] and ok_run)),
+              f"stale commands {r.get('stale_commands')}, safe-hold steps {r.get('safe_hold_steps')}" + fail)
+    p50, p99 = r.get("latency_p50_ms"), r.get("latency_p99_ms")
+    table.add("3", "command latency (state stamp published -> command received) p50 / p99",
+              f"{_n(p50, 2)} / {_n(p99, 2)} ms", "", "", "p99 < 2 ms",
+              _verdict(None if p99 is None else p99 < TARGETS["latency_p99_ms"]),
+              f"max {_n(r.get('latency_max_ms'), 2)} ms")
+    age, wd = r.get("max_command_age_ms"), r.get("watchdog_timeout_ms")
+    trips = r.get("watchdog_trips")
+    table.add("3", "oldest command applied vs watchdog timeout", f"{_n(age, 1)} ms", f"{_n(wd, 0)} ms", "",
+              "< timeout, 0 trips", _verdict(None if age is None else (age < wd and trips == 0)),
+              f"watchdog trips {trips}; CPU us/step {_fmt_cpu(r.get('cpu_us_per_step'))}")
+    return r
+
+
+# ------------------------------------------------------------------------------------------------ 4 model
+
+def model_section(sc, table: Table) -> dict[str, Any]:
+    from bench import model_overhead
+    from rpr_sim.model import load_robot
+
+    r = model_overhead.run(load_robot(sc.robot))
+    for row in r["rows"]:
+        own = row["group"] != "wrapper"
+        table.add("4", f"RobotModel.{row['method']}{' (own math)' if own else ''} vs raw Pinocchio",
+                  f"{row['ours_us']:.2f} us", f"{row['raw_us']:.2f} us", _x(row["ratio"]),
+                  "(info)" if own else f"<= {model_overhead.TARGET}x", "-" if own else _verdict(row["pass"]),
+                  f"raw: {row['raw']}")
+    comp = r["components_us"]
+    table.add("4", "(diagnostic) what the wrappers add, us each", "", "", "", "(info)", "-",
+              "; ".join(f"{k} {v:.2f}" for k, v in comp.items()))
+    return r
+
+
+# ------------------------------------------------------------------------------------------------ 5 scaling
+
+def scaling_section(sc, work: Path, table: Table, duration: float, subset: int, repeats: int) -> dict[str, Any]:
+    from bench import scaling
+
+    s = scaling.substeps(sc, duration=duration, repeats=repeats)
+    rows = s["rows"]
+    base = rows[0]["control_steps_per_s"]
+    for r in rows:
+        table.add("5", f"core_loop with {r['substeps']} RK4 sub-step(s) per 1 ms control step",
+                  f"{_n(r['control_steps_per_s'])} steps/s", _n(base), _x(r["control_steps_per_s"] / base), "(info)",
+                  "-", f"{_n(r['physics_steps_per_s'])} physics steps/s, {r['us_per_control_step']:.0f} us/step")
+    f = s["fit"]
+    table.add("5", "cost per control step = a + b * substeps (least squares)", "", "", "", "(info)", "-",
+              f"a = {f['fixed_us_per_step']:.0f} us fixed, b = {f['us_per_substep']:.0f} us per RK4 sub-step, "
+              f"R^2 = {f['r2']:.3f}" + (": linear in the sub-steps" if f["r2"] > 0.98 else
+                                         ": not a clean line (a noisy machine?)"))
+    a = scaling.run_all(work / "all", subset=subset)
+    one, two = a["runs"].get("1", {}), a["runs"].get("2", {})
+    fails = one.get("failed", []) + two.get("failed", [])
+    what = (f"{len(a['scenarios'])} of {a['all_figure_scenarios']} figure scenarios (the shortest: "
+            f"{', '.join(a['scenarios'])}; {a['sim_s']:g} of {a['all_sim_s']:g} sim-s)" if a["subset"]
+            else f"all {a['all_figure_scenarios']} figure scenarios")
+    table.add("5", "rpr-run --all wall time, --jobs 1 vs --jobs 2", f"{_n(two.get('wall_s'), 1)} s (2 jobs)",
+              f"{_n(one.get('wall_s'), 1)} s (1 job)", f"{_n(a.get('speedup_2_jobs'), 2)}x speed-up", "(info)",
+              "-" if not fails and one.get("exit_code") == 0 and two.get("exit_code") == 0 else "FAILED",
+              f"{what}; the full set would take about {_n(a.get('estimated_all_jobs1_s'), 0)} s / "
+              f"{_n(a.get('estimated_all_jobs2_s'), 0)} s (extrapolated by sim time)"
+              + (f"; failures: {fails}" if fails else ""))
+    return {"substeps": s, "run_all": a}
+
+
+# ------------------------------------------------------------------------------------------------ main
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.strip().splitlines()[0])
+    p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections ({', '.join(SECTIONS)})")
+    p.add_argument("--quick", action="store_true", help="smoke run: short horizons, one repeat")
+    p.add_argument("--out", type=Path, default=REPO / "bench" / "results.json")
+    p.add_argument("--work", type=Path, default=REPO / "runs" / "bench", help="bags, logs and profiles go here")
+    p.add_argument("--repeats", type=int, default=3, help="interleaved repeats of the in-process runs")
+    p.add_argument("--profile-seconds", type=float, default=4.0, help="py-spy per node (0: no profile run)")
+    p.add_argument("--all-subset", type=int, default=2, help="rpr-run --all on this many scenarios (0: all)")
+    p.add_argument("--profile-core", choices=["off", "on"], help=argparse.SUPPRESS)
+    p.add_argument("--seconds", type=float, default=5.0, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.profile_core:
+        return _profile_core_child(a.profile_core, a.seconds)
+    only = [s.strip() for s in a.only.split(",") if s.strip()]
+    bad = [s for s in only if s not in SECTIONS]
+    if bad:
+        p.error(f"unknown section '{bad[0]}' (known: {', '.join(SECTIONS)})")
+
+    from rpr_sim.scenario import load_scenario
+
+    t_start = time.monotonic()
+    info = machine_info()
+    work = a.work
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    sc = load_scenario(SCENARIO)
+    repeats, realtime_s, scaling_s = a.repeats, 30.0, 1.0
+    if a.quick:
+        sc = scenario_copy(sc, work, "quick", duration=2.0)
+        repeats, realtime_s, scaling_s = 1, 5.0, 0.5
+    print(f"rpr_arm bench: {machine_line(info)}", file=sys.stderr)
+    print(f"scenario {sc.name}: {sc.steps} steps; sections {', '.join(only)}; load average {info['loadavg_start']}",
+          file=sys.stderr)
+    table = Table()
+    results: dict[str, Any] = {"machine": info, "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+                               "scenario": sc.name, "quick": a.quick, "targets": TARGETS, "sections": {}}
+    crashed = []
+    runners = {
+        "core": lambda: core_section(sc, work / "core", table, repeats),
+        "graph": lambda: graph_section(sc, work / "graph", table, a.profile_seconds,
+                                       work / "core" / "core_bag_0" if "core" in only else None),
+        "realtime": lambda: realtime_section(sc, work, table, realtime_s),
+        "model": lambda: model_section(sc, table),
+        "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
+    }
+    for name in SECTIONS:
+        if name not in only:
+            continue
+        t0 = time.monotonic()
+        print(f"[bench] {name} ... (load average {loadavg()})", file=sys.stderr, flush=True)
+        (work / name).mkdir(parents=True, exist_ok=True)
+        try:
+            results["sections"][name] = runners[name]()
+        except Exception as exc:
+            crashed.append(name)
+            results["sections"][name] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+            table.add(str(SECTIONS.index(name) + 1), f"{name}: the benchmark crashed", result="ERROR",
+                      notes=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+        results["sections"].setdefault(name, {})
+        if isinstance(results["sections"][name], dict):
+            results["sections"][name]["section_wall_s"] = time.monotonic() - t0
+        print(f"[bench] {name} done in {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+    wall = time.monotonic() - t_start
+    info["loadavg_end"] = loadavg()
+    results["wall_s"] = wall
+    results["table"] = table.rows
+    misses = table.misses()
+    results["misses"] = [f"{r['#']} {r['measurement']}: {r['ours']} vs {r['reference']} ({r['ratio']}), "
+                         f"target {r['target']}" for r in misses]
+    tmp = a.out.with_suffix(a.out.suffix + ".tmp")
+    tmp.write_text(json.dumps(results, indent=1, default=_json_default) + "\n")
+    tmp.replace(a.out)
+    print()
+    print(f"rpr_arm bench ({'QUICK smoke run, not comparable' if a.quick else 'make bench'}), "
+          f"{results['started_utc']}")
+    print(f"machine: {machine_line(info)}")
+    print(f"load average (1/5/15 min): {info['loadavg_start']} at start, {info['loadavg_end']} at end"
+          + ("  -- the machine was busy: the absolute numbers are pessimistic" if max(info["loadavg_start"] or [0])
+             > 1.0 else ""))
+    print()
+    print(table.render())
+    print()
+    targets = [r for r in table.rows if r["result"] in ("ok", "MISS")]
+    print(f"{len(misses)} of {len(targets)} targets missed"
+          + (": " + "; ".join(f"{r['#']} {r['measurement']}" for r in misses) if misses else ""))
+    if crashed:
+        print(f"sections that crashed: {', '.join(crashed)} (see {a.out})")
+    print(f"results: {a.out}; bags, logs and profiles: {work}; bench wall time {wall:.0f} s")
+    return 1 if crashed else 0
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return str(x)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
