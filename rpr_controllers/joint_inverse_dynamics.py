@@ -61,12 +61,18 @@ class JointInverseDynamics(ControlLaw):
         except ValueError as exc:
             raise ParameterError(f"mass_scale: {exc}") from None
 
+    def _update_unscaled(self) -> None:
+        p = self.p
+        self.unscaled = all(np.all(p[k] == 1.0) for k in ("B_scale", "C_scale", "g_scale", "friction_scale"))
+
     def on_param_change(self, name: str) -> None:
         if name == "mass_scale":
             self._rebuild()
+        self._update_unscaled()
 
     def reset(self) -> None:
         self._rebuild()
+        self._update_unscaled()
         self.error = np.zeros(self.nq)
         self.error_rate = np.zeros(self.nq)
 
@@ -78,6 +84,8 @@ class JointInverseDynamics(ControlLaw):
         ed = qd_d - qd                                # q̃̇
         self.error, self.error_rate = e, ed
         v = qdd_d + p["KD"] * ed + p["KP"] * e        # the outer loop, in brackets in eq 3.2
+        if self.unscaled:  # B v + C q̇ + g + friction is exactly inverse dynamics at q̈ = v: one RNEA
+            return m.inverse_dynamics(q, qd, v)
         tau = p["B_scale"] * (m.mass_matrix(q) @ v)
         tau += p["C_scale"] * (m.coriolis_matrix(q, qd) @ qd)
         tau += p["g_scale"] * m.gravity(q)

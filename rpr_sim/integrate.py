@@ -69,9 +69,10 @@ class Integrator:
                 qd = qd + h * acc(q, qd, tau, wrench)
                 q = q + h * qd
             self.steps += 1
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-                raise DivergenceError("the state became non-finite", step=self.steps, q=q, qd=qd)
-            if np.any(np.abs(qd) > self.velocity_bound):
-                raise DivergenceError(f"a joint velocity exceeded {self.velocity_bound:g}",
-                                      step=self.steps, q=q, qd=qd)
+            if not abs(q).sum() + abs(qd).sum() < self.velocity_bound:  # one check; NaN fails it too
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                    raise DivergenceError("the state became non-finite", step=self.steps, q=q, qd=qd)
+                if np.any(np.abs(qd) > self.velocity_bound):
+                    raise DivergenceError(f"a joint velocity exceeded {self.velocity_bound:g}",
+                                          step=self.steps, q=q, qd=qd)
         return q, qd

@@ -343,6 +343,7 @@ class RobotModel:
         self.ee_frame = self.pin_model.getFrameId("ee")
         self._has_friction = bool(np.any(self.viscous_friction) or np.any(self.coulomb_friction))
         self._has_stops = bool(np.any(self.stop_stiffness) or np.any(self.stop_damping))
+        self._lower_list, self._upper_list = self.lower.tolist(), self.upper.tolist()
         self._zero = np.zeros(self.nq)
         self._fext = [pin.Force.Zero() for _ in range(self.pin_model.njoints)]
         self._ee_joint = self.pin_model.frames[self.ee_frame].parentJoint
@@ -387,14 +388,12 @@ class RobotModel:
     def jdot_qdot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """J̇(q, q̇) q̇: the end effector's classical acceleration at q̈ = 0, [linear; angular], base axes."""
         pin.forwardKinematics(self.pin_model, self.data, q, qd, self._zero)
-        a = pin.getFrameClassicalAcceleration(self.pin_model, self.data, self.ee_frame, LWA)
-        return np.concatenate([a.linear, a.angular])
+        return pin.getFrameClassicalAcceleration(self.pin_model, self.data, self.ee_frame, LWA).vector
 
     def ee_velocity(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The end-effector twist [v; ω], base axes."""
         pin.forwardKinematics(self.pin_model, self.data, q, qd)
-        v = pin.getFrameVelocity(self.pin_model, self.data, self.ee_frame, LWA)
-        return np.concatenate([v.linear, v.angular])
+        return pin.getFrameVelocity(self.pin_model, self.data, self.ee_frame, LWA).vector
 
     def manipulability(self, q: np.ndarray) -> float:
         """Yoshikawa's measure sqrt(det(J_P J_Pᵀ)) of the position Jacobian."""
@@ -472,8 +471,7 @@ class RobotModel:
     # --- dynamics (section 2) -----------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """B(q), symmetric positive definite (eq 2.1)."""
-        B = pin.crba(self.pin_model, self.data, q)
-        return np.triu(B) + np.triu(B, 1).T
+        return pin.crba(self.pin_model, self.data, q)  # pin 4's binding returns the symmetric B (test_dynamics)
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) with Ḃ - 2C skew-symmetric (Pinocchio's computeCoriolisMatrix)."""
@@ -544,6 +542,8 @@ class RobotModel:
         """The end stops: a unilateral spring-damper beyond each limit that has one (zero inside)."""
         if not self._has_stops:
             return self._zero.copy()
+        if all(lo <= x <= hi for x, lo, hi in zip(q.tolist(), self._lower_list, self._upper_list, strict=True)):
+            return self._zero.copy()  # inside every stroke: the common case, without numpy masks
         over = q - self.upper
         under = q - self.lower
         tau = np.zeros(self.nq)
