@@ -118,6 +118,7 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     peers = []
     if world.references:
         params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
+                  "lookahead_period": sc.period if mode == "lockstep" else 0.0,
                   "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
         for kind in world.references:
             params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()

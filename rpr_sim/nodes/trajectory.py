@@ -21,6 +21,9 @@ PARAMS = (
     Param("cartesian_reference", "", "Cartesian position reference as a YAML mapping (type circle, quintic, ...)"),
     Param("force_reference", "", "force reference f_d (h_e convention) as a YAML mapping"),
     Param("duration", 10.0, "horizon in sim seconds over which the references are validated", min=0.0),
+    Param("lookahead_period", 0.0, "lockstep speed-up: if > 0, publish the references for t = 0 once ready, and "
+          "answer /clock t_k with those for t_k + this period (the next step; none past duration), so the "
+          "trajectory hop is off the critical path. 0: answer /clock t_k with t_k", min=0.0, max=1.0),
 )
 KINDS = (("joint", "joint_reference", T.JOINT_REFERENCE), ("cartesian", "cartesian_reference",
          T.CARTESIAN_REFERENCE), ("force", "force_reference", T.FORCE_REFERENCE))
@@ -77,6 +80,8 @@ def build_node():
                 raise ConfigError("no reference configured (set joint_reference, cartesian_reference or "
                                   "force_reference)", file="node trajectory")
             self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
+            self.lookahead_ns = round(self.param("lookahead_period") * 1e9)
+            self.end_ns = round(self.param("duration") * 1e9)
 
         def start(self, executor) -> None:
             q = C.qos()
@@ -87,9 +92,18 @@ def build_node():
             self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
             self.get_logger().info(f"streaming {', '.join(self.refs)} references")
             self.announce_ready()
+            if self.lookahead_ns:
+                self.publish(0)
 
         def on_clock(self, msg) -> None:
             t_ns = C.stamp_ns(msg.clock)
+            if self.lookahead_ns:
+                t_ns += self.lookahead_ns
+                if t_ns > self.end_ns:
+                    return
+            self.publish(t_ns)
+
+        def publish(self, t_ns: int) -> None:
             t = T.seconds(t_ns)
             for kind, ref in self.refs.items():
                 p, v, a = ref.sample(t)
