@@ -9,7 +9,9 @@ the parameter services, validated by the law (a negative gain is refused with th
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -101,6 +103,8 @@ def build_node(scheme: str):
                 self.published[T.CONTROLLER_MARKERS] = 0
                 self.marker_model = load_robot(self.param("robot"))  # its own fk data, apart from the law's
             self.refused = 0
+            self.refused_by: dict[str, int] = {}  # what -> count, for the summary
+            self.last_warning: dict[str, float] = {}
             self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
             self.gain_names = {s.name for s in law_cls.PARAMS}
             self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -145,16 +149,29 @@ def build_node(scheme: str):
             self.announce_ready()
 
         # --- inputs: each is checked, then the step is tried --------------------------------
-        def refuse(self, what: str, message: str) -> None:
+        def refuse(self, what: str, message: str, t: int | None = None) -> None:
             self.refused += 1
-            self.get_logger().warning(f"{what} refused: {message}", throttle_duration_sec=1.0)
+            self.refused_by[what] = self.refused_by.get(what, 0) + 1
+            n = self.refused_by[what]
+            now = time.monotonic()
+            if n <= 10 or now - self.last_warning.get(what, -math.inf) >= 1.0:  # the first 10, then 1 a second
+                self.last_warning[what] = now
+                at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
+                self.get_logger().warning(f"{what} refused{at}: {message}" + (f" ({n} so far)" if n > 10 else ""))
+
+        def hold_last(self, kind: str, table: dict, t: int) -> None:
+            """Lockstep: answer step t with the last valid input of this kind, so that one bad message
+            does not stall the loop (before any valid one, nothing is answered)."""
+            if self.lockstep and kind in self.latest:
+                table[t] = self.latest[kind]
+                self.try_compute(t)
 
         def on_state(self, msg) -> None:
             t = C.stamp_ns(msg.header.stamp)
             q, qd = np.array(msg.position), np.array(msg.velocity)
             n = self.model.nq
             if q.shape != (n,) or qd.shape != (n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-                self.refuse("joint state", f"expected {n} finite positions and velocities")
+                self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
             self.states[t] = State(q, qd)
             self.try_compute(t)
@@ -166,9 +183,11 @@ def build_node(scheme: str):
                 pt = msg.points[0]
                 ref = tuple(np.array(x) for x in (pt.positions, pt.velocities, pt.accelerations))
                 if any(r.shape != (n,) or not np.all(np.isfinite(r)) for r in ref):
-                    raise ValueError(f"expected {n} finite positions, velocities and accelerations")
+                    raise ValueError(f"expected {n} finite positions, velocities and accelerations, got "
+                                     f"{[r.tolist() for r in ref]}")
             except (IndexError, ValueError) as exc:
-                self.refuse("joint reference", str(exc) or "no trajectory point")
+                self.refuse("joint reference", "no trajectory point" if isinstance(exc, IndexError) else str(exc), t)
+                self.hold_last("joint", self.joint, t)
                 return
             self.store("joint", self.joint, t, ref)
 
@@ -179,7 +198,9 @@ def build_node(scheme: str):
                 if not all(np.all(np.isfinite(r)) for r in ref):
                     raise ValueError("non-finite values")
             except (IndexError, ValueError) as exc:
-                self.refuse("cartesian reference", str(exc) or "no trajectory point")
+                self.refuse("cartesian reference",
+                            "no trajectory point" if isinstance(exc, IndexError) else str(exc), t)
+                self.hold_last("cartesian", self.cart, t)
                 return
             self.store("cartesian", self.cart, t, ref)
 
@@ -187,7 +208,8 @@ def build_node(scheme: str):
             t = C.stamp_ns(msg.header.stamp)
             f = C.wrench_array(msg)[:3]
             if not np.all(np.isfinite(f)):
-                self.refuse("force reference", "non-finite values")
+                self.refuse("force reference", "non-finite values", t)
+                self.hold_last("force", self.force, t)
                 return
             self.store("force", self.force, t, f)
 
@@ -195,7 +217,8 @@ def build_node(scheme: str):
             t = C.stamp_ns(msg.header.stamp)
             w = C.wrench_array(msg)
             if not np.all(np.isfinite(w)):
-                self.refuse("wrench", "non-finite values")
+                self.refuse("wrench", "non-finite values", t)
+                self.hold_last("wrench", self.wrench, t)
                 return
             self.store("wrench", self.wrench, t, w)
 
@@ -246,6 +269,7 @@ def build_node(scheme: str):
 
         def finish(self) -> None:
             self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
+                                 "refused_by_input": dict(self.refused_by),
                                  "saturation_events": self.controller.saturation.events.tolist()})
 
     return ControllerNode()

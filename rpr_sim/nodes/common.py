@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import sys
 import time
@@ -18,7 +19,7 @@ from typing import Any
 
 from rpr_interfaces.topics import READY, STATUS
 from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from rpr_sim.config import ConfigError
+from rpr_sim.config import ConfigError, load_yaml
 
 
 @dataclass(frozen=True)
@@ -210,6 +211,18 @@ def make_node_class():
         def finish(self) -> None:
             """Called once on shutdown (SIGINT/SIGTERM or done)."""
 
+        def wait_for_acks(self, timeout: float = 2.0) -> None:
+            """Before the node goes: let every reliable subscriber acknowledge what was published.
+            Destroying a publisher drops the samples still in flight (the last state, which a recorder
+            slower than the probe would then miss)."""
+            from rclpy.duration import Duration
+
+            deadline = time.monotonic() + timeout
+            for pub in list(self.publishers):
+                left = deadline - time.monotonic()
+                if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                    break
+
         def write_summary(self) -> None:
             path = self.param("summary_file")
             if path:
@@ -241,10 +254,23 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
               file=sys.stderr)
         return EXIT_BAD_INPUT
 
+    params_files = [argv[i + 1] for i in range(ros_at, len(argv) - 1) if argv[i] == "--params-file"]
+    try:  # a readable message (file, line, column) instead of rcl's parser error and a traceback
+        for f in params_files:
+            load_yaml(f)
+    except ConfigError as exc:
+        print(f"{prog}: error: params file {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rclpy's RCLError: a -p value or a params file rcl cannot parse
+        reason = re.sub(r",? at /\S+:\d+", "", str(exc)).strip()
+        print(f"{prog}: error: {reason}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     node = None
     code = EXIT_OK
     try:
@@ -277,7 +303,10 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             code = EXIT_FAILED
             print(f"{prog}: error: {node.failure}", file=sys.stderr)
     except ConfigError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        origin = ""
+        if params_files and (exc.file or "").startswith("node "):  # name the file the bad value came from
+            origin = f" (parameters from {', '.join(params_files)})"
+        print(f"{prog}: error: {exc}{origin}", file=sys.stderr)
         code = EXIT_BAD_INPUT
     except NodeExit as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -288,6 +317,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
                 node.finish()
                 node.summary["exit_code"] = code
                 node.write_summary()
+                node.wait_for_acks()
             except Exception as exc:
                 print(f"{prog}: error while finishing: {exc}", file=sys.stderr)
                 code = code or EXIT_FAILED

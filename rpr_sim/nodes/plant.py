@@ -126,6 +126,8 @@ def build_node():
             self.max_command_age_steps = 0
             self.in_safe_hold = False
             self.status_text = "starting"
+            self.warnings: dict[str, int] = {}  # warning kind -> how many
+            self.last_warning: dict[str, float] = {}  # warning kind -> wall time it was last logged
 
         # --- topics ---------------------------------------------------------------------------
         def start(self, executor) -> None:
@@ -155,7 +157,11 @@ def build_node():
                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
             self.set_status("waiting for peers")
-            self.wait_until_matched(executor, self.pub, subs)
+            try:
+                self.wait_until_matched(executor, self.pub, subs)
+            except NodeExit as exc:  # name the peers that never came, not only the topics
+                missing = sorted(self.peers - self.ready_peers)
+                raise NodeExit(exc.code, f"{exc}; not ready: {', '.join(missing)}" if missing else str(exc)) from None
             deadline = time.monotonic() + self.param("ready_timeout")
             while not self.stop_requested and not self.peers <= self.ready_peers:
                 if time.monotonic() > deadline:
@@ -234,10 +240,18 @@ def build_node():
             self.diagnostics_published = getattr(self, "diagnostics_published", 0) + 1  # for the no-loss check
 
         # --- inputs ---------------------------------------------------------------------------
+        def warn(self, kind: str, message: str) -> None:
+            """A warning: the first 10 of each kind, then at most one a second with the count so far
+            (rclpy's own throttle is per call site, so it would hide every other kind)."""
+            n = self.warnings[kind] = self.warnings.get(kind, 0) + 1
+            now = time.monotonic()
+            if n <= 10 or now - self.last_warning.get(kind, -math.inf) >= 1.0:
+                self.last_warning[kind] = now
+                self.get_logger().warning(message if n <= 10 else f"{message} ({n} so far)")
+
         def reject(self, reason: str, message: str) -> None:
             self.plant.counters.reject_command(reason)
-            self.get_logger().warning(f"effort command rejected ({reason}): {message}",
-                                      throttle_duration_sec=1.0)
+            self.warn(f"command.{reason}", f"effort command rejected ({reason}) at step {self.plant.k}: {message}")
 
         def on_command(self, msg) -> None:
             k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
@@ -275,16 +289,21 @@ def build_node():
         def on_contact(self, msg) -> None:
             k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
             w = C.wrench_array(msg)
+            clamped = self.plant.counters.clamped_wrenches
             try:
                 w = self.plant.check_contact(w)
             except CommandError as exc:
-                self.get_logger().warning(str(exc), throttle_duration_sec=1.0)
+                self.warn("contact.refused", f"{exc} at step {self.plant.k}: zero wrench applied")
                 w = np.zeros(6)
+            if self.plant.counters.clamped_wrenches > clamped:
+                self.warn("contact.clamped", f"contact force {np.linalg.norm(C.wrench_array(msg)[:3]):.6g} N "
+                          f"clamped to max_contact_force {self.plant.max_contact_force:g} N at step {self.plant.k}")
             if self.realtime:
                 self.latest_contact = w
                 return
             if k != self.plant.k:
                 self.plant.counters.reject_wrench("wrong_stamp")
+                self.warn("contact.wrong_stamp", f"contact wrench stamped step {k} refused at step {self.plant.k}")
                 return
             self.contact[k] = w
             self.try_step()

@@ -122,7 +122,12 @@ def build_node():
                 self.writer.add_topic(T.TF_STATIC, T.TOPICS[T.TF_STATIC].type, T.offered_qos_yaml(T.LATCHED_QOS))
                 self.writer.write(T.TF_STATIC, self.tf.encode_static(0), 0, 0)
                 self.tf_written[T.TF_STATIC] += 1
-            self.create_timer(self.param("flush_period"), self.writer.flush)
+            # on the wall clock: a use_sim_time timer would stop with /clock (a paused, done or stalled run)
+            # and leave the last messages in memory, where a SIGKILL loses them
+            from rclpy.clock import Clock, ClockType
+
+            self.create_timer(self.param("flush_period"), self.writer.flush,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
             self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
             self.announce_ready()
