@@ -140,6 +140,7 @@ def build_node():
             unpack = _STAMP.unpack_from
             tf = self.tf if topic == T.JOINT_STATES else None
             tf_written = self.tf_written
+            latched = topic in self.latched
 
             def on_message(data: bytes) -> None:
                 if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
@@ -147,8 +148,8 @@ def build_node():
                     t = sec * 1_000_000_000 + nsec
                     if t > self.last_stamp:
                         self.last_stamp = t
-                else:
-                    t = self.last_stamp
+                else:  # latched descriptions belong to the start of the run: deterministic, whenever they arrive
+                    t = 0 if latched else self.last_stamp
                 write(topic, data, t, t)
                 counts[topic] += 1
                 if tf is not None:  # /tf at the joint state's stamp, from its positions
