@@ -112,6 +112,16 @@ class Plant:
         self.effort_limit = model.effort_limit.copy() if effort_limit is None else np.asarray(effort_limit, float)
         self.max_contact_force = float(max_contact_force)
         self.safe_damping = (np.full(n, 5.0) if safe_damping is None else np.asarray(safe_damping, float))
+        # The safe hold's damping is held over a whole control period T: in discrete time it is stable only
+        # for D T / B_ii < 2. Clamp it to B_ii / T (half that bound) and say so (joint 3: B33 = 5.2e-3).
+        self.notes: list[str] = []
+        limit = np.diag(model.mass_matrix(self.q)) / (dt_ns * int(substeps) / 1e9)
+        over = self.safe_damping > limit
+        if over.any():
+            for i in np.nonzero(over)[0]:
+                self.notes.append(f"safe_damping on {model.joint_names[i]} lowered from {self.safe_damping[i]:g} to "
+                                  f"{limit[i]:.3g} (B_ii / T) so that the safe hold is stable at this control period")
+            self.safe_damping = np.minimum(self.safe_damping, limit)
         self.k = 0
         self.effort = np.zeros(n)
         self.h_e = np.zeros(6)

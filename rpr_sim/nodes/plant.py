@@ -100,6 +100,8 @@ def build_node():
                                    safe_damping=per_joint("safe_damping"))
             except ValueError as exc:
                 raise ConfigError(str(exc), file="node plant") from None
+            for note in self.plant.notes:
+                self.get_logger().warning(note)
             bad = np.nonzero((q0 < self.model.lower) | (q0 > self.model.upper))[0]
             if bad.size:
                 raise ConfigError(f"parameter 'initial_q': {self.model.joint_names[bad[0]]} = {q0[bad[0]]:g} is "

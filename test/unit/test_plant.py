@@ -1,0 +1,45 @@
+"""The plant core: the safe hold, saturation and the contact-wrench checks (no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rpr_sim.model import load_robot
+from rpr_sim.plant import CommandError, Plant
+
+
+@pytest.mark.parametrize("period", [0.001, 0.005, 0.02])
+def test_safe_hold_is_stable_at_any_control_period(period: float) -> None:
+    """D T / B_ii < 2 is needed in discrete time; the plant lowers a too-large D and says so."""
+    m = load_robot("rpr")
+    q0 = np.array([0.3, 0.05, 0.2])
+    p = Plant(m, q0, np.array([0.5, 0.1, 2.0]), dt=period, safe_damping=np.full(3, 5.0))
+    B = np.diag(m.mass_matrix(q0))
+    assert np.all(p.safe_damping * period / B <= 1.0 + 1e-12)
+    if period >= 0.005:
+        assert any("joint3" in n for n in p.notes)
+    for _ in range(round(2.0 / period)):
+        p.apply(p.safe_torque())
+    assert np.all(np.isfinite(p.q))
+    assert np.abs(p.qd).max() < 0.05, p.qd  # damped out, not oscillating
+    assert np.abs(p.q - q0).max() < 0.5
+
+
+def test_plant_saturates_and_counts() -> None:
+    m = load_robot("rpr")
+    p = Plant(m, np.zeros(3), np.zeros(3), dt=0.001)
+    p.apply(np.array([1e3, 0.0, -1e3]))
+    np.testing.assert_array_equal(p.effort, [m.effort_limit[0], 0.0, -m.effort_limit[2]])
+    assert p.counters.saturation_events == [1, 0, 1]
+
+
+def test_contact_wrench_checks() -> None:
+    p = Plant(load_robot("rpr"), np.zeros(3), np.zeros(3), dt=0.001, max_contact_force=100.0)
+    with pytest.raises(CommandError):
+        p.check_contact(np.array([np.nan, 0, 0, 0, 0, 0]))
+    w = p.check_contact(np.array([300.0, 400.0, 0, 0, 0, 0]))
+    assert np.linalg.norm(w[:3]) == pytest.approx(100.0)
+    assert p.counters.clamped_wrenches == 1
+    with pytest.raises(CommandError, match="joint names"):
+        p.check_command(np.zeros(3), ["a", "b", "c"])
