@@ -66,6 +66,7 @@ def build_node(scheme: str):
     from rpr_interfaces import convert as C
     from rpr_interfaces import markers as MK
     from rpr_interfaces import wire as W
+    from rpr_interfaces.topics import QosSpec
     from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
 
@@ -127,18 +128,21 @@ def build_node(scheme: str):
             q = C.qos()
             self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
             self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
-            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q)}
+            # realtime: keep only the newest input, so a controller that fell behind answers the newest state
+            # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
+            q_in = q if self.lockstep else C.qos(QosSpec(depth=1))
+            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q_in)}
             if "joint" in self.needs:
                 subs[T.JOINT_REFERENCE] = self.create_subscription(JointTrajectory, T.JOINT_REFERENCE,
-                                                                   self.on_joint, q)
+                                                                   self.on_joint, q_in)
             if "cartesian" in self.needs:
                 subs[T.CARTESIAN_REFERENCE] = self.create_subscription(
-                    MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q)
+                    MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q_in)
             if "force" in self.needs:
                 subs[T.FORCE_REFERENCE] = self.create_subscription(WrenchStamped, T.FORCE_REFERENCE,
-                                                                   self.on_force, q)
+                                                                   self.on_force, q_in)
             if "wrench" in self.needs:
-                subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q)
+                subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q_in)
             pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub}
             if self.markers:
                 self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
