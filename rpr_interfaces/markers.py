@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
+from rpr_sim.plant import quaternion_from_matrix as _plant_quaternion
 
 __all__ = [
     "FORCE_SCALE", "MARKERS_EVERY", "MARKER_ARRAY_TYPE", "compliant_frame", "controller_markers",
@@ -62,23 +63,8 @@ COLORS = {
 # --- geometry ------------------------------------------------------------------------------------
 
 def quaternion_from_matrix(R) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method), w >= 0."""
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
-        q = (0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s)
-    elif R[1, 1] > R[2, 2]:
-        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
-        q = ((R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s)
-    else:
-        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
-        q = ((R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s)
-    q = tuple(float(x) for x in q)
-    return q if q[3] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+    """(x, y, z, w) of a rotation matrix, w >= 0 (rpr_sim.plant.quaternion_from_matrix, as a tuple)."""
+    return tuple(float(x) for x in _plant_quaternion(np.asarray(R, dtype=float)))
 
 
 def quaternion_z_to(n) -> tuple[float, float, float, float]:
