@@ -204,7 +204,8 @@ def _min_span(ax, values: np.ndarray, span: float) -> None:
         ax.set_ylim(mid - span, mid + span)
 
 
-def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None) -> list[Path]:
+def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
+                 note: str = "") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -238,7 +239,13 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         for ax in axes[-1]:
             ax.set_xlabel("t [s]")
         fig.suptitle(title)
-        fig.tight_layout()
+        if note:
+            import textwrap
+
+            fig.tight_layout(rect=(0, 0.07, 1, 1))
+            fig.text(0.01, 0.01, textwrap.fill(note, 170), fontsize=7.5, va="bottom", wrap=True)
+        else:
+            fig.tight_layout()
         p = out / name
         fig.savefig(p, dpi=90)
         plt.close(fig)
@@ -366,7 +373,7 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         robot = load_robot(sc.robot)
         true = dict(zip(robot.parameter_names(), robot.parameters().tolist(), strict=True))
     title = name + (f" (report figure {sc.figure})" if sc and sc.figure else "")
-    paths = draw_figures(d, out / "figures", title, true) if figures else []
+    paths = draw_figures(d, out / "figures", title, true, sc.figure_note if sc else "") if figures else []
     lines = [f"# {name}", ""]
     if sc is not None:
         lines += [sc.description, "", f"- scheme: `{sc.scheme}`, robot: `{sc.robot}`, duration {sc.duration:g} s, "

@@ -2,6 +2,7 @@
 
     description: one line, shown by rpr-run --list
     figure: "3.2"                  # the report figure this reproduces (rpr-run --all runs these)
+    figure_note: "..."             # optional: an explanation printed under the tracking figure
     robot: rpr                     # config/robots/<name>.yaml or a path
     duration: 10.0                 # s of sim time
     mode: lockstep                 # or realtime
@@ -47,6 +48,7 @@ class Scenario:
     controller_params: dict[str, Any]
     metrics: dict[str, Any] = field(default_factory=dict)
     figure: str = ""
+    figure_note: str = ""
     raw: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -74,6 +76,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     name = Path(path).stem
     description = s.string("description")
     figure = str(s.raw("figure", ""))
+    figure_note = s.string("figure_note", "")
     robot_name = s.string("robot", "rpr")
     try:
         model = load_robot(robot_name)
@@ -160,6 +163,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
                     mode=mode, dt=dt, substeps=substeps, integrator=integrator, q0=q0, qd0=qd0, plant=plant,
                     references=references, environment=environment, scheme=scheme,
                     controller_robot=controller_robot, controller_params=params, metrics=metrics, figure=figure,
+                    figure_note=figure_note,
                     raw=data)
 
 

@@ -1,5 +1,6 @@
 description: "Operational-space PD + gravity compensation (eq 4.1): set-point regulation from an offset start, zero steady-state error"
 figure: "4.2"
+figure_note: "Why some axes converge slowly (the report's observation): with the same K_P, K_D on every axis, each direction of the operational-space inertia Λ(q) = (J B⁻¹ Jᵀ)⁻¹ is its own mass-spring-damper. Here Λ has eigenvalues 2.84 kg (mostly z), 1.24 kg (x) and 0.20 kg (y): the heavy directions decay like exp(−K_D t / 2Λ), so z settles last, then x; y is fast but carries part of the slow z mode."
 robot: rpr
 duration: 6.0
 physics: {dt: 0.001, substeps: 1, integrator: rk4}
