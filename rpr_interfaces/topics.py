@@ -48,6 +48,8 @@ TOPICS: dict[str, Topic] = {t.name: t for t in [
           "counters: rejected commands and wrenches, saturation, latency, deadline misses, watchdog"),
     Topic("/controller/state", "sensor_msgs/msg/JointState", "controller",
           "self-describing diagnostics: name[i] labels position[i] (errors, estimates, frames)"),
+    Topic("/controller/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "controller",
+          "refused inputs by kind (wrong size, non-finite, empty), published when one is refused"),
     Topic("/robot_description", "std_msgs/msg/String", "plant",
           "the URDF of the simulated robot (rpr_sim.urdf), transient local, once"),
     Topic("/environment/markers", "visualization_msgs/msg/MarkerArray", "environment",
@@ -73,6 +75,7 @@ FORCE_REFERENCE = "/force_reference"
 EFFORT_COMMAND = "/effort_command"
 PLANT_DIAGNOSTICS = "/plant/diagnostics"
 CONTROLLER_STATE = "/controller/state"
+CONTROLLER_DIAGNOSTICS = "/controller/diagnostics"
 ROBOT_DESCRIPTION = "/robot_description"
 ENVIRONMENT_MARKERS = "/environment/markers"
 CONTROLLER_MARKERS = "/controller/markers"

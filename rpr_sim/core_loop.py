@@ -77,7 +77,7 @@ def recorded_topics(world: World) -> dict[str, str]:
         names.append(T.CONTACT_WRENCH)
     names += [{"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}[k]
               for k in ("joint", "cartesian", "force") if k in world.references]
-    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.ROBOT_DESCRIPTION]
+    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_DIAGNOSTICS, T.ROBOT_DESCRIPTION]
     if world.contact is not None:
         names.append(T.ENVIRONMENT_MARKERS)
     if MK.has_markers(world.controller.law.NEEDS):

@@ -129,7 +129,8 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
             "expected_subscribers": expected(T.CONTACT_WRENCH, T.ENVIRONMENT_MARKERS)}))
     nodes.append(NodeSpec(sc.scheme, sc.scheme, {
         "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
-        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_MARKERS),
+        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_MARKERS,
+                                         T.CONTROLLER_DIAGNOSTICS),
         **law_ros_params(sc.scheme, sc.controller_params)}))
     if record:
         nodes.append(NodeSpec("recorder", "recorder", {

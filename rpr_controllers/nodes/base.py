@@ -56,6 +56,7 @@ def law_params(law_cls) -> tuple[Param, ...]:
 
 
 def build_node(scheme: str):
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from rcl_interfaces.msg import SetParametersResult
     from sensor_msgs.msg import JointState
@@ -71,6 +72,7 @@ def build_node(scheme: str):
     from rpr_sim.model import load_robot
 
     JS_T = T.TOPICS[T.EFFORT_COMMAND].type
+    DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 
     law_cls = load_law(scheme)
     RprNode = make_node_class()
@@ -98,7 +100,8 @@ def build_node(scheme: str):
             self.force: dict[int, np.ndarray] = {}
             self.wrench: dict[int, np.ndarray] = {}
             self.latest: dict[str, Any] = {}
-            self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0}
+            self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0, T.CONTROLLER_DIAGNOSTICS: 0}
+            self.last_t = 0  # the newest state stamp seen (stamps a refusal of an unstamped input)
             self.markers = MK.has_markers(self.needs)  # /controller/markers every MK.MARKERS_EVERY answers
             if self.markers:
                 self.published[T.CONTROLLER_MARKERS] = 0
@@ -143,7 +146,9 @@ def build_node(scheme: str):
                                                                    self.on_force, q_in)
             if "wrench" in self.needs:
                 subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q_in)
-            pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub}
+            self.diag_pub = self.create_publisher(DiagnosticArray, T.CONTROLLER_DIAGNOSTICS, q)
+            pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub,
+                    T.CONTROLLER_DIAGNOSTICS: self.diag_pub}
             if self.markers:
                 self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
                     MarkerArray, T.CONTROLLER_MARKERS, q)
@@ -157,6 +162,11 @@ def build_node(scheme: str):
             self.refused += 1
             self.refused_by[what] = self.refused_by.get(what, 0) + 1
             n = self.refused_by[what]
+            counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
+            msg = W.diagnostics(t if t is not None else self.last_t, scheme, counts, f"{what} refused", level=1)
+            msg["status"][0]["name"] = scheme
+            self.diag_pub.publish(W.encode(DIAG_T, msg))  # the counter on a diagnostics topic (issue 9)
+            self.published[T.CONTROLLER_DIAGNOSTICS] += 1
             now = time.monotonic()
             if n <= 10 or now - self.last_warning.get(what, -math.inf) >= 1.0:  # the first 10, then 1 a second
                 self.last_warning[what] = now
@@ -178,6 +188,7 @@ def build_node(scheme: str):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
             self.states[t] = State(q, qd)
+            self.last_t = max(self.last_t, t)
             self.try_compute(t)
 
         def on_joint(self, msg) -> None:

@@ -234,6 +234,7 @@ def test_controller_refuses_bad_references_holds_the_last_valid_one_and_keeps_th
         np.testing.assert_array_equal(got[k], expected[k], err_msg=f"step {k}")
     summary = ctrl.summary()
     assert summary["refused_inputs"] == 4 and summary["refused_by_input"] == {"joint reference": 4}
+    assert summary["published"][T.CONTROLLER_DIAGNOSTICS] == 4  # one counter update per refusal, on a topic
     log = ctrl.output()
     assert "joint reference refused at t = 0.005 s: expected 3 finite positions, velocities and accelerations, " \
            "got [[0.1, 0.2]," in log, log

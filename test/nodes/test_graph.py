@@ -25,7 +25,9 @@ def metadata(bag: Path) -> dict[str, Any]:
 
 
 def metadata_counts(bag: Path) -> dict[str, int]:
-    return {t["topic_metadata"]["name"]: t["message_count"] for t in metadata(bag)["topics_with_message_count"]}
+    """Message counts of the topics that hold messages (e.g. /controller/diagnostics stays empty in a clean run)."""
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in metadata(bag)["topics_with_message_count"]
+            if t["message_count"]}
 
 
 def raw_messages(bag: Path) -> dict[str, list[tuple[int, int, bytes]]]:
@@ -186,7 +188,7 @@ def test_bag_reads_back_with_the_mcap_ros2_decoder(demo_runs):
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
             assert msg is not None
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        stats = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+        stats = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items() if n}
     assert counts == metadata_counts(bag) == stats
 
 
@@ -215,7 +217,7 @@ def test_no_message_lost_at_1khz_over_10_s(tmp_path, demo_yaml):
         assert count == n, f"{topic}: {node} published {n}, the bag holds {count}"
     received = summaries["recorder"]["received"]
     for topic, n in received.items():
-        assert in_meta[topic] == n, topic
+        assert in_meta.get(topic, 0) == n, topic
     # and the counts are the ones lockstep implies: one per step on each stream
     for topic in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.JOINT_REFERENCE):
         assert in_meta[topic] == steps + 1, topic
