@@ -329,8 +329,10 @@ def test_recorder_sigkill_mid_run_rpr_bag_recover_keeps_everything_up_to_the_las
     old = sum(1 for a in arrivals if a < t_kill - 1.0)  # seen by the probe > 5 flush periods before the kill
     at_kill = sum(1 for a in arrivals if a <= t_kill)
     assert 0 < old <= n <= at_kill + 50, (old, n, at_kill)
-    for topic in (T.CLOCK, T.EE_POSE, T.EFFORT_COMMAND, T.JOINT_REFERENCE):  # the other topics: same prefix
-        assert abs(len(data[topic]) - n) <= 50, (topic, len(data[topic]), n)
+    for topic in (T.CLOCK, T.EE_POSE, T.EFFORT_COMMAND, T.JOINT_REFERENCE):  # the other topics: gap-free too
+        stamps = [t for t, _ in data[topic]]
+        assert stamps and stamps == [k * PERIOD for k in range(len(stamps))], topic
+        assert len(stamps) <= at_kill + 50, (topic, len(stamps), at_kill)
     print(f"\nrecorder SIGKILL at state {at_kill}: {n} states recovered ({old} were older than 1 s)")
 
 

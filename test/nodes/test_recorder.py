@@ -95,6 +95,8 @@ def test_recorder_closes_the_bag_on_signal_mid_run_and_every_node_exits_0(ros, d
         assert meta[topic] == n, topic
     assert set(recorded) <= set(meta)
     for topic in recorded:
+        if topic == T.CONTROLLER_DIAGNOSTICS:  # published only when an input is refused: none in a clean run
+            continue
         assert meta[topic] > 0, f"nothing recorded on {topic}"
     assert meta[T.JOINT_STATES] >= 500
 
