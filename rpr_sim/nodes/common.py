@@ -57,6 +57,9 @@ COMMON_PARAMS = (
     Param("expected_subscribers", [""], "topic=count pairs: wait until each published topic has at least "
           "count matched subscribers before announcing ready"),
     Param("summary_file", "", "if set, write a JSON summary (counts, statistics) here on shutdown"),
+    Param("ack_timeout", 5.0, "on shutdown: wait this long at most for every reliable subscriber to acknowledge "
+          "what was published (a subscriber that fell behind, e.g. a frozen recorder, gets the rest by DDS "
+          "retransmission, which Fast DDS triggers with a 3 s heartbeat)", min=0.0, max=600.0),
 )
 
 
@@ -211,17 +214,19 @@ def make_node_class():
         def finish(self) -> None:
             """Called once on shutdown (SIGINT/SIGTERM or done)."""
 
-        def wait_for_acks(self, timeout: float = 2.0) -> None:
+        def wait_for_acks(self, timeout: float) -> list[str]:
             """Before the node goes: let every reliable subscriber acknowledge what was published.
             Destroying a publisher drops the samples still in flight (the last state, which a recorder
-            slower than the probe would then miss)."""
+            slower than the probe would then miss). Returns the topics not acknowledged in time."""
             from rclpy.duration import Duration
 
             deadline = time.monotonic() + timeout
+            missing = []
             for pub in list(self.publishers):
-                left = deadline - time.monotonic()
-                if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
-                    break
+                left = max(deadline - time.monotonic(), 0.0)
+                if not pub.wait_for_all_acked(Duration(seconds=left)):
+                    missing.append(pub.topic_name)
+            return missing
 
         def write_summary(self) -> None:
             path = self.param("summary_file")
@@ -316,8 +321,13 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             try:
                 node.finish()
                 node.summary["exit_code"] = code
+                unacked = node.wait_for_acks(node.param("ack_timeout"))
+                if unacked:
+                    node.get_logger().warning(
+                        f"not acknowledged within ack_timeout={node.param('ack_timeout'):g} s by every subscriber "
+                        f"(a subscriber died or lags; it misses the rest): {', '.join(unacked)}")
+                node.summary["unacknowledged"] = unacked
                 node.write_summary()
-                node.wait_for_acks()
             except Exception as exc:
                 print(f"{prog}: error while finishing: {exc}", file=sys.stderr)
                 code = code or EXIT_FAILED

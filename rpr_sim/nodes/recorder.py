@@ -171,7 +171,9 @@ def build_node():
             executor = getattr(self, "executor", None)
             if executor is not None:
                 start = time.monotonic()
-                self.last_receive = min(self.last_receive, start)
+                # idle counts from the later of the drain's start and the last message: samples that DDS
+                # has already acknowledged to their writer may still wait in the executor's queue
+                self.last_receive = max(self.last_receive, start)
                 while (time.monotonic() - self.last_receive < self.param("drain_idle")
                        and time.monotonic() - start < self.param("drain_timeout")):
                     executor.spin_once(timeout_sec=0.05)

@@ -137,7 +137,37 @@ def test_a_lagging_recorder_loses_nothing_when_a_producer_stops(ros):
         recorder.popen.send_signal(signal.SIGCONT)
     assert trajectory.wait() == EXIT_OK, trajectory.tail()
     assert trajectory.summary()["published"] == {T.JOINT_REFERENCE: n}
+    assert trajectory.summary()["unacknowledged"] == []
     assert len(refs) == n
     assert recorder.stop(signal.SIGINT) == EXIT_OK, recorder.tail()
     assert recorder.summary()["received"][T.JOINT_REFERENCE] == n
     assert metadata_counts(ros.dir / "bag")[T.JOINT_REFERENCE] == n
+
+
+@pytest.mark.ros
+def test_a_producer_that_stops_before_a_frozen_subscriber_acknowledged_says_so(ros):
+    """No silent loss: past ack_timeout the trajectory goes, names the topic in its log and summary."""
+    from rosgraph_msgs.msg import Clock
+
+    from rpr_interfaces import convert as C
+
+    clock = ros.publisher(T.CLOCK)
+    ros.subscribe(T.JOINT_REFERENCE)
+    recorder = ros.launch("recorder", {"bag_dir": str(ros.dir / "bag"), "topics": [T.JOINT_REFERENCE]})
+    trajectory = ros.launch("trajectory", {
+        "joint_reference": "{type: setpoint, value: [0, 0.05, 0]}", "duration": 5.0, "ack_timeout": 0.5,
+        "expected_subscribers": [f"{T.JOINT_REFERENCE}=2"]},
+        ready=[ros.node_ready("trajectory"), ros.node_ready("recorder"), ros.matched(clock)])
+    recorder.popen.send_signal(signal.SIGSTOP)
+    try:
+        for k in range(2000):  # more than the shared-memory port queue (512) holds
+            msg = Clock()
+            msg.clock = C.stamp(k * 1_000_000)
+            clock.publish(msg)
+        ros.wait_for(ros.got(T.JOINT_REFERENCE, 2000))
+        assert trajectory.stop(signal.SIGINT) == EXIT_OK, trajectory.tail()
+    finally:
+        recorder.popen.send_signal(signal.SIGCONT)
+    assert trajectory.summary()["unacknowledged"] == [T.JOINT_REFERENCE]
+    assert "not acknowledged within ack_timeout=0.5 s" in trajectory.output()
+    assert recorder.stop(signal.SIGINT) == EXIT_OK, recorder.tail()
