@@ -8,11 +8,12 @@ graph and the in-process run produce byte-identical messages.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Sequence
 from typing import Any
 
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
-from rpr_sim.bag import encode_cdr
+from rpr_sim.bag import encode_cdr, f64_sequences_format, header_and_names_bytes
 
 _ZERO3 = {"x": 0.0, "y": 0.0, "z": 0.0}
 
@@ -90,3 +91,117 @@ TYPES = {
 def encode(type_name: str, msg: dict[str, Any]) -> bytes:
     """CDR bytes (with the encapsulation header) ready for Publisher.publish or a bag."""
     return encode_cdr(type_name, msg)
+
+
+# --- fixed layouts: the hot messages as one struct.pack ------------------------------------------
+# In a run the strings (frames, joint names, labels) and the vector lengths never change, so each
+# hot message is a constant prefix and a fixed run of numbers: one struct.pack (~1 µs) instead of a
+# dict and the generic encoder (~5-10 µs). Byte-identical to encode(TYPE, builder(...)) (test_wire).
+
+_CDR_HEADER = b"\x00\x01\x00\x00"
+_CLOCK = struct.Struct("<4siI")
+
+
+def clock_bytes(t_ns: int) -> bytes:
+    """rosgraph_msgs/msg/Clock at t_ns."""
+    sec, nsec = divmod(t_ns, NS_PER_S)
+    return _CLOCK.pack(_CDR_HEADER, sec, nsec)
+
+
+class JointStateBytes:
+    """sensor_msgs/msg/JointState with fixed names and fixed lengths of position, velocity and effort
+    (0 = the field is empty). Call with the non-empty vectors, in that order."""
+
+    def __init__(self, names: Sequence[str], position: int, velocity: int, effort: int, frame_id: str = ""):
+        self.counts = (position, velocity, effort)
+        self.names = list(names)
+        pre = header_and_names_bytes(frame_id, self.names)
+        fmt, _ = f64_sequences_format(12 + len(pre), self.counts)
+        self._pack = struct.Struct(f"<4siI{len(pre)}s" + fmt).pack
+        self._pre = pre
+        self._sizes = [n for n in self.counts if n]
+
+    def __call__(self, t_ns: int, *vectors: Any) -> bytes:
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        args: list[Any] = [_CDR_HEADER, sec, nsec, self._pre]
+        if len(vectors) != len(self._sizes):
+            raise ValueError(f"JointState: expected {len(self._sizes)} vectors, got {len(vectors)}")
+        vs = iter(vectors)
+        for n in self.counts:
+            args.append(n)
+            if n:
+                v = next(vs)
+                v = v.tolist() if hasattr(v, "tolist") else list(v)
+                if len(v) != n:
+                    raise ValueError(f"JointState: expected {n} values, got {len(v)}")
+                args += v
+        return self._pack(*args)
+
+
+class _StampedFixed:
+    """A stamped message whose body after the header is a fixed number of doubles."""
+
+    def __init__(self, n: int, frame_id: str):
+        e = frame_id.encode("utf-8")
+        fid = struct.pack("<I", len(e) + 1) + e + b"\0"
+        pad = (4 - (12 + len(fid))) & 7  # the doubles are 8-aligned, counted from after the CDR header
+        self._pack = struct.Struct(f"<4siI{len(fid) + pad}s{n}d").pack
+        self._fid = fid + b"\0" * pad
+        self.n = n
+
+
+class PoseBytes(_StampedFixed):
+    """geometry_msgs/msg/PoseStamped: position (3) and orientation x, y, z, w (4)."""
+
+    def __init__(self, frame_id: str = BASE_FRAME):
+        super().__init__(7, frame_id)
+
+    def __call__(self, t_ns: int, p: Any, quat_xyzw: Any) -> bytes:
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        return self._pack(_CDR_HEADER, sec, nsec, self._fid, *_floats(p, 3), *_floats(quat_xyzw, 4))
+
+
+class SixBytes(_StampedFixed):
+    """geometry_msgs/msg/TwistStamped or WrenchStamped: six doubles (linear/force, angular/torque); a
+    3-vector gets a zero torque."""
+
+    def __init__(self, frame_id: str = BASE_FRAME):
+        super().__init__(6, frame_id)
+
+    def __call__(self, t_ns: int, v: Any) -> bytes:
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        v = v.tolist() if hasattr(v, "tolist") else list(v)
+        if len(v) == 3:
+            v += (0.0, 0.0, 0.0)
+        elif len(v) < 6:
+            raise ValueError(f"expected 3 or 6 values, got {len(v)}")
+        return self._pack(_CDR_HEADER, sec, nsec, self._fid, *v[:6])
+
+
+class JointReferenceBytes:
+    """trajectory_msgs/msg/JointTrajectory with one point: positions, velocities, accelerations."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = ""):
+        n = self.n = len(names)
+        pre = header_and_names_bytes(frame_id, list(names))
+        o = 12 + len(pre)
+        pad = -o & 3
+        fmt = f"<4siI{len(pre)}s" + "x" * pad + "I"
+        seqs, o = f64_sequences_format(o + pad + 4, (n, n, n, 0))
+        pad = -o & 3
+        self._pack = struct.Struct(fmt + seqs + "x" * pad + "iI").pack
+        self._pre = pre
+
+    def __call__(self, t_ns: int, q: Any, qd: Any, qdd: Any) -> bytes:
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        n = self.n
+        return self._pack(_CDR_HEADER, sec, nsec, self._pre, 1, n, *_floats(q, n), n, *_floats(qd, n), n,
+                          *_floats(qdd, n), 0, 0, 0)
+
+
+def _floats(v: Any, n: int) -> list[float]:
+    """A vector as a list of exactly n floats (numpy's tolist is the fast way), or ValueError."""
+    out = v.tolist() if hasattr(v, "tolist") else list(v)
+    if len(out) != n:
+        raise ValueError(f"expected {n} values, got {len(out)}")
+    return out

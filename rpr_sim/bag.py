@@ -51,7 +51,7 @@ import struct
 import sys
 import threading
 import zlib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -553,12 +553,13 @@ _js_prefix: dict[tuple[bytes, tuple[str, ...]], bytes] = {}
 _js_tail: dict[tuple[int, int, int, int], Callable[..., bytes]] = {}
 
 
-def _js_tail_packer(offset: int, n_pos: int, n_vel: int, n_eff: int) -> Callable[..., bytes]:
-    """A struct packer for JointState's three float64 sequences starting at an absolute buffer
-    offset (CDR header included), with the alignment padding as pad bytes."""
-    fmt = "<"
+def f64_sequences_format(offset: int, counts: Sequence[int]) -> tuple[str, int]:
+    """The struct format (no byte order) of consecutive float64 sequences, each a uint32 count and its
+    doubles, starting at an absolute buffer offset (CDR header included), with the CDR alignment
+    padding as pad bytes; and the offset after them. Pack it with (count, *values) per sequence."""
+    fmt = ""
     o = offset
-    for n in (n_pos, n_vel, n_eff):
+    for n in counts:
         pad = -o & 3
         fmt += "x" * pad + "I"
         o += pad + 4
@@ -566,7 +567,22 @@ def _js_tail_packer(offset: int, n_pos: int, n_vel: int, n_eff: int) -> Callable
             pad = (4 - o) & 7
             fmt += "x" * pad + f"{n}d"
             o += pad + 8 * n
-    return struct.Struct(fmt).pack
+    return fmt, o
+
+
+def header_and_names_bytes(frame_id: str, names: Sequence[str]) -> bytes:
+    """The CDR bytes after a Header's stamp: its frame_id, then a string sequence (JointState.name,
+    JointTrajectory.joint_names), as they sit at buffer offset 12."""
+    b = bytearray(_HDR)
+    b += b"\0" * 8
+    b += _cdr_string(frame_id)
+    _put_strings(b, names)
+    return bytes(b[12:])
+
+
+def _js_tail_packer(offset: int, n_pos: int, n_vel: int, n_eff: int) -> Callable[..., bytes]:
+    """A struct packer for JointState's three float64 sequences starting at an absolute buffer offset."""
+    return struct.Struct("<" + f64_sequences_format(offset, (n_pos, n_vel, n_eff))[0]).pack
 
 
 def _small_f64_list(v: Any) -> Any:
@@ -966,6 +982,32 @@ class _McapWriter:
         if self._size >= self._chunk_size:
             self.end_chunk()
 
+    def add_messages(self, items: Sequence[tuple[int, int, bytes]], log_time: int) -> None:
+        """add_message for several messages with one log (= publish) time: (channel, sequence, data)."""
+        parts, index, size = self._parts, self._index, self._size
+        pack = _p_msg_record
+        for channel_id, sequence, data in items:
+            n = len(data)
+            parts.append(pack(_OP_MESSAGE, 22 + n, channel_id, sequence, log_time, log_time))
+            parts.append(data)
+            idx = index.get(channel_id)
+            if idx is None:
+                idx = index[channel_id] = []
+            idx.append(log_time)
+            idx.append(size)
+            size += 31 + n
+        self._size = size
+        if self._cn:
+            if log_time < self._cstart:
+                self._cstart = log_time
+            if log_time > self._cend:
+                self._cend = log_time
+        else:
+            self._cstart = self._cend = log_time
+        self._cn += len(items)
+        if size >= self._chunk_size:
+            self.end_chunk()
+
     def end_chunk(self) -> None:
         """Write the chunk being built (if it has messages) and its message indexes."""
         if not self._cn:
@@ -1227,6 +1269,31 @@ class BagWriter:
         if type(data) is not bytes:
             data = bytes(data)  # the chunk keeps a reference until it is written
         self._write(t, data, log_time_ns, publish_time_ns)
+
+    def write_step(self, log_time_ns: int, items: Sequence[tuple[str, bytes]]) -> None:
+        """Write several already serialised messages logged (and published) at one time: what a
+        simulation step produces. The same records as ``write`` one by one, with one lock and one pass."""
+        log_time_ns = int(log_time_ns)
+        topics = self._topics
+        records = []
+        with self._lock:
+            if self._closed:
+                raise ValueError(f"bag {self.path} is closed")
+            resolved = []
+            for name, data in items:  # every topic first: a bad one writes nothing
+                t = topics.get(name)
+                if t is None:
+                    raise KeyError(f"topic {name!r} was not added to the bag (call add_topic first)")
+                resolved.append((t, data if type(data) is bytes else bytes(data)))
+            for t, data in resolved:
+                records.append((t.channel_id, t.count & 0xFFFFFFFF, data))
+                t.count += 1
+            self._writer.add_messages(records, log_time_ns)
+            self._total += len(records)
+            if self._start is None or log_time_ns < self._start:
+                self._start = log_time_ns
+            if log_time_ns > self._end:
+                self._end = log_time_ns
 
     def write_message(self, topic: str, msg: Any, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Serialise a plain-Python message (module doc) of the topic's type and write it."""

@@ -28,6 +28,7 @@ import numpy as np
 from rpr_controllers.base import Controller, References, State, load_law
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
+from rpr_interfaces import wire as W
 from rpr_sim.bag import BagWriter, encode_cdr
 from rpr_sim.contact import contact_from_config
 from rpr_sim.model import load_robot
@@ -36,6 +37,8 @@ from rpr_sim.scenario import Scenario
 from rpr_sim.trajectories import reference_from_config
 
 DIAGNOSTICS_EVERY = 100  # steps; the plant node's default
+DIAG_T = T.TOPICS[T.PLANT_DIAGNOSTICS].type
+CART_T = T.TOPICS[T.CARTESIAN_REFERENCE].type
 
 
 @dataclass
@@ -100,19 +103,6 @@ class RunResult:
     sim_time: float = 0.0
 
 
-def _header(t_ns: int, frame: str = T.BASE_FRAME) -> dict:
-    return {"stamp": {"sec": t_ns // T.NS_PER_S, "nanosec": t_ns % T.NS_PER_S}, "frame_id": frame}
-
-
-def _vec3(v) -> dict:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _wrench(t_ns: int, w) -> dict:
-    return {"header": _header(t_ns), "wrench": {"force": _vec3(w[:3]), "torque": _vec3(w[3:6]) if len(w) >= 6
-                                                else _vec3((0.0, 0.0, 0.0))}}
-
-
 def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True) -> RunResult:
     """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given."""
     world = build_world(sc)
@@ -139,13 +129,16 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
         if contact is not None:
             writer.write(T.ENVIRONMENT_MARKERS, MK.encode(MK.environment_markers(contact.describe())), 0)
         marker_model = load_robot(sc.controller_robot)  # fk for the markers, apart from the law's model
-    write = writer.write_message if writer else None
+    nq = model.nq
+    js_bytes = W.JointStateBytes(names, nq, nq, nq)  # the same bytes the nodes publish (wire.py)
+    cmd_bytes = W.JointStateBytes(names, 0, 0, nq)
+    ref_bytes = W.JointReferenceBytes(names)
+    pose_bytes, six_bytes, state_bytes = W.PoseBytes(), W.SixBytes(), None
     counts: dict[str, int] = dict.fromkeys(topics, 0)
     if writer is not None:
         counts.update({T.TF: 0, T.TF_STATIC: 1, T.ROBOT_DESCRIPTION: 1})
         if contact is not None:
             counts[T.ENVIRONMENT_MARKERS] = 1
-    ref_topics = {"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}
     start = time.perf_counter()
     try:
         for k in range(N + 1):
@@ -157,47 +150,35 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
             reference = References(joint=sampled.get("joint"), cartesian=sampled.get("cartesian"),
                                    force=sampled["force"][0] if "force" in sampled else None)
             tau = controller.step(t, State(o.q, o.qd), reference, o.ee_wrench if needs_wrench else None)
-            if write is not None:
-                h = _header(t_ns)
-                hs = _header(t_ns, "")
-                write(T.CLOCK, {"clock": h["stamp"]}, t_ns)
-                write(T.JOINT_STATES, {"header": hs, "name": names, "position": o.q, "velocity": o.qd,
-                                       "effort": o.effort}, t_ns)
-                writer.write(T.TF, tf.encode(t_ns, o.q), t_ns)  # what the recorder derives from /joint_states
-                write(T.EE_POSE, {"header": h, "pose": {"position": _vec3(o.ee_position),
-                                                        "orientation": tuple(float(x) for x in o.ee_quaternion)}},
-                      t_ns)
-                write(T.EE_TWIST, {"header": h, "twist": {"linear": _vec3(o.ee_twist[:3]),
-                                                          "angular": _vec3(o.ee_twist[3:])}}, t_ns)
-                write(T.EE_WRENCH, _wrench(t_ns, o.ee_wrench), t_ns)
+            if writer is not None:
+                msgs = [(T.CLOCK, W.clock_bytes(t_ns)), (T.JOINT_STATES, js_bytes(t_ns, o.q, o.qd, o.effort)),
+                        (T.TF, tf.encode(t_ns, o.q.tolist())),  # what the recorder derives from /joint_states
+                        (T.EE_POSE, pose_bytes(t_ns, o.ee_position, o.ee_quaternion)),
+                        (T.EE_TWIST, six_bytes(t_ns, o.ee_twist)), (T.EE_WRENCH, six_bytes(t_ns, o.ee_wrench))]
+                put = msgs.append
                 if k % DIAGNOSTICS_EVERY == 0:
-                    write(T.PLANT_DIAGNOSTICS, diagnostics_message(t_ns, model.name, plant), t_ns)
-                    counts[T.PLANT_DIAGNOSTICS] += 1
+                    put((T.PLANT_DIAGNOSTICS, W.encode(DIAG_T, W.diagnostics(t_ns, model.name,
+                                                                             plant.counters.values(), "running"))))
                 for kind, (p, v, a) in sampled.items():
                     if kind == "joint":
-                        msg = {"header": hs, "joint_names": names,
-                               "points": [{"positions": p, "velocities": v, "accelerations": a}]}
+                        put((T.JOINT_REFERENCE, ref_bytes(t_ns, p, v, a)))
                     elif kind == "cartesian":
-                        msg = {"header": h, "joint_names": ["ee"], "points": [{
-                            "transforms": [{"translation": _vec3(p), "rotation": (0.0, 0.0, 0.0, 1.0)}],
-                            "velocities": [{"linear": _vec3(v)}], "accelerations": [{"linear": _vec3(a)}]}]}
+                        put((T.CARTESIAN_REFERENCE, W.encode(CART_T, W.cartesian_reference(t_ns, p, v, a))))
                     else:
-                        msg = _wrench(t_ns, p)
-                    write(ref_topics[kind], msg, t_ns)
-                    counts[ref_topics[kind]] += 1
+                        put((T.FORCE_REFERENCE, six_bytes(t_ns, p)))
                 if contact_w is not None:
-                    write(T.CONTACT_WRENCH, _wrench(t_ns, contact_w), t_ns)
-                    counts[T.CONTACT_WRENCH] += 1
-                write(T.EFFORT_COMMAND, {"header": hs, "name": names, "effort": tau}, t_ns)
+                    put((T.CONTACT_WRENCH, six_bytes(t_ns, contact_w)))
+                put((T.EFFORT_COMMAND, cmd_bytes(t_ns, tau)))
                 labels, values = controller.law.diagnostics()
-                write(T.CONTROLLER_STATE, {"header": hs, "name": labels, "position": values}, t_ns)
+                if state_bytes is None or state_bytes.names != labels:
+                    state_bytes = W.JointStateBytes(labels, len(values), 0, 0)
+                put((T.CONTROLLER_STATE, state_bytes(t_ns, values)))
                 if markers and (controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as the controller node does
-                    writer.write(T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
+                    put((T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
                         t_ns, law=controller.law, model=marker_model, q=o.q, reference=reference,
-                        wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values)), t_ns)
-                    counts[T.CONTROLLER_MARKERS] += 1
-                for topic in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.EFFORT_COMMAND,
-                              T.CONTROLLER_STATE, T.TF):
+                        wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values))))
+                writer.write_step(t_ns, msgs)
+                for topic, _ in msgs:
                     counts[topic] += 1
             if k < N:
                 plant.apply(tau, plant.check_contact(contact_w) if contact_w is not None else None)
@@ -210,10 +191,3 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
     return RunResult(steps=N, wall_time=wall, bag_dir=str(bag_dir) if writer else None, published=counts,
                      final_q=plant.q.copy(), sim_time=N * plant.period_ns / 1e9)
 
-
-def diagnostics_message(t_ns: int, robot: str, plant: Plant, message: str = "running", level: int = 0) -> dict:
-    """The /plant/diagnostics content (the same keys and formatting as the plant node's)."""
-    values = [{"key": k, "value": f"{v:.6g}" if isinstance(v, float) else str(v)}
-              for k, v in plant.counters.values().items()]
-    return {"header": _header(t_ns, ""), "status": [{"level": level, "name": "plant", "message": message,
-                                                    "hardware_id": robot, "values": values}]}

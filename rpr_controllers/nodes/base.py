@@ -71,7 +71,6 @@ def build_node(scheme: str):
     from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
 
-    JS_T = T.TOPICS[T.EFFORT_COMMAND].type
     DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 
     law_cls = load_law(scheme)
@@ -130,6 +129,8 @@ def build_node(scheme: str):
         def start(self, executor) -> None:
             q = C.qos()
             self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
+            self.cmd_bytes = W.JointStateBytes(self.model.joint_names, 0, 0, self.model.nq)
+            self.state_bytes = None  # built on the first command (the law's diagnostic labels)
             self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
             # realtime: keep only the newest input, so a controller that fell behind answers the newest state
             # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
@@ -265,10 +266,11 @@ def build_node(scheme: str):
             except FloatingPointError as exc:
                 self.refuse("command", str(exc))
                 return
-            names = self.model.joint_names
-            self.cmd_pub.publish(W.encode(JS_T, W.joint_state(t, names, None, None, tau)))  # bytes (wire.py)
+            self.cmd_pub.publish(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
             labels, values = self.law.diagnostics()
-            self.state_pub.publish(W.encode(JS_T, W.joint_state(t, labels, values, None, None)))
+            if self.state_bytes is None or self.state_bytes.names != labels:
+                self.state_bytes = W.JointStateBytes(labels, len(values), 0, 0)
+            self.state_pub.publish(self.state_bytes(t, values))
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
             if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
@@ -279,7 +281,8 @@ def build_node(scheme: str):
             newly = self.law.saturated & ~self.saturation_reported
             if newly.any():
                 self.saturation_reported |= newly
-                self.get_logger().warning(f"effort saturated on {[names[i] for i in np.nonzero(newly)[0]]} "
+                joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
+                self.get_logger().warning(f"effort saturated on {joints} "
                                           f"at t = {T.seconds(t):.3f} s (limits {self.model.effort_limit.tolist()})")
 
         def finish(self) -> None:

@@ -45,7 +45,6 @@ def build_node():
     from rpr_interfaces import markers as MK
     from rpr_interfaces import wire as W
 
-    WRENCH_T = T.TOPICS[T.CONTACT_WRENCH].type
 
     RprNode = make_node_class()
 
@@ -62,6 +61,7 @@ def build_node():
         def start(self, executor) -> None:
             q = C.qos()
             self.pub = self.create_publisher(WrenchStamped, T.CONTACT_WRENCH, q)
+            self.wrench_bytes = W.SixBytes()
             subs = {T.EE_POSE: self.create_subscription(PoseStamped, T.EE_POSE, self.on_pose, q),
                     T.EE_TWIST: self.create_subscription(TwistStamped, T.EE_TWIST, self.on_twist, q)}
             self.markers_pub = self.latched_publisher(MarkerArray, T.ENVIRONMENT_MARKERS)
@@ -84,7 +84,7 @@ def build_node():
         def respond(self, t: int) -> None:
             if t in self.pose and t in self.twist:
                 w = self.model.wrench_on_ee(self.pose.pop(t), self.twist.pop(t))
-                self.pub.publish(W.encode(WRENCH_T, W.wrench_stamped(t, w)))  # serialised bytes (wire.py)
+                self.pub.publish(self.wrench_bytes(t, w))  # serialised bytes (wire.py), as core_loop records
                 self.published += 1
 
         def finish(self) -> None:

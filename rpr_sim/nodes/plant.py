@@ -62,8 +62,6 @@ def build_node():
     from rpr_sim.plant import CommandError, Plant
 
     RprNode = make_node_class()
-    CLOCK_T, JS_T, POSE_T, TWIST_T, WRENCH_T = (T.TOPICS[t].type for t in (
-        T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH))
 
     class PlantNode(RprNode):
         PARAMS = PARAMS
@@ -134,6 +132,9 @@ def build_node():
         # --- topics ---------------------------------------------------------------------------
         def start(self, executor) -> None:
             q = C.qos()
+            n = self.model.nq
+            self.js_bytes = W.JointStateBytes(self.model.joint_names, n, n, n)
+            self.pose_bytes, self.six_bytes = W.PoseBytes(), W.SixBytes()
             self.pub = {
                 T.CLOCK: self.create_publisher(Clock, T.CLOCK, q),
                 T.JOINT_STATES: self.create_publisher(JointState, T.JOINT_STATES, q),
@@ -198,13 +199,14 @@ def build_node():
             t = o.t_ns
             self.wall_published[o.k] = time.monotonic()
             self.wall_published.pop(o.k - 10000, None)
-            # serialised once by the fast CDR encoders (rpr_interfaces.wire): the same bytes core_loop records
-            pub, enc = self.pub, W.encode
-            pub[T.CLOCK].publish(enc(CLOCK_T, W.clock(t)))
-            pub[T.JOINT_STATES].publish(enc(JS_T, W.joint_state(t, self.model.joint_names, o.q, o.qd, o.effort)))
-            pub[T.EE_POSE].publish(enc(POSE_T, W.pose_stamped(t, o.ee_position, o.ee_quaternion)))
-            pub[T.EE_TWIST].publish(enc(TWIST_T, W.twist_stamped(t, o.ee_twist)))
-            pub[T.EE_WRENCH].publish(enc(WRENCH_T, W.wrench_stamped(t, o.ee_wrench)))
+            # serialised by the fixed-layout encoders (rpr_interfaces.wire): the same bytes core_loop records.
+            # The controller's and the environment's inputs first: they are the lockstep's critical path.
+            pub = self.pub
+            pub[T.JOINT_STATES].publish(self.js_bytes(t, o.q, o.qd, o.effort))
+            pub[T.EE_POSE].publish(self.pose_bytes(t, o.ee_position, o.ee_quaternion))
+            pub[T.EE_TWIST].publish(self.six_bytes(t, o.ee_twist))
+            pub[T.EE_WRENCH].publish(self.six_bytes(t, o.ee_wrench))
+            pub[T.CLOCK].publish(W.clock_bytes(t))
             for k in self.published:
                 self.published[k] += 1
             if o.k % self.param("diagnostics_every") == 0:

@@ -88,6 +88,7 @@ def build_node():
             self.pub = {topic: self.create_publisher(types[kind], topic, q)
                         for kind, _, topic in KINDS if kind in self.refs}
             self.topic_of = {kind: topic for kind, _, topic in KINDS}
+            self.ref_bytes, self.six_bytes = W.JointReferenceBytes(self.model.joint_names), W.SixBytes()
             sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q)
             self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
             self.get_logger().info(f"streaming {', '.join(self.refs)} references")
@@ -108,13 +109,13 @@ def build_node():
             for kind, ref in self.refs.items():
                 p, v, a = ref.sample(t)
                 topic = self.topic_of[kind]
-                if kind == "joint":
-                    m = W.joint_reference(t_ns, self.model.joint_names, p, v, a)
+                if kind == "joint":  # serialised bytes (wire.py), the same core_loop records
+                    data = self.ref_bytes(t_ns, p, v, a)
                 elif kind == "cartesian":
-                    m = W.cartesian_reference(t_ns, p, v, a)
+                    data = W.encode(T.TOPICS[topic].type, W.cartesian_reference(t_ns, p, v, a))
                 else:
-                    m = W.wrench_stamped(t_ns, p)
-                self.pub[topic].publish(W.encode(T.TOPICS[topic].type, m))  # serialised bytes (wire.py)
+                    data = self.six_bytes(t_ns, p)
+                self.pub[topic].publish(data)
                 self.published[topic] += 1
 
         def finish(self) -> None:

@@ -999,3 +999,44 @@ def test_recover_complete_bag(tmp_path: Path) -> None:
     assert report.files[0].complete
     assert report.counts == {k: len(v) for k, v in written.items()}
     assert raw_messages(tmp_path / "copy") == raw_messages(orig)
+
+
+@pytest.mark.parametrize("chunk_size", [200, 1 << 20])
+def test_write_step_gives_the_same_bag_as_one_write_per_message(tmp_path: Path, chunk_size: int) -> None:
+    """write_step (one lock, one pass per simulation step) writes the records write() would."""
+    def fill(d: Path, batched: bool) -> None:
+        with BagWriter(d, chunk_size=chunk_size) as w:
+            w.add_topic("/a", "std_msgs/msg/String")
+            w.add_topic("/b", "rosgraph_msgs/msg/Clock")
+            for k in range(50):
+                t = k * 1_000_000
+                items = [("/a", encode_cdr("std_msgs/msg/String", {"data": f"m{k}"})),
+                         ("/b", encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": t}}))]
+                if batched:
+                    w.write_step(t, items)
+                else:
+                    for topic, data in items:
+                        w.write(topic, data, t)
+
+    fill(tmp_path / "one", False)
+    fill(tmp_path / "step", True)
+    from mcap.reader import make_reader
+
+    def records(d: Path) -> list[tuple]:
+        with open(d / f"{d.name}_0.mcap", "rb") as f:
+            return [(c.topic, m.sequence, m.log_time, m.publish_time, m.data)
+                    for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+
+    assert records(tmp_path / "one") == records(tmp_path / "step")
+    assert len(records(tmp_path / "step")) == 100
+    assert read_bag(tmp_path / "step")["/a"][-1][1].data == "m49"
+
+
+def test_write_step_with_an_unknown_topic_writes_nothing(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/a", "std_msgs/msg/String")
+        good = encode_cdr("std_msgs/msg/String", {"data": "x"})
+        with pytest.raises(KeyError, match="/nope"):
+            w.write_step(0, [("/a", good), ("/nope", good)])
+        w.write_step(1, [("/a", good)])
+    assert len(read_bag(tmp_path / "b")["/a"]) == 1

@@ -1,0 +1,62 @@
+"""The fixed-layout encoders (rpr_interfaces.wire) give the generic encoder's bytes, and refuse a
+vector of the wrong length instead of writing a shifted message."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rpr_interfaces import wire as W
+from rpr_sim.bag import decode_cdr
+
+NAMES = ["joint1", "joint2", "joint3"]
+STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]
+
+
+def generic(kind: str, msg: dict) -> bytes:
+    return W.encode(W.TYPES[kind], msg)
+
+
+@pytest.mark.parametrize("t", STAMPS)
+def test_fixed_layouts_are_byte_identical_to_the_generic_encoder(t):
+    rng = np.random.default_rng(t % 1000)
+    q, qd, e = rng.normal(size=(3, 3))
+    labels = [f"error_{i}" for i in range(6)]
+    v6 = rng.normal(size=6)
+    quat = rng.normal(size=4)
+    assert W.clock_bytes(t) == generic("clock", W.clock(t))
+    assert W.JointStateBytes(NAMES, 3, 3, 3)(t, q, qd, e) == generic("joint_state", W.joint_state(t, NAMES, q, qd, e))
+    assert W.JointStateBytes(NAMES, 0, 0, 3)(t, e) == generic("joint_state", W.joint_state(t, NAMES, None, None, e))
+    assert W.JointStateBytes(labels, 6, 0, 0)(t, v6) == generic("joint_state", W.joint_state(t, labels, v6))
+    assert W.JointStateBytes(["a"], 1, 0, 1, frame_id="odd")(t, [1.0], [2.0]) == generic(
+        "joint_state", {**W.joint_state(t, ["a"], [1.0], None, [2.0]), "header": W.header(t, "odd")})
+    assert W.PoseBytes()(t, q, quat) == generic("pose_stamped", W.pose_stamped(t, q, quat))
+    assert W.PoseBytes("tool")(t, q, quat) == generic(
+        "pose_stamped", {**W.pose_stamped(t, q, quat), "header": W.header(t, "tool")})
+    assert W.SixBytes()(t, v6) == generic("twist_stamped", W.twist_stamped(t, v6))
+    assert W.SixBytes()(t, v6) == generic("wrench_stamped", W.wrench_stamped(t, v6))
+    assert W.SixBytes()(t, v6[:3]) == generic("wrench_stamped", W.wrench_stamped(t, v6[:3]))
+    ref = W.joint_reference(t, NAMES, q, qd, e)
+    assert W.JointReferenceBytes(NAMES)(t, q, qd, e) == generic("joint_reference", ref)
+
+
+def test_fixed_layouts_decode_to_the_values_given():
+    q, qd, e = np.array([0.1, 0.2, 0.3]), np.array([-1.0, 0.0, 1.0]), np.array([5.0, 6.0, 7.0])
+    m = decode_cdr(W.TYPES["joint_state"], W.JointStateBytes(NAMES, 3, 3, 3)(2_500_000_000, q, qd, e))
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (2, 500_000_000)
+    assert list(m.name) == NAMES
+    assert list(m.position) == q.tolist() and list(m.velocity) == qd.tolist()
+    assert list(m.effort) == e.tolist()
+
+
+@pytest.mark.parametrize("call", [
+    lambda: W.JointStateBytes(NAMES, 3, 3, 3)(0, [1.0, 2.0], [0.0] * 3, [0.0] * 3),
+    lambda: W.JointStateBytes(NAMES, 3, 3, 3)(0, [0.0] * 3, [0.0] * 3),
+    lambda: W.JointStateBytes(NAMES, 0, 0, 3)(0, [0.0] * 4),
+    lambda: W.PoseBytes()(0, [0.0] * 3, [0.0] * 3),
+    lambda: W.SixBytes()(0, [0.0] * 5),
+    lambda: W.JointReferenceBytes(NAMES)(0, [0.0] * 3, [0.0] * 2, [0.0] * 3),
+])
+def test_a_vector_of_the_wrong_length_is_refused(call):
+    with pytest.raises(ValueError, match="expected"):
+        call()
