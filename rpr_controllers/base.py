@@ -8,6 +8,7 @@ range, description) and validate changes at run time with the same rules.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -179,9 +180,12 @@ class Saturation:
 
     def __post_init__(self) -> None:
         self.limit = np.asarray(self.limit, dtype=float)
+        self._limits = self.limit.tolist()
         self.events = np.zeros(self.limit.size, dtype=np.int64)
 
     def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if all(-lim <= x <= lim for x, lim in zip(tau.tolist(), self._limits, strict=True)):
+            return tau, np.zeros(tau.size, dtype=bool)  # the common case, without numpy masks
         mask = np.abs(tau) > self.limit
         if mask.any():
             self.events += mask
@@ -235,7 +239,7 @@ class Controller:
 
     def step(self, t: float, state: State, reference: References, wrench: np.ndarray | None) -> np.ndarray:
         tau = self.law.compute(t, state, reference, wrench)
-        if tau.shape != (self.law.nq,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (self.law.nq,) or not (math.isfinite(tau.dot(tau)) or np.all(np.isfinite(tau))):
             raise FloatingPointError(f"{self.law.NAME} computed a non-finite or mis-sized torque {tau!r} "
                                      f"at t = {t:.6f} s")
         tau, mask = self.saturation(tau)

@@ -7,6 +7,7 @@ hold); the period is split into ``substeps`` physics steps of ``dt`` each.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from rpr_sim.model import RobotModel
 
@@ -40,6 +41,7 @@ class Integrator:
         self.period = self.dt * self.substeps
         self.velocity_bound = float(velocity_bound)
         self.steps = 0  # physics steps taken
+        self._acc = self._fused_acceleration()
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                      wrench: np.ndarray | None) -> np.ndarray:
@@ -49,27 +51,58 @@ class Integrator:
             tau = tau + m.joint_stop_torque(q, qd)
         return m.forward_dynamics(q, qd, tau, wrench)
 
+    def _fused_acceleration(self):
+        """``acceleration`` with the wrappers inlined (the same operations in the same order, so the same
+        bits): RK4 calls it four times per physics step, and each wrapper layer costs ~0.5 µs."""
+        m = self.model
+        aba, pm, data = pin.aba, m.pin_model, m.data
+        stops, friction = m._has_stops, m._has_friction
+        lower, upper = m._lower_list, m._upper_list
+        stop_torque, friction_torque, wrench_torque = m.joint_stop_torque, m.friction, m.wrench_torque
+
+        three = len(lower) == 3
+        (lo0, lo1, lo2), (hi0, hi1, hi2) = (lower, upper) if three else ((0.0,) * 3, (0.0,) * 3)
+
+        def acc(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None) -> np.ndarray:
+            if stops:
+                if three:  # inside every stroke (the common case): joint_stop_torque would add zeros
+                    x0, x1, x2 = q.tolist()
+                    inside = lo0 <= x0 <= hi0 and lo1 <= x1 <= hi1 and lo2 <= x2 <= hi2
+                else:
+                    inside = False  # joint_stop_torque checks for itself
+                if not inside:
+                    tau = tau + stop_torque(q, qd)
+            if friction:
+                tau = tau - friction_torque(qd)
+            if wrench is not None:
+                tau = tau - wrench_torque(q, wrench)
+            return aba(pm, data, q, qd, tau).copy()
+
+        return acc
+
     def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
              wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """One control period. Raises DivergenceError instead of returning a non-finite state."""
         h = self.dt
-        acc = self.acceleration
+        hh, h6 = 0.5 * h, h / 6.0
+        acc = self._acc
+        bound2 = self.velocity_bound * self.velocity_bound
         for _ in range(self.substeps):
             if self.method == "rk4":
                 a1 = acc(q, qd, tau, wrench)
-                v2 = qd + 0.5 * h * a1
-                a2 = acc(q + 0.5 * h * qd, v2, tau, wrench)
-                v3 = qd + 0.5 * h * a2
-                a3 = acc(q + 0.5 * h * v2, v3, tau, wrench)
+                v2 = qd + hh * a1
+                a2 = acc(q + hh * qd, v2, tau, wrench)
+                v3 = qd + hh * a2
+                a3 = acc(q + hh * v2, v3, tau, wrench)
                 v4 = qd + h * a3
                 a4 = acc(q + h * v3, v4, tau, wrench)
-                q = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
-                qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                q = q + h6 * (qd + 2.0 * v2 + 2.0 * v3 + v4)
+                qd = qd + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             else:  # semi-implicit (symplectic) Euler
                 qd = qd + h * acc(q, qd, tau, wrench)
                 q = q + h * qd
             self.steps += 1
-            if not abs(q).sum() + abs(qd).sum() < self.velocity_bound:  # one check; NaN fails it too
+            if not q.dot(q) + qd.dot(qd) < bound2:  # one check (NaN fails it too); the precise ones below
                 if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
                     raise DivergenceError("the state became non-finite", step=self.steps, q=q, qd=qd)
                 if np.any(np.abs(qd) > self.velocity_bound):

@@ -346,6 +346,7 @@ class RobotModel:
         self._lower_list, self._upper_list = self.lower.tolist(), self.upper.tolist()
         self._zero = np.zeros(self.nq)
         self._fext = [pin.Force.Zero() for _ in range(self.pin_model.njoints)]
+        self._frame_names = [(i, f.name) for i, f in enumerate(self.pin_model.frames) if i > 0]
         self._ee_joint = self.pin_model.frames[self.ee_frame].parentJoint
 
     # --- kinematics ---------------------------------------------------------------------------
@@ -366,8 +367,8 @@ class RobotModel:
     def frame_placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """4x4 poses in the base frame of every body frame and the end effector (for TF)."""
         pin.framesForwardKinematics(self.pin_model, self.data, q)
-        return {f.name: self.data.oMf[i].homogeneous.copy()
-                for i, f in enumerate(self.pin_model.frames) if i > 0}
+        oMf = self.data.oMf
+        return {name: oMf[i].homogeneous for i, name in self._frame_names}  # homogeneous is a fresh array
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian at the end effector, 6 x n, rows [v; ω], base axes."""

@@ -74,19 +74,41 @@ def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
-@dataclass
 class PlantOutputs:
-    """Everything the plant publishes at step k."""
+    """Everything the plant publishes at step k. The end-effector pose and twist are computed when first
+    read (a loop that records nothing and has no contact never needs them)."""
 
-    k: int
-    t_ns: int
-    q: np.ndarray
-    qd: np.ndarray
-    effort: np.ndarray  # the torque applied over the last step (zero at k = 0)
-    ee_position: np.ndarray
-    ee_quaternion: np.ndarray  # x, y, z, w
-    ee_twist: np.ndarray  # [v; ω], base axes
-    ee_wrench: np.ndarray  # h_e applied over the last step (the sensor; see rpr_interfaces.topics)
+    __slots__ = ("_model", "_pose", "_twist", "ee_wrench", "effort", "k", "q", "qd", "t_ns")
+
+    def __init__(self, model: RobotModel, k: int, t_ns: int, q: np.ndarray, qd: np.ndarray, effort: np.ndarray,
+                 ee_wrench: np.ndarray):
+        self._model = model
+        self.k, self.t_ns, self.q, self.qd = k, t_ns, q, qd
+        self.effort = effort  # the torque applied over the last step (zero at k = 0)
+        self.ee_wrench = ee_wrench  # h_e applied over the last step (the sensor; see rpr_interfaces.topics)
+        self._pose: np.ndarray | None = None
+        self._twist: np.ndarray | None = None
+
+    def _fk(self) -> np.ndarray:
+        if self._pose is None:
+            self._pose = self._model.fk(self.q)
+        return self._pose
+
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self._fk()[:3, 3].copy()
+
+    @property
+    def ee_quaternion(self) -> np.ndarray:
+        """x, y, z, w."""
+        return quaternion_from_matrix(self._fk()[:3, :3])
+
+    @property
+    def ee_twist(self) -> np.ndarray:
+        """[v; ω], base axes."""
+        if self._twist is None:
+            self._twist = self._model.ee_velocity(self.q, self.qd)
+        return self._twist
 
 
 class Plant:
@@ -126,17 +148,16 @@ class Plant:
         self.effort = np.zeros(n)
         self.h_e = np.zeros(6)
         self.counters = PlantCounters(saturation_events=[0] * n)
+        self._limits = self.effort_limit.tolist()
+        self._no_wrench = np.zeros(6)
+        self._no_wrench.flags.writeable = False  # shared by every step without contact
 
     @property
     def t_ns(self) -> int:
         return self.k * self.period_ns
 
     def outputs(self) -> PlantOutputs:
-        m = self.model
-        T = m.fk(self.q)
-        return PlantOutputs(k=self.k, t_ns=self.t_ns, q=self.q, qd=self.qd, effort=self.effort,
-                            ee_position=T[:3, 3].copy(), ee_quaternion=quaternion_from_matrix(T[:3, :3]),
-                            ee_twist=m.ee_velocity(self.q, self.qd), ee_wrench=self.h_e)
+        return PlantOutputs(self.model, self.k, self.t_ns, self.q, self.qd, self.effort, self.h_e)
 
     def check_command(self, tau: np.ndarray, names: list[str] | None = None) -> np.ndarray:
         """A valid torque vector, or CommandError (wrong size, wrong joint names, non-finite)."""
@@ -170,6 +191,8 @@ class Plant:
         return np.clip(tau, -self.effort_limit, self.effort_limit)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
+        if all(-lim <= x <= lim for x, lim in zip(tau.tolist(), self._limits, strict=True)):
+            return tau  # the common case, without numpy masks
         over = np.abs(tau) > self.effort_limit
         if over.any():
             for i in np.nonzero(over)[0]:
@@ -180,8 +203,11 @@ class Plant:
     def apply(self, tau: np.ndarray, contact_wrench: np.ndarray | None = None) -> None:
         """Hold τ (saturated) and the contact wrench for one period; advance k. Raises DivergenceError."""
         tau = self.saturate(tau)
-        h_e = np.zeros(6) if contact_wrench is None else -contact_wrench  # h_e = −(environment on ee)
-        wrench = h_e if contact_wrench is not None and np.any(contact_wrench) else None
+        if contact_wrench is None:
+            h_e, wrench = self._no_wrench, None
+        else:
+            h_e = -contact_wrench  # h_e = −(environment on ee)
+            wrench = h_e if np.any(contact_wrench) else None
         try:
             q, qd = self.integrator.step(self.q, self.qd, tau, wrench)
         except DivergenceError as exc:

@@ -224,8 +224,16 @@ class SumOfSines(Reference):
         self._AW = A * W
         self._AW2 = A * W * W
         self.duration = math.inf
+        self._single = k_max == 1  # one sine per axis: no sums over components (3x faster)
+        if self._single:
+            self._w1, self._p1, self._a1 = W[:, 0].copy(), P[:, 0].copy(), A[:, 0].copy()
+            self._aw1, self._maw2 = self._AW[:, 0].copy(), -self._AW2[:, 0]
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._single:
+            arg = self._w1 * t + self._p1
+            s = np.sin(arg)
+            return self._offset + self._a1 * s, self._aw1 * np.cos(arg), self._maw2 * s
         arg = self._W * t + self._P
         s = np.sin(arg)
         c = np.cos(arg)
