@@ -168,8 +168,16 @@ def find_executable(exe: str) -> str:
         raise RunFailed(f"cannot find the entry point '{exe}' (is rpr_arm installed? try `make venv`)")
     return found
 
+#: Fast DDS transport of the graph's processes unless the caller's environment sets one. UDP on the
+#: loopback: with shared memory (Fast DDS 2.14) a SIGKILLed subscriber can stall the publishers of the
+#: live ones (eProsima/Fast-DDS#5469; seen here as a lockstep run that froze after a recorder SIGKILL).
+#: Shared memory is about 15 % faster (make bench); FASTDDS_BUILTIN_TRANSPORTS=DEFAULT selects it.
+GRAPH_TRANSPORT = "UDPv4"
+
+
 def child_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", GRAPH_TRANSPORT)
     env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                 "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_LOCALHOST_ONLY", None)

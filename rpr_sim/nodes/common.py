@@ -223,7 +223,7 @@ def make_node_class():
             deadline = time.monotonic() + timeout
             missing = []
             for pub in list(self.publishers):
-                left = max(deadline - time.monotonic(), 0.0)
+                left = max(deadline - time.monotonic(), 0.02)  # a zero timeout can report a false miss
                 if not pub.wait_for_all_acked(Duration(seconds=left)):
                     missing.append(pub.topic_name)
             return missing
