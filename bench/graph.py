@@ -360,7 +360,7 @@ def _free_domain() -> int:
 def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout: float = 120.0) -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect."""
     from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import child_env
+    from rpr_sim.runner import child_env, stop_process
 
     responders = processes - 2
     if responders < 1:
@@ -393,8 +393,8 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
             time.sleep(0.05)
         for role in roles:  # the producers first, the recorder last (it drains), as the runner does
             if role != "recorder":
-                _stop(procs[role])
-        _stop(procs["recorder"], 20.0)
+                stop_process(procs[role], 10.0)
+        stop_process(procs["recorder"], 20.0)
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -430,16 +430,6 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
         out["recorder_lag_s"] = max(0.0, rec["complete_at"] - plant["done_monotonic"])
         out["steps_per_s_recorded"] = steps / (rec["complete_at"] - plant["t0_monotonic"])
     return out
-
-
-def _stop(p: subprocess.Popen, timeout: float = 10.0) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 # ----------------------------------------------------------------------------------------------------
