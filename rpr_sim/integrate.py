@@ -76,7 +76,7 @@ class Integrator:
                 tau = tau - friction_torque(qd)
             if wrench is not None:
                 tau = tau - wrench_torque(q, wrench)
-            return aba(pm, data, q, qd, tau).copy()
+            return aba(pm, data, q, qd, tau)  # Pinocchio's buffer: step() reads it before the next call
 
         return acc
 
@@ -85,21 +85,25 @@ class Integrator:
         """One control period. Raises DivergenceError instead of returning a non-finite state."""
         h = self.dt
         hh, h6 = 0.5 * h, h / 6.0
-        acc = self._acc
+        acc, arr = self._acc, np.array
         bound2 = self.velocity_bound * self.velocity_bound
         for _ in range(self.substeps):
             if self.method == "rk4":
-                a1 = acc(q, qd, tau, wrench)
-                v2 = qd + hh * a1
-                a2 = acc(q + hh * qd, v2, tau, wrench)
-                v3 = qd + hh * a2
-                a3 = acc(q + hh * v2, v3, tau, wrench)
-                v4 = qd + h * a3
-                a4 = acc(q + h * v3, v4, tau, wrench)
-                q = q + h6 * (qd + 2.0 * v2 + 2.0 * v3 + v4)
-                qd = qd + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                # the stage arithmetic on Python floats (a few joints: faster than numpy's per-call cost),
+                # the same IEEE operations in the same order as the vector form q + h/6 (q̇ + 2 v2 + ...)
+                ql, vl = q.tolist(), qd.tolist()
+                a1 = acc(q, qd, tau, wrench).tolist()
+                v2 = [v + hh * a for v, a in zip(vl, a1)]
+                a2 = acc(arr([x + hh * v for x, v in zip(ql, vl)]), arr(v2), tau, wrench).tolist()
+                v3 = [v + hh * a for v, a in zip(vl, a2)]
+                a3 = acc(arr([x + hh * v for x, v in zip(ql, v2)]), arr(v3), tau, wrench).tolist()
+                v4 = [v + h * a for v, a in zip(vl, a3)]
+                a4 = acc(arr([x + h * v for x, v in zip(ql, v3)]), arr(v4), tau, wrench).tolist()
+                q = arr([x + h6 * (v + 2.0 * b + 2.0 * c + d) for x, v, b, c, d in zip(ql, vl, v2, v3, v4)])
+                qd = arr([v + h6 * (p + 2.0 * b + 2.0 * c + d)
+                          for v, p, b, c, d in zip(vl, a1, a2, a3, a4)])
             else:  # semi-implicit (symplectic) Euler
-                qd = qd + h * acc(q, qd, tau, wrench)
+                qd = qd + h * acc(q, qd, tau, wrench)  # a new array: acc's buffer is read at once
                 q = q + h * qd
             self.steps += 1
             if not q.dot(q) + qd.dot(qd) < bound2:  # one check (NaN fails it too); the precise ones below
