@@ -971,16 +971,7 @@ class _McapWriter:
         idx.append(log_time)
         idx.append(self._size)
         self._size += 31 + n
-        if self._cn:
-            if log_time < self._cstart:
-                self._cstart = log_time
-            if log_time > self._cend:
-                self._cend = log_time
-        else:
-            self._cstart = self._cend = log_time
-        self._cn += 1
-        if self._size >= self._chunk_size:
-            self.end_chunk()
+        self._chunk_added(log_time, 1)
 
     def add_messages(self, items: Sequence[tuple[int, int, bytes]], log_time: int) -> None:
         """add_message for several messages with one log (= publish) time: (channel, sequence, data)."""
@@ -997,6 +988,10 @@ class _McapWriter:
             idx.append(size)
             size += 31 + n
         self._size = size
+        self._chunk_added(log_time, len(items))
+
+    def _chunk_added(self, log_time: int, count: int) -> None:
+        """Count messages into the open chunk, widen its time range, close it once it is full."""
         if self._cn:
             if log_time < self._cstart:
                 self._cstart = log_time
@@ -1004,8 +999,8 @@ class _McapWriter:
                 self._cend = log_time
         else:
             self._cstart = self._cend = log_time
-        self._cn += len(items)
-        if size >= self._chunk_size:
+        self._cn += count
+        if self._size >= self._chunk_size:
             self.end_chunk()
 
     def end_chunk(self) -> None:
