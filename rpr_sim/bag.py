@@ -426,22 +426,23 @@ def _put_header(b: bytearray, h: Any) -> None:
     b += fid
 
 
-def _put_string(b: bytearray, s: str) -> None:
+def _align4(b: bytearray) -> None:
+    """Pad the buffer to the next 4-byte boundary (CDR offsets count from after the 4-byte header)."""
     pad = -len(b) & 3
     if pad:
         b += _ZEROS[pad]
+
+
+def _put_string(b: bytearray, s: str) -> None:
+    _align4(b)
     b += _cdr_string(s)
 
 
 def _put_strings(b: bytearray, seq: Any) -> None:
-    pad = -len(b) & 3
-    if pad:
-        b += _ZEROS[pad]
+    _align4(b)
     b += _p_u32(len(seq))
     for s in seq:
-        pad = -len(b) & 3
-        if pad:
-            b += _ZEROS[pad]
+        _align4(b)
         b += _cdr_string(s)
 
 
@@ -457,9 +458,7 @@ def _f64_bytes(v: Any, n: int) -> bytes:
 
 
 def _put_f64s(b: bytearray, v: Any) -> None:
-    pad = -len(b) & 3
-    if pad:
-        b += _ZEROS[pad]
+    _align4(b)
     if v is None:
         b += b"\0\0\0\0"
         return
@@ -473,16 +472,12 @@ def _put_f64s(b: bytearray, v: Any) -> None:
 
 
 def _put_u32(b: bytearray, x: int) -> None:
-    pad = -len(b) & 3
-    if pad:
-        b += _ZEROS[pad]
+    _align4(b)
     b += _p_u32(x)
 
 
 def _put_duration(b: bytearray, t: Any) -> None:
-    pad = -len(b) & 3
-    if pad:
-        b += _ZEROS[pad]
+    _align4(b)
     b += _p_time(*_time_pair(t))
 
 

@@ -8,28 +8,17 @@ are checked against each other through identities that hold only if each piece i
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from robotkit import write_robot
 
 from rpr_sim.model import load_robot
-
-ROBOTS = Path(__file__).resolve().parents[2] / "config" / "robots"
 
 # friction written into a temporary copy of rpr.yaml
 FV = [0.8, 3.0, 0.25]     # N m s/rad, N s/m, N m s/rad
 FS = [0.5, 2.0, 0.1]      # N m, N, N m
 VS = 0.05                 # coulomb_smoothing, rad/s or m/s
-
-
-def write_robot(directory: Path, name: str, **joint_overrides) -> Path:
-    data = yaml.safe_load((ROBOTS / "rpr.yaml").read_text())
-    data["joints"].update(joint_overrides)
-    path = directory / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
 
 
 @pytest.fixture(scope="module")

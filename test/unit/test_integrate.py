@@ -4,24 +4,13 @@ sub-steps, the end stops, divergence and argument checking."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from robotkit import write_robot
 
 from rpr_sim.integrate import DivergenceError, Integrator
 from rpr_sim.model import load_robot
-
-ROBOTS = Path(__file__).resolve().parents[2] / "config" / "robots"
-
-
-def write_robot(directory: Path, name: str, **joint_overrides) -> Path:
-    data = yaml.safe_load((ROBOTS / "rpr.yaml").read_text())
-    data["joints"].update(joint_overrides)
-    path = directory / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
 
 
 @pytest.fixture(scope="module")
