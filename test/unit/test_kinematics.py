@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from robotkit import dh, rot_log, rot_z
 
 from rpr_sim.model import UnreachableError, load_robot
 
@@ -53,31 +54,6 @@ def report_theta0_arctan(x, z, M):
 
 # --- an independent DH product -----------------------------------------------------------------
 
-def rot_z(t):
-    c, s = math.cos(t), math.sin(t)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
-
-
-def rot_x(t):
-    c, s = math.cos(t), math.sin(t)
-    T = np.eye(4)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
-
-
-def trans(x=0.0, y=0.0, z=0.0):
-    T = np.eye(4)
-    T[:3, 3] = [x, y, z]
-    return T
-
-
-def dh(a, alpha, d, theta):
-    """Standard DH: A = Rz(theta) Tz(d) Tx(a) Rx(alpha), as a product of elementary transforms."""
-    return rot_z(theta) @ trans(z=d) @ trans(x=a) @ rot_x(alpha)
-
-
 def dh_chain(q, theta_23):
     """Table 1 of the report, with the row 2-3 theta given (0 as printed, -pi/2 as corrected)."""
     q1, q2, q3 = q
@@ -91,16 +67,6 @@ def dh_chain(q, theta_23):
     for row in rows:
         T = T @ dh(*row)
     return T
-
-
-def rot_log(R):
-    """The rotation vector of R (axis times angle), for angles away from pi."""
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if angle < 1e-12:
-        return 0.5 * w
-    return angle / (2.0 * math.sin(angle)) * w
 
 
 def vee(S):

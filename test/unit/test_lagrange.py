@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from robotkit import dh, rot_log, rot_z, trans
 
 from rpr_sim.model import load_robot
 
@@ -52,47 +53,11 @@ def random_q(model, rng, n):
 
 # --- numpy kinematics --------------------------------------------------------------------------
 
-def rot_z(t):
-    c, s = math.cos(t), math.sin(t)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
-
-
-def rot_x(t):
-    c, s = math.cos(t), math.sin(t)
-    T = np.eye(4)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
-
-
-def trans_z(d):
-    T = np.eye(4)
-    T[2, 3] = d
-    return T
-
-
-def trans_x(a):
-    T = np.eye(4)
-    T[0, 3] = a
-    return T
-
-
-def dh(a, alpha, d, theta):
-    return rot_z(theta) @ trans_z(d) @ trans_x(a) @ rot_x(alpha)
-
-
 def number(expr, names):
     """A YAML scalar: a number or an arithmetic expression in pi, the lengths and q1..q3."""
     if isinstance(expr, int | float):
         return float(expr)
     return float(eval(str(expr), {"__builtins__": {}}, {"pi": math.pi, **names}))  # our own config file
-
-
-def rot_log(R):
-    angle = math.acos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return 0.5 * w if angle < 1e-12 else angle / (2.0 * math.sin(angle)) * w
 
 
 def hollow_cylinder(m, ro, ri, L, axis):
@@ -146,7 +111,7 @@ class Lagrangian:
 
     def body_frames(self, q, F):
         """Frames fixed to each moving body: the frame before the joint's row, moved by the joint."""
-        return [F[r] @ (rot_z(q[k]) if kind == "revolute" else trans_z(q[k]))
+        return [F[r] @ (rot_z(q[k]) if kind == "revolute" else trans(z=q[k]))
                 for k, (r, kind) in enumerate(self.joints)]
 
     def poses(self, q):
