@@ -43,3 +43,23 @@ def scenario_run(tmp_path_factory):
         return cache[key]
 
     return run
+
+
+@pytest.fixture
+def run_variant(tmp_path):
+    """run_variant(name, edit) -> metrics.json of a copy of scenario ``name`` changed by ``edit(data)``,
+    run in-process without figures."""
+    import yaml
+
+    from rpr_sim.config import config_dir
+
+    def run(name: str, edit) -> dict[str, Any]:
+        data = yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
+        edit(data)
+        path = tmp_path / f"{name}_variant.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        out = tmp_path / "run"
+        run_scenario(str(path), out, None, True, quiet=True, figures=False)
+        return json.loads((out / "metrics.json").read_text())
+
+    return run

@@ -20,15 +20,9 @@ the stiff wall is a transient of a 10 kN/m contact: ±0.5 N.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
-import yaml
 
-from rpr_sim.config import config_dir
-from rpr_sim.runner import run_scenario
 from rpr_sim.scenario import load_scenario
 
 KE = 1000.0
@@ -40,17 +34,6 @@ REFERENCE_TOPICS = {"cartesian": "/cartesian_reference", "force": "/force_refere
 INTERACTION_SCENARIOS = ("compliance", "compliance_free", "force_pi", "force_p", "force_md", "force_md_identity",
                          "force_md_coupled", "force_stiff", "force_recontact", "parallel_force_position",
                          "admittance")
-
-
-def variant(tmp_path: Path, name: str, edit) -> dict:
-    """Run a modified copy of a scenario in-process (no figures); returns its metrics.json."""
-    data = yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
-    edit(data)
-    path = tmp_path / f"{name}_variant.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    out = tmp_path / "run"
-    run_scenario(str(path), out, None, True, quiet=True, figures=False)
-    return json.loads((out / "metrics.json").read_text())
 
 
 @pytest.mark.parametrize("name", INTERACTION_SCENARIOS)
@@ -179,7 +162,7 @@ def test_contact_loss_and_recontact_cause_no_windup_spike(scenario_run):
     assert ex["saturated_steps"] == 0
 
 
-def test_recontact_with_an_ungated_integral_spikes(tmp_path, scenario_run):
+def test_recontact_with_an_ungated_integral_spikes(run_variant, scenario_run):
     """integral_gate: always (integrating in free space too) winds up while the contact is lost: at
     re-contact its C_I ∫ points 2.2 cm into the wall instead of 0, and it hits the wall 1.55x harder
     (-11.0 N against -7.1 N): the comparison that shows the gate is what the test above measures."""
@@ -188,7 +171,7 @@ def test_recontact_with_an_ungated_integral_spikes(tmp_path, scenario_run):
     def always(d):
         d["controller"]["params"]["integral_gate"] = "always"
 
-    ex = variant(tmp_path, "force_recontact", always)["experiment"]
+    ex = run_variant("force_recontact", always)["experiment"]
     assert ex["contact_lost"]
     assert ex["integral_growth_out_of_contact"] > 1e-3
     assert ex["integral_at_t1"] < -0.01                                         # wound into the wall
@@ -230,14 +213,14 @@ def test_admittance_in_contact_follows_its_ode_and_the_arm_tracks_x_t(scenario_r
     assert ex["saturated_steps"] == 0
 
 
-def test_admittance_in_free_motion_x_t_is_x_d(tmp_path):
+def test_admittance_in_free_motion_x_t_is_x_d(run_variant):
     """The same reference without the wall: x_t = x_d to the last bit over the whole run."""
 
     def free(d):
         d["environment"] = {"type": "none"}
         d["duration"] = 1.5
 
-    m = variant(tmp_path, "admittance", free)
+    m = run_variant("admittance", free)
     ex = m["experiment"]
     assert ex["free_motion_steps"] == m["steps"] + 1
     assert ex["free_motion_max_abs_x_t_minus_x_d"] == 0.0

@@ -19,30 +19,16 @@ each is a few times smaller than the effect the test is about.
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import pytest
 import yaml
 
 from rpr_sim.config import ConfigError, config_dir
-from rpr_sim.runner import run_scenario
 from rpr_sim.scenario import load_scenario
 
 OP_TOPICS = ("/ee_pose", "/cartesian_reference", "/joint_states", "/effort_command")
 OP_SCENARIOS = ("op_pd_gravity", "op_inverse_dynamics", "op_singularity")
-
-
-def variant(tmp_path: Path, name: str, edit) -> dict:
-    """Run a modified copy of a scenario in-process (no figures); returns its metrics.json."""
-    data = yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())
-    edit(data)
-    path = tmp_path / f"{name}_variant.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    out = tmp_path / "run"
-    run_scenario(str(path), out, None, True, quiet=True, figures=False)
-    return json.loads((out / "metrics.json").read_text())
 
 
 @pytest.mark.parametrize("name", OP_SCENARIOS)
@@ -129,14 +115,14 @@ def test_op_inverse_dynamics_has_no_lag_after_the_transient(scenario_run):
         assert m["cartesian_error"][axis]["steady_state_mean_abs"] < 1e-4
 
 
-def test_op_inverse_dynamics_deviation_is_the_zero_order_hold(tmp_path, scenario_run):
+def test_op_inverse_dynamics_deviation_is_the_zero_order_hold(run_variant, scenario_run):
     """With a 2 ms period the deviation from the closed form doubles: it is the held torque (T/2)."""
     base = scenario_run("op_inverse_dynamics").metrics["experiment"]
 
     def coarse(d):
         d["physics"]["dt"] = 0.002
 
-    ex = variant(tmp_path, "op_inverse_dynamics", coarse)["experiment"]
+    ex = run_variant("op_inverse_dynamics", coarse)["experiment"]
     assert ex["ode_max_deviation"] / base["ode_max_deviation"] == pytest.approx(2.0, rel=0.15)
     assert ex["residual_max_after_transient"] / base["residual_max_after_transient"] == pytest.approx(2.0, rel=0.15)
 
@@ -167,7 +153,7 @@ def test_op_singularity_stops_at_the_workspace_edge(scenario_run):
     assert abs(ex["final_position"]["x"] - 0.45) < 1e-4 and abs(ex["final_position"]["z"] - 0.55) < 1e-4
 
 
-def test_op_singularity_without_damping_saturates(tmp_path):
+def test_op_singularity_without_damping_saturates(run_variant):
     """The same run with the plain inverse (damping_max = 0): torques hit the limits and q̇3 exceeds its
     limit. This is what the damped least squares prevents (and shows the test above can fail)."""
 
@@ -175,7 +161,7 @@ def test_op_singularity_without_damping_saturates(tmp_path):
         d["controller"]["params"]["damping_max"] = 0.0
         d["duration"] = 1.5                    # the singular point is reached at t = 1.2 s
 
-    ex = variant(tmp_path, "op_singularity", plain)["experiment"]
+    ex = run_variant("op_singularity", plain)["experiment"]
     assert ex["saturated_steps"] > 0
     assert max(ex["effort_fraction_of_limit"]) == pytest.approx(1.0)
     assert ex["max_abs_qd"][2] > ex["velocity_limit"][2]
