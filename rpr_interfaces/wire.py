@@ -205,3 +205,17 @@ def _floats(v: Any, n: int) -> list[float]:
     if len(out) != n:
         raise ValueError(f"expected {n} values, got {len(out)}")
     return out
+
+
+class LabelledValuesBytes:
+    """/controller/state: a JointState whose name[i] labels position[i]. The layout follows the labels
+    (rebuilt when they or the number of values change)."""
+
+    def __init__(self) -> None:
+        self._enc: JointStateBytes | None = None
+
+    def __call__(self, t_ns: int, labels: Sequence[str], values: Any) -> bytes:
+        enc = self._enc
+        if enc is None or enc.names != list(labels) or enc.counts[0] != len(values):
+            enc = self._enc = JointStateBytes(labels, len(values), 0, 0)
+        return enc(t_ns, values)

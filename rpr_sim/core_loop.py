@@ -133,7 +133,7 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
     js_bytes = W.JointStateBytes(names, nq, nq, nq)  # the same bytes the nodes publish (wire.py)
     cmd_bytes = W.JointStateBytes(names, 0, 0, nq)
     ref_bytes = W.JointReferenceBytes(names)
-    pose_bytes, six_bytes, state_bytes = W.PoseBytes(), W.SixBytes(), None
+    pose_bytes, six_bytes, state_bytes = W.PoseBytes(), W.SixBytes(), W.LabelledValuesBytes()
     counts: dict[str, int] = dict.fromkeys(topics, 0)
     if writer is not None:
         counts.update({T.TF: 0, T.TF_STATIC: 1, T.ROBOT_DESCRIPTION: 1})
@@ -170,9 +170,7 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
                     put((T.CONTACT_WRENCH, six_bytes(t_ns, contact_w)))
                 put((T.EFFORT_COMMAND, cmd_bytes(t_ns, tau)))
                 labels, values = controller.law.diagnostics()
-                if state_bytes is None or state_bytes.names != labels:
-                    state_bytes = W.JointStateBytes(labels, len(values), 0, 0)
-                put((T.CONTROLLER_STATE, state_bytes(t_ns, values)))
+                put((T.CONTROLLER_STATE, state_bytes(t_ns, labels, values)))
                 if markers and (controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as the controller node does
                     put((T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
                         t_ns, law=controller.law, model=marker_model, q=o.q, reference=reference,

@@ -130,7 +130,7 @@ def build_node(scheme: str):
             q = C.qos()
             self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
             self.cmd_bytes = W.JointStateBytes(self.model.joint_names, 0, 0, self.model.nq)
-            self.state_bytes = None  # built on the first command (the law's diagnostic labels)
+            self.state_bytes = W.LabelledValuesBytes()
             self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
             # realtime: keep only the newest input, so a controller that fell behind answers the newest state
             # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
@@ -268,9 +268,7 @@ def build_node(scheme: str):
                 return
             self.cmd_pub.publish(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
             labels, values = self.law.diagnostics()
-            if self.state_bytes is None or self.state_bytes.names != labels:
-                self.state_bytes = W.JointStateBytes(labels, len(values), 0, 0)
-            self.state_pub.publish(self.state_bytes(t, values))
+            self.state_pub.publish(self.state_bytes(t, labels, values))
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
             if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does

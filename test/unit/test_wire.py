@@ -60,3 +60,9 @@ def test_fixed_layouts_decode_to_the_values_given():
 def test_a_vector_of_the_wrong_length_is_refused(call):
     with pytest.raises(ValueError, match="expected"):
         call()
+
+
+def test_labelled_values_follow_their_labels():
+    enc = W.LabelledValuesBytes()
+    for labels, values in ((["a", "b"], [1.0, 2.0]), (["a", "b", "c"], [1.0, 2.0, 3.0]), (["x"], [4.0])):
+        assert enc(7, labels, np.array(values)) == generic("joint_state", W.joint_state(7, labels, values))
