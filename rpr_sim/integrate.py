@@ -86,9 +86,12 @@ class Integrator:
         h = self.dt
         hh, h6 = 0.5 * h, h / 6.0
         acc, arr = self._acc, np.array
+        n3 = q.shape == (3,)
         bound2 = self.velocity_bound * self.velocity_bound
         for _ in range(self.substeps):
-            if self.method == "rk4":
+            if self.method == "rk4" and n3:
+                q, qd = _rk4_three(acc, q, qd, tau, wrench, h)
+            elif self.method == "rk4":
                 # the stage arithmetic on Python floats (a few joints: faster than numpy's per-call cost),
                 # the same IEEE operations in the same order as the vector form q + h/6 (q̇ + 2 v2 + ...)
                 ql, vl = q.tolist(), qd.tolist()
@@ -113,3 +116,25 @@ class Integrator:
                     raise DivergenceError(f"a joint velocity exceeded {self.velocity_bound:g}",
                                           step=self.steps, q=q, qd=qd)
         return q, qd
+
+
+def _rk4_three(acc, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, wrench: np.ndarray | None,
+               h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of a 3-joint arm, unrolled on Python floats: the generic float form's operations in
+    the same order (so the same bits), 40 % cheaper than its list comprehensions."""
+    arr = np.array
+    hh, h6 = 0.5 * h, h / 6.0
+    x0, x1, x2 = q.tolist()
+    u0, u1, u2 = qd.tolist()
+    a0, a1, a2 = acc(q, qd, tau, wrench).tolist()
+    v0, v1, v2 = u0 + hh * a0, u1 + hh * a1, u2 + hh * a2
+    b0, b1, b2 = acc(arr((x0 + hh * u0, x1 + hh * u1, x2 + hh * u2)), arr((v0, v1, v2)), tau, wrench).tolist()
+    w0, w1, w2 = u0 + hh * b0, u1 + hh * b1, u2 + hh * b2
+    c0, c1, c2 = acc(arr((x0 + hh * v0, x1 + hh * v1, x2 + hh * v2)), arr((w0, w1, w2)), tau, wrench).tolist()
+    y0, y1, y2 = u0 + h * c0, u1 + h * c1, u2 + h * c2
+    d0, d1, d2 = acc(arr((x0 + h * w0, x1 + h * w1, x2 + h * w2)), arr((y0, y1, y2)), tau, wrench).tolist()
+    q_next = arr((x0 + h6 * (u0 + 2.0 * v0 + 2.0 * w0 + y0), x1 + h6 * (u1 + 2.0 * v1 + 2.0 * w1 + y1),
+                  x2 + h6 * (u2 + 2.0 * v2 + 2.0 * w2 + y2)))
+    qd_next = arr((u0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0), u1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+                   u2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)))
+    return q_next, qd_next

@@ -57,20 +57,23 @@ def test_rk4_step_is_classical_rk4(free_arm):
     np.testing.assert_allclose(np.concatenate([q, qd]), expected, rtol=0, atol=1e-14)
 
 
-def test_rk4_float_stages_are_bit_identical_to_the_vector_form(rpr):
+@pytest.mark.parametrize("robot", ["rpr", "pendulum"])  # the unrolled 3-joint path and the generic one
+def test_rk4_float_stages_are_bit_identical_to_the_vector_form(robot):
     """step() does the stage arithmetic on Python floats (speed); it must give the vector form's bits,
     with end stops (inside and beyond the stroke) and with a wrench."""
-    m, h = rpr, 1e-3
+    m, h = load_robot(robot), 1e-3
+    n = m.nq
+    rng = np.random.default_rng(7)
+    tau = rng.normal(size=n) * 5.0
 
     def acc(q, qd, wrench):
-        return m.forward_dynamics(q, qd, TAU + m.joint_stop_torque(q, qd), wrench)
+        return m.forward_dynamics(q, qd, tau + m.joint_stop_torque(q, qd), wrench)
 
-    rng = np.random.default_rng(7)
+    lo = np.where(np.isfinite(m.lower), m.lower - 0.02, -1.0)  # sometimes beyond a stop
+    hi = np.where(np.isfinite(m.upper), m.upper + 0.02, 1.0)
     integrator = Integrator(m, h)
     for i in range(300):
-        q = rng.uniform(-1.0, 1.0, 3)
-        q[1] = rng.uniform(m.lower[1] - 0.02, m.upper[1] + 0.02)  # sometimes beyond a stop
-        qd = rng.normal(size=3)
+        q, qd = rng.uniform(lo, hi), rng.normal(size=n)
         wrench = WRENCH * rng.normal() if i % 3 == 0 else None
         a1 = acc(q, qd, wrench)
         v2 = qd + 0.5 * h * a1
@@ -81,7 +84,7 @@ def test_rk4_float_stages_are_bit_identical_to_the_vector_form(rpr):
         a4 = acc(q + h * v3, v4, wrench)
         q_next = q + (h / 6.0) * (qd + 2.0 * v2 + 2.0 * v3 + v4)
         qd_next = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        got_q, got_qd = integrator.step(q, qd, TAU, wrench)
+        got_q, got_qd = integrator.step(q, qd, tau, wrench)
         assert np.array_equal(got_q, q_next) and np.array_equal(got_qd, qd_next), i
 
 
