@@ -43,3 +43,19 @@ def test_contact_wrench_checks() -> None:
     assert p.counters.clamped_wrenches == 1
     with pytest.raises(CommandError, match="joint names"):
         p.check_command(np.zeros(3), ["a", "b", "c"])
+
+
+def test_quaternion_from_matrix_agrees_with_pinocchio_on_every_branch():
+    import pinocchio as pin
+
+    from rpr_sim.plant import quaternion_from_matrix
+
+    rng = np.random.default_rng(3)
+    rotations = [pin.exp3(rng.normal(size=3) * 2.0) for _ in range(200)]
+    rotations += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    for R in rotations:
+        q = quaternion_from_matrix(R)
+        ref = pin.Quaternion(R).coeffs()  # x, y, z, w
+        ref = ref if ref[3] >= 0 else -ref
+        assert q[3] >= 0
+        np.testing.assert_allclose(q, ref, atol=1e-12)
