@@ -119,22 +119,52 @@ class JointStateBytes:
         fmt, _ = f64_sequences_format(12 + len(pre), self.counts)
         self._pack = struct.Struct(f"<4siI{len(pre)}s" + fmt).pack
         self._pre = pre
-        self._sizes = [n for n in self.counts if n]
+        # per non-empty vector: the counts packed before its values (the empty sequences' zeros, then its
+        # own), its length; and the zeros of the empty sequences after the last one
+        self._slots: list[tuple[list[int], int]] = []
+        lead: list[int] = []
+        for n in self.counts:
+            lead.append(n)
+            if n:
+                self._slots.append((lead, n))
+                lead = []
+        self._trail = lead
+
+        self._fast = self._specialised()
+
+    def _specialised(self):
+        """The whole message as one pack call, for one or three vectors (the graph's cases)."""
+        pack, pre, trail = self._pack, self._pre, self._trail
+        if len(self._slots) == 1:
+            ((lead, n),) = self._slots
+
+            def one(t_ns: int, a: Any) -> bytes:
+                sec, nsec = divmod(t_ns, NS_PER_S)
+                return pack(_CDR_HEADER, sec, nsec, pre, *lead, *_floats(a, n), *trail)
+
+            return one
+        if len(self._slots) == 3:
+            (l1, n1), (l2, n2), (l3, n3) = self._slots
+
+            def three(t_ns: int, a: Any, b: Any, c: Any) -> bytes:
+                sec, nsec = divmod(t_ns, NS_PER_S)
+                return pack(_CDR_HEADER, sec, nsec, pre, *l1, *_floats(a, n1), *l2, *_floats(b, n2), *l3,
+                            *_floats(c, n3), *trail)
+
+            return three
+        return None
 
     def __call__(self, t_ns: int, *vectors: Any) -> bytes:
+        if len(vectors) != len(self._slots):
+            raise ValueError(f"JointState: expected {len(self._slots)} vectors, got {len(vectors)}")
+        if self._fast is not None:
+            return self._fast(t_ns, *vectors)
         sec, nsec = divmod(t_ns, NS_PER_S)
         args: list[Any] = [_CDR_HEADER, sec, nsec, self._pre]
-        if len(vectors) != len(self._sizes):
-            raise ValueError(f"JointState: expected {len(self._sizes)} vectors, got {len(vectors)}")
-        vs = iter(vectors)
-        for n in self.counts:
-            args.append(n)
-            if n:
-                v = next(vs)
-                v = v.tolist() if hasattr(v, "tolist") else list(v)
-                if len(v) != n:
-                    raise ValueError(f"JointState: expected {n} values, got {len(v)}")
-                args += v
+        for (lead, n), v in zip(self._slots, vectors, strict=True):
+            args += lead
+            args += _floats(v, n)
+        args += self._trail
         return self._pack(*args)
 
 
@@ -201,7 +231,10 @@ class JointReferenceBytes:
 
 def _floats(v: Any, n: int) -> list[float]:
     """A vector as a list of exactly n floats (numpy's tolist is the fast way), or ValueError."""
-    out = v.tolist() if hasattr(v, "tolist") else list(v)
+    try:
+        out = v.tolist()
+    except AttributeError:
+        out = list(v)
     if len(out) != n:
         raise ValueError(f"expected {n} values, got {len(out)}")
     return out
