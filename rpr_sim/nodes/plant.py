@@ -124,6 +124,8 @@ def build_node():
             self.deadline_misses = 0
             self.stale_commands = 0
             self.max_command_age_steps = 0
+            self.latest_cmd_wall = 0.0  # time.monotonic() at the newest command's receipt
+            self.watchdog_delay_ms = 0.0  # at the latest trip: wall time from the newest command to the hold
             self.in_safe_hold = False
             self.status_text = "starting"
             self.warnings: dict[str, int] = {}  # warning kind -> how many
@@ -228,7 +230,8 @@ def build_node():
                 out.update(latency)
             if self.realtime:
                 out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
-                            "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6})
+                            "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6,
+                            "watchdog_delay_ms": self.watchdog_delay_ms})
             return out
 
         def publish_diagnostics(self, t_ns: int) -> None:
@@ -280,6 +283,7 @@ def build_node():
                     self.stale_commands += 1
                 if tau is not None and (self.latest_cmd is None or k >= self.latest_cmd[0]):
                     self.latest_cmd = (k, tau)
+                    self.latest_cmd_wall = time.monotonic()
                 return
             if k < now_k:
                 self.reject("past_stamp", f"stamp of step {k} arrived at step {now_k}")
@@ -365,6 +369,8 @@ def build_node():
                     self.in_safe_hold = True
                     if self.latest_cmd is not None:
                         self.plant.counters.watchdog_trips += 1
+                        # the delay on this node's own wall clock (what an outside observer sees adds its lag)
+                        self.watchdog_delay_ms = (now - self.latest_cmd_wall) * 1e3
                         self.get_logger().error(
                             f"watchdog: no command for {(k - self.latest_cmd[0]) * self.plant.period_ns / 1e6:.1f} "
                             f"ms (timeout {self.param('watchdog_timeout') * 1e3:g} ms): safe hold (g(q) - D qd)")

@@ -155,11 +155,16 @@ def test_controller_sigkill_in_realtime_watchdog_holds_the_arm_and_a_restart_res
     # the rest of the run is the restarted controller's commands, held
     assert not np.any(is_safe[k_resume:k_resume + 50])
     detect_ms = (t_detect - t_kill) * 1e3
+    delay_ms = summary["counters"]["watchdog_delay_ms"]  # the plant's own wall clock: last command -> hold
     print(f"\nwatchdog: killed after command step {k_last}, safe hold from step {k_trip} "
-          f"({(k_trip - k_last) * RT_PERIOD / 1e6:.0f} ms of sim time, timeout {WATCHDOG * 1e3:.0f} ms); "
-          f"seen on /plant/diagnostics {detect_ms:.0f} ms (wall) after the SIGKILL; drift in hold {drift}; "
+          f"({(k_trip - k_last) * RT_PERIOD / 1e6:.0f} ms of sim time, timeout {WATCHDOG * 1e3:.0f} ms), "
+          f"{delay_ms:.0f} ms (wall) after the last command on the plant's clock; seen by the probe on "
+          f"/plant/diagnostics {detect_ms:.0f} ms after the SIGKILL; drift in hold {drift}; "
           f"resumed at step {k_resume} (command of state {k_c}): jump {jump} <= bound {bound}")
-    assert detect_ms < WATCHDOG * 1e3 + 500, f"safe hold seen {detect_ms:.0f} ms after the kill"
+    assert 0 < delay_ms < WATCHDOG * 1e3 + 500, f"safe hold {delay_ms:.0f} ms after the last command"
+    # the probe's callback times include its own lag (it spins a Python executor on a loaded machine): a
+    # liveness bound only, the timing itself is the plant's figure above
+    assert detect_ms < 5000, f"safe hold seen {detect_ms:.0f} ms after the kill"
 
 
 def ctrl_params(ros) -> dict:
