@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -227,17 +229,27 @@ def test_lockstep_peer_that_freezes_mid_run_is_named_after_lockstep_timeout(ros,
     assert summary["failure"].startswith("lockstep stalled at step ") and not summary["done"]
 
 
+def rpr_run_stepping(tmp_path: Path, scenario: Path) -> tuple[subprocess.Popen, Path, Path]:
+    """Start `rpr-run <scenario>` (no figures) and return (process, out dir, log) once its plant steps;
+    on a failure to get there the process tree is killed."""
+    out, log = tmp_path / "run", tmp_path / "rpr-run.log"
+    run = start_tool("rpr-run", str(scenario), "--out", str(out), "--no-figures", log=log)
+    plant_log = out / "logs" / "plant.log"
+    try:
+        wait_until("the plant running", lambda: plant_log.exists() and "lockstep: robot" in plant_log.read_text(),
+                   timeout=120, watch=run, log=log)
+    except BaseException:
+        kill_tree(run, descendants(run.pid))
+        raise
+    return run, out, log
+
+
 @pytest.mark.ros
 def test_rpr_run_names_a_peer_killed_mid_run_and_stops_the_rest(tmp_path, demo_yaml):
     path = demo_yaml(tmp_path, 10.0, name="kill_mid_run")
-    out = tmp_path / "run"
-    log = tmp_path / "rpr-run.log"
-    run = start_tool("rpr-run", str(path), "--out", str(out), "--no-figures", log=log)
+    run, out, log = rpr_run_stepping(tmp_path, path)
     children: dict[int, str] = {}
     try:
-        plant_log = out / "logs" / "plant.log"
-        wait_until("the plant running", lambda: plant_log.exists() and "lockstep: robot" in plant_log.read_text(),
-                   timeout=120, watch=run, log=log)
         children = descendants(run.pid)
         (victim,) = [p for p, cmd in children.items() if "joint_pd_gravity" in cmd]
         os.kill(victim, signal.SIGKILL)
@@ -348,14 +360,9 @@ def test_recorder_sigkill_mid_run_rpr_bag_recover_keeps_everything_up_to_the_las
 @pytest.mark.ros
 def test_ctrl_c_on_rpr_run_stops_every_child_and_keeps_a_complete_bag(tmp_path, demo_yaml):
     path = demo_yaml(tmp_path, 20.0, name="interrupted")
-    out = tmp_path / "run"
-    log = tmp_path / "rpr-run.log"
-    run = start_tool("rpr-run", str(path), "--out", str(out), "--no-figures", log=log)
+    run, out, log = rpr_run_stepping(tmp_path, path)
     children: dict[int, str] = {}
     try:
-        plant_log = out / "logs" / "plant.log"
-        wait_until("the plant running", lambda: plant_log.exists() and "lockstep: robot" in plant_log.read_text(),
-                   timeout=120, watch=run, log=log)
         time.sleep(1.0)  # let it record for a while
         children = descendants(run.pid)
         for name in ("plant", "recorder", "trajectory", "joint_pd_gravity"):
