@@ -106,6 +106,7 @@ def build_node(scheme: str):
                 self.published[T.CONTROLLER_MARKERS] = 0
                 self.marker_model = load_robot(self.param("robot"))  # its own fk data, apart from the law's
             self.refused = 0
+            self.states_before_ready = 0  # states not answered because a subscriber was not matched yet
             self.refused_by: dict[str, int] = {}  # what -> count, for the summary
             self.last_warning: dict[str, float] = {}
             self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
@@ -157,6 +158,9 @@ def build_node(scheme: str):
             doc = (sys.modules[law_cls.__module__].__doc__ or "").strip().splitlines()
             self.get_logger().info(f"{scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
             self.announce_ready()
+            if self.states_before_ready:
+                self.get_logger().info(f"{self.states_before_ready} states arrived before every subscriber was "
+                                       "matched; answering from the next one")
 
         # --- inputs: each is checked, then the step is tried --------------------------------
         def refuse(self, what: str, message: str, t: int | None = None) -> None:
@@ -188,8 +192,14 @@ def build_node(scheme: str):
             if q.shape != (n,) or qd.shape != (n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
-            self.states[t] = State(q, qd)
             self.last_t = max(self.last_t, t)
+            if not self.live:  # a restart in realtime: no command before the recorder is matched too
+                self.states_before_ready += 1
+                return
+            if self.lockstep:
+                self.states[t] = State(q, qd)
+            else:  # only the newest: no backlog while a reference is missing
+                self.states = {t: State(q, qd)}
             self.try_compute(t)
 
         def on_joint(self, msg) -> None:
@@ -286,6 +296,7 @@ def build_node(scheme: str):
         def finish(self) -> None:
             self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
                                  "refused_by_input": dict(self.refused_by),
+                                 "states_before_ready": self.states_before_ready,
                                  "saturation_events": self.controller.saturation.events.tolist()})
 
     return ControllerNode()

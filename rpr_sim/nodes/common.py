@@ -122,6 +122,7 @@ def make_node_class():
             self.stop_requested = False
             self.failure: str | None = None
             self.summary: dict[str, Any] = {"node": name}
+            self.live = False  # set by announce_ready: a node answers no input before every peer is matched
             self._declare_all()
 
         # --- parameters -------------------------------------------------------------------
@@ -205,6 +206,7 @@ def make_node_class():
             if not hasattr(self, "_ready_pub"):
                 self._ready_pub = self.latched_publisher(String, READY)
             self._ready_pub.publish(String(data=self.get_name()))
+            self.live = True
             self.get_logger().info("ready: every topic matched")
 
         # --- lifecycle hooks --------------------------------------------------------------

@@ -82,6 +82,10 @@ def build_node():
             self.respond(t)
 
         def respond(self, t: int) -> None:
+            if not self.live:  # restarted in realtime: nothing before the recorder is matched too
+                self.pose.pop(t, None)
+                self.twist.pop(t, None)
+                return
             if t in self.pose and t in self.twist:
                 w = self.model.wrench_on_ee(self.pose.pop(t), self.twist.pop(t))
                 self.pub.publish(self.wrench_bytes(t, w))  # serialised bytes (wire.py), as core_loop records

@@ -82,6 +82,7 @@ def build_node():
             self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
             self.lookahead_ns = round(self.param("lookahead_period") * 1e9)
             self.end_ns = round(self.param("duration") * 1e9)
+            self.clocks_before_ready = 0
 
         def start(self, executor) -> None:
             q = C.qos()
@@ -97,6 +98,9 @@ def build_node():
                 self.publish(0)
 
         def on_clock(self, msg) -> None:
+            if not self.live:  # restarted in realtime: nothing before the recorder is matched too
+                self.clocks_before_ready += 1
+                return
             t_ns = C.stamp_ns(msg.clock)
             if self.lookahead_ns:
                 t_ns += self.lookahead_ns
@@ -119,7 +123,7 @@ def build_node():
                 self.published[topic] += 1
 
         def finish(self) -> None:
-            self.summary["published"] = dict(self.published)
+            self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready})
 
     return TrajectoryNode()
 

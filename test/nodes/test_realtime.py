@@ -121,3 +121,48 @@ def test_watchdog_holds_the_arm_safe_without_commands_and_recovers_when_they_res
     for k in STAT_KEYS:
         assert k in c and math.isfinite(c[k]), k
     assert "commands resumed" in plant.output()
+
+
+@pytest.mark.ros
+def test_a_controller_started_into_a_running_realtime_loop_answers_nothing_before_its_subscribers_match(ros):
+    """A controller restarted while the plant runs on (realtime) gets states at once, but its first
+    commands must reach the recorder too: it answers no state before every expected subscriber of
+    /effort_command is matched. Here the probe plays the plant, then the recorder joins late."""
+    from rpr_interfaces import convert as C
+    from rpr_sim.model import load_robot
+
+    model = load_robot("rpr")
+    plant_side = ros.subscribe(T.EFFORT_COMMAND)
+    state_pub, ref_pub = ros.publisher(T.JOINT_STATES), ros.publisher(T.JOINT_REFERENCE)
+    ctrl = ros.launch("joint_pd_gravity", {"robot": "rpr", "mode": "realtime", "ready_timeout": 120.0,
+                                           "expected_subscribers": [f"{T.EFFORT_COMMAND}=2"]},
+                      ready=[ros.matched(state_pub), ros.matched(ref_pub), ros.publishes(T.EFFORT_COMMAND)])
+    q0 = np.array([0.2, 0.05, -0.3])
+    k = 0
+
+    def feed(steps: int) -> None:  # the plant's states and the trajectory's reference, 100 Hz
+        nonlocal k
+        for _ in range(steps):
+            t = k * 10_000_000
+            ref_pub.publish(C.joint_reference(t, model.joint_names, q0, np.zeros(3), np.zeros(3)))
+            state_pub.publish(C.joint_state(t, model.joint_names, q0, np.zeros(3), np.zeros(3)))
+            k += 1
+            ros.spin(0.01)
+
+    feed(100)
+    assert plant_side == [], "the controller answered before its second subscriber was matched"
+    assert "joint_pd_gravity" not in ros.ready_nodes
+    recorder_side: list = []
+    ros.node.create_subscription(type(state_pub.msg_type()), T.EFFORT_COMMAND, recorder_side.append, ros.qos())
+    ros.wait_for(ros.node_ready("joint_pd_gravity"), watch=[ctrl])
+    while len(plant_side) < 50:
+        feed(10)
+    ros.spin(0.5)
+    codes = ros.stop_all()
+    assert codes == {"joint_pd_gravity": 0}, ros.tails()
+    stamps = [[C.stamp_ns(m.header.stamp) for m in side] for side in (plant_side, recorder_side)]
+    assert stamps[0] and stamps[0] == stamps[1], "the late subscriber missed commands the first one got"
+    summary = ctrl.summary()
+    assert summary["states_before_ready"] > 0, summary  # the states did arrive, and went unanswered
+    assert summary["published"][T.EFFORT_COMMAND] == len(stamps[0])
+    assert "states arrived before every subscriber was matched" in ctrl.output()
