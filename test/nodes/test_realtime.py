@@ -128,6 +128,8 @@ def test_a_controller_started_into_a_running_realtime_loop_answers_nothing_befor
     """A controller restarted while the plant runs on (realtime) gets states at once, but its first
     commands must reach the recorder too: it answers no state before every expected subscriber of
     /effort_command is matched. Here the probe plays the plant, then the recorder joins late."""
+    from sensor_msgs.msg import JointState
+
     from rpr_interfaces import convert as C
     from rpr_sim.model import load_robot
 
@@ -153,7 +155,7 @@ def test_a_controller_started_into_a_running_realtime_loop_answers_nothing_befor
     assert plant_side == [], "the controller answered before its second subscriber was matched"
     assert "joint_pd_gravity" not in ros.ready_nodes
     recorder_side: list = []
-    ros.node.create_subscription(type(state_pub.msg_type()), T.EFFORT_COMMAND, recorder_side.append, ros.qos())
+    ros.node.create_subscription(JointState, T.EFFORT_COMMAND, recorder_side.append, ros.qos())
     ros.wait_for(ros.node_ready("joint_pd_gravity"), watch=[ctrl])
     while len(plant_side) < 50:
         feed(10)
@@ -166,3 +168,41 @@ def test_a_controller_started_into_a_running_realtime_loop_answers_nothing_befor
     assert summary["states_before_ready"] > 0, summary  # the states did arrive, and went unanswered
     assert summary["published"][T.EFFORT_COMMAND] == len(stamps[0])
     assert "states arrived before every subscriber was matched" in ctrl.output()
+
+
+@pytest.mark.ros
+def test_a_trajectory_node_started_into_a_running_loop_streams_nothing_before_its_subscribers_match(ros):
+    """The same for the trajectory node: /clock arrives at once, but no reference goes out before the
+    late subscriber (the recorder) is matched, so it misses none."""
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory
+
+    controller_side = ros.subscribe(T.JOINT_REFERENCE)
+    clock_pub = ros.node.create_publisher(Clock, T.CLOCK, ros.qos())
+    traj = ros.launch("trajectory", {"robot": "rpr", "duration": 60.0, "ready_timeout": 120.0,
+                                     "joint_reference": "{type: setpoint, value: [0.1, 0.05, 0.2]}",
+                                     "expected_subscribers": [f"{T.JOINT_REFERENCE}=2"]},
+                      ready=[ros.matched(clock_pub), ros.publishes(T.JOINT_REFERENCE)])
+    k = 0
+
+    def tick(n: int) -> None:
+        nonlocal k
+        for _ in range(n):
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(k * 10_000_000, 1_000_000_000)
+            clock_pub.publish(msg)
+            k += 1
+            ros.spin(0.01)
+
+    tick(100)
+    assert controller_side == [], "the trajectory streamed before its second subscriber was matched"
+    recorder_side: list = []
+    ros.node.create_subscription(JointTrajectory, T.JOINT_REFERENCE, recorder_side.append, ros.qos())
+    ros.wait_for(ros.node_ready("trajectory"), watch=[traj])
+    while len(controller_side) < 50:
+        tick(10)
+    ros.spin(0.5)
+    assert ros.stop_all() == {"trajectory": 0}, ros.tails()
+    stamps = [[(m.header.stamp.sec, m.header.stamp.nanosec) for m in side] for side in (controller_side, recorder_side)]
+    assert stamps[0] and stamps[0] == stamps[1], "the late subscriber missed references the first one got"
+    assert traj.summary()["clocks_before_ready"] > 0
