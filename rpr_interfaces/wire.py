@@ -8,9 +8,12 @@ graph and the in-process run produce byte-identical messages.
 
 from __future__ import annotations
 
+import re
 import struct
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
 
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
 from rpr_sim.bag import encode_cdr, f64_sequences_format, header_and_names_bytes
@@ -108,6 +111,58 @@ def clock_bytes(t_ns: int) -> bytes:
     return _CLOCK.pack(_CDR_HEADER, sec, nsec)
 
 
+# --- blocks: many messages of one fixed layout at once ---------------------------------------------
+# ``block(t_ns, *matrices)`` gives B messages as a (B, size) uint8 array: the layout's constant bytes
+# (strings, lengths, padding) copied from one encoded message, then the stamps and the doubles written
+# column by column with numpy. Row k is byte for byte ``self(t_ns[k], *(m[k] for m in matrices))``.
+
+def arg_offsets(fmt: str) -> list[int]:
+    """The byte offset of each argument of a little-endian struct format without alignment ('<'):
+    an 'Ns' is one argument, an 'Nx' none, an 'Nd' N of them."""
+    if not fmt.startswith("<"):
+        raise ValueError(f"expected a '<' struct format, got {fmt!r}")
+    out, pos = [], 0
+    for count, code in re.findall(r"(\d*)([a-zA-Z?])", fmt[1:]):
+        n = int(count) if count else 1
+        if code == "s":
+            out.append(pos)
+            pos += n
+        elif code == "x":
+            pos += n
+        else:
+            size = struct.calcsize("<" + code)
+            out.extend(range(pos, pos + n * size, size))
+            pos += n * size
+    return out
+
+
+def template_rows(message: bytes, rows: int) -> np.ndarray:
+    """``rows`` copies of one encoded message, (rows, len(message)) uint8."""
+    return np.tile(np.frombuffer(message, dtype=np.uint8), (rows, 1))
+
+
+def put_stamps(buf: np.ndarray, offset: int, t_ns: np.ndarray) -> None:
+    """builtin_interfaces/Time (int32 sec, uint32 nanosec) of each stamp, at ``offset`` of each row."""
+    sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), NS_PER_S)
+    buf[:, offset:offset + 4] = sec.astype("<i4").view(np.uint8).reshape(-1, 4)
+    buf[:, offset + 4:offset + 8] = nsec.astype("<u4").view(np.uint8).reshape(-1, 4)
+
+
+def put_doubles(buf: np.ndarray, offset: int, values: Any, n: int) -> None:
+    """n float64 per row (``values`` is (rows, n)), at ``offset`` of each row."""
+    v = np.ascontiguousarray(values, dtype="<f8")
+    if v.shape != (buf.shape[0], n):
+        raise ValueError(f"expected {buf.shape[0]} rows of {n} values, got shape {v.shape}")
+    buf[:, offset:offset + 8 * n] = v.view(np.uint8).reshape(buf.shape[0], 8 * n)
+
+
+def clock_block(t_ns: np.ndarray) -> np.ndarray:
+    """clock_bytes for every stamp, (B, 12) uint8."""
+    buf = template_rows(clock_bytes(0), len(t_ns))
+    put_stamps(buf, 4, t_ns)
+    return buf
+
+
 class JointStateBytes:
     """sensor_msgs/msg/JointState with fixed names and fixed lengths of position, velocity and effort
     (0 = the field is empty). Call with the non-empty vectors, in that order."""
@@ -129,8 +184,23 @@ class JointStateBytes:
                 self._slots.append((lead, n))
                 lead = []
         self._trail = lead
-
+        offsets = arg_offsets(self._pack.__self__.format)
+        self._vector_offsets, i = [], 4  # after the CDR header, sec, nsec and the names
+        for lead_j, n in self._slots:
+            i += len(lead_j)
+            self._vector_offsets.append(offsets[i])
+            i += n
         self._fast = self._specialised()
+
+    def block(self, t_ns: np.ndarray, *matrices: Any) -> np.ndarray:
+        """B messages at once (see "blocks" above): one (B, n) matrix per non-empty vector."""
+        if len(matrices) != len(self._slots):
+            raise ValueError(f"JointState: expected {len(self._slots)} matrices, got {len(matrices)}")
+        buf = template_rows(self(0, *(np.zeros(n) for _, n in self._slots)), len(t_ns))
+        put_stamps(buf, 4, t_ns)
+        for (_, n), offset, m in zip(self._slots, self._vector_offsets, matrices, strict=True):
+            put_doubles(buf, offset, m, n)
+        return buf
 
     def _specialised(self):
         """The whole message as one pack call, for one or three vectors (the graph's cases)."""
@@ -178,6 +248,17 @@ class _StampedFixed:
         self._pack = struct.Struct(f"<4siI{len(fid) + pad}s{n}d").pack
         self._fid = fid + b"\0" * pad
         self.n = n
+        self._offset = 12 + len(self._fid)  # of the doubles
+
+    def block(self, t_ns: np.ndarray, values: Any) -> np.ndarray:
+        """B messages at once (see "blocks" above): ``values`` is (B, n) (SixBytes: or (B, 3))."""
+        buf = template_rows(self._pack(_CDR_HEADER, 0, 0, self._fid, *([0.0] * self.n)), len(t_ns))
+        put_stamps(buf, 4, t_ns)
+        v = np.asarray(values, dtype=float)
+        if self.n == 6 and v.ndim == 2 and v.shape[1] == 3:  # a force without a torque
+            v = np.hstack([v, np.zeros_like(v)])
+        put_doubles(buf, self._offset, v, self.n)
+        return buf
 
 
 class PoseBytes(_StampedFixed):
@@ -189,6 +270,10 @@ class PoseBytes(_StampedFixed):
     def __call__(self, t_ns: int, p: Any, quat_xyzw: Any) -> bytes:
         sec, nsec = divmod(t_ns, NS_PER_S)
         return self._pack(_CDR_HEADER, sec, nsec, self._fid, *_floats(p, 3), *_floats(quat_xyzw, 4))
+
+    def block(self, t_ns: np.ndarray, p: Any, quat_xyzw: Any = None) -> np.ndarray:  # type: ignore[override]
+        """B poses at once: positions (B, 3) and quaternions (B, 4), or one (B, 7) matrix."""
+        return super().block(t_ns, p if quat_xyzw is None else np.hstack([p, quat_xyzw]))
 
 
 class SixBytes(_StampedFixed):
@@ -221,6 +306,17 @@ class JointReferenceBytes:
         pad = -o & 3
         self._pack = struct.Struct(fmt + seqs + "x" * pad + "iI").pack
         self._pre = pre
+        offsets = arg_offsets(self._pack.__self__.format)
+        self._vector_offsets = [offsets[6 + j * (n + 1)] for j in range(3)]  # after hdr sec nsec names 1 n
+
+    def block(self, t_ns: np.ndarray, q: Any, qd: Any, qdd: Any) -> np.ndarray:
+        """B messages at once (see "blocks" above): positions, velocities, accelerations, each (B, n)."""
+        z = np.zeros(self.n)
+        buf = template_rows(self(0, z, z, z), len(t_ns))
+        put_stamps(buf, 4, t_ns)
+        for offset, m in zip(self._vector_offsets, (q, qd, qdd), strict=True):
+            put_doubles(buf, offset, m, self.n)
+        return buf
 
     def __call__(self, t_ns: int, q: Any, qd: Any, qdd: Any) -> bytes:
         sec, nsec = divmod(t_ns, NS_PER_S)
@@ -251,4 +347,10 @@ class LabelledValuesBytes:
         enc = self._enc
         if enc is None or enc.names != list(labels) or enc.counts[0] != len(values):
             enc = self._enc = JointStateBytes(labels, len(values), 0, 0)
-        return enc(t_ns, values)
+        return enc(t_ns, values) if len(values) else enc(t_ns)  # no values: every sequence is empty
+
+    def block(self, t_ns: np.ndarray, labels: Sequence[str], values: Any) -> np.ndarray:
+        """B messages with the same labels at once (see "blocks" above): ``values`` is (B, len(labels))."""
+        self(0, labels, np.zeros(len(labels)))  # the layout of these labels
+        assert self._enc is not None
+        return self._enc.block(t_ns, values) if len(labels) else self._enc.block(t_ns)

@@ -966,7 +966,7 @@ class _McapWriter:
         idx.append(log_time)
         idx.append(self._size)
         self._size += 31 + n
-        self._chunk_added(log_time, 1)
+        self._chunk_added(log_time, log_time, 1)
 
     def add_messages(self, items: Sequence[tuple[int, int, bytes]], log_time: int) -> None:
         """add_message for several messages with one log (= publish) time: (channel, sequence, data)."""
@@ -983,17 +983,85 @@ class _McapWriter:
             idx.append(size)
             size += 31 + n
         self._size = size
-        self._chunk_added(log_time, len(items))
+        self._chunk_added(log_time, log_time, len(items))
 
-    def _chunk_added(self, log_time: int, count: int) -> None:
-        """Count messages into the open chunk, widen its time range, close it once it is full."""
+    def add_rows(self, rows: Any, channels: Sequence[tuple[int, int]], log_times: Any,
+                 extras: Mapping[int, Sequence[tuple[int, int, int, bytes]]] | None = None) -> None:
+        """Whole steps of message records at once: ``rows`` (B, S) uint8, row k the complete records of
+        step k, at the row offsets of ``channels`` ((channel id, offset), in step order), logged at
+        ``log_times[k]``. ``extras``: row -> (position among the channels, channel, sequence, data) of
+        records inserted into that step. The same bytes, and the same chunks, as add_messages per step."""
+        import numpy as np
+
+        n, width = rows.shape
+        times = np.asarray(log_times, dtype=np.int64)
+        extras = extras or {}
+        starts = [o for _, o in channels] + [width]  # where the record at each position begins in a row
+        added = {}  # row -> (its extra records by position, how far each channel's record moves in that row)
+        row_size = np.full(n, width, dtype=np.int64)
+        for k, more in extras.items():
+            recs = sorted(more, key=lambda e: e[0])
+            shift = np.zeros(len(channels), dtype=np.int64)
+            for position, _, _, data in recs:
+                shift[position:] += 31 + len(data)
+            added[k] = (recs, shift)
+            row_size[k] += sum(31 + len(d) for _, _, _, d in recs)
+        i = 0
+        while i < n:
+            room = self._chunk_size - self._size  # > 0: a full chunk is closed at once
+            ends = np.cumsum(row_size[i:])
+            r = min(n - i, int(np.searchsorted(ends, room)) + 1)  # rows until the chunk is full
+            first = self._size
+            row_start = first + np.concatenate(([0], ends[:r - 1]))
+            t = times[i:i + r]
+            ks = sorted(k for k in added if i <= k < i + r)
+            pieces, a = [], i
+            for k in ks:
+                recs, _ = added[k]
+                pieces.append(rows[a:k].tobytes())
+                row, cut = rows[k], 0
+                for position, cid, seq, data in recs:
+                    pieces.append(row[cut:starts[position]].tobytes())
+                    cut = starts[position]
+                    pieces.append(_p_msg_record(_OP_MESSAGE, 22 + len(data), cid, seq, int(times[k]), int(times[k])))
+                    pieces.append(data)
+                pieces.append(row[cut:].tobytes())
+                a = k + 1
+            pieces.append(rows[a:i + r].tobytes())
+            rel = np.array([k - i for k in ks], dtype=np.int64)
+            shifts = np.array([added[k][1] for k in ks], dtype=np.int64).reshape(len(ks), len(channels))
+            for j, (cid, offset) in enumerate(channels):
+                at = row_start + offset
+                at[rel] += shifts[:, j]
+                idx = self._index.get(cid)
+                if idx is None:
+                    idx = self._index[cid] = []
+                idx.extend(np.column_stack((t, at)).ravel().tolist())
+            for k in ks:  # the extras' own entries
+                recs, _ = added[k]
+                pos = int(row_start[k - i])
+                inserted = 0
+                for position, cid, _, data in recs:
+                    idx = self._index.get(cid)
+                    if idx is None:
+                        idx = self._index[cid] = []
+                    idx += (int(times[k]), pos + starts[position] + inserted)
+                    inserted += 31 + len(data)
+            self._parts.extend(pieces)
+            self._size = first + int(ends[r - 1])
+            self._chunk_added(int(t.min()), int(t.max()), r * len(channels) + sum(len(added[k][0]) for k in ks))
+            i += r
+
+    def _chunk_added(self, first: int, last: int, count: int) -> None:
+        """Count messages logged in [first, last] into the open chunk, widen its time range, close it
+        once it is full."""
         if self._cn:
-            if log_time < self._cstart:
-                self._cstart = log_time
-            if log_time > self._cend:
-                self._cend = log_time
+            if first < self._cstart:
+                self._cstart = first
+            if last > self._cend:
+                self._cend = last
         else:
-            self._cstart = self._cend = log_time
+            self._cstart, self._cend = first, last
         self._cn += count
         if self._size >= self._chunk_size:
             self.end_chunk()
@@ -1284,6 +1352,78 @@ class BagWriter:
                 self._start = log_time_ns
             if log_time_ns > self._end:
                 self._end = log_time_ns
+
+    def write_steps(self, log_times_ns: Any, items: Sequence[tuple[str, Any]],
+                    extras: Mapping[int, Sequence[tuple[int, str, bytes]]] | None = None) -> None:
+        """``write_step`` for B steps at once, with numpy: ``log_times_ns`` (B,), and per topic, in the
+        order of a step, its B serialised messages of one size as a (B, n) uint8 array. ``extras``:
+        step index -> (position among the items, topic, bytes) of messages only some steps have. The
+        same records, sequence numbers and chunks as B calls of write_step."""
+        import numpy as np
+
+        times = np.asarray(log_times_ns, dtype=np.int64).reshape(-1)
+        n = len(times)
+        topics = self._topics
+        extras = extras or {}
+        with self._lock:
+            if self._closed:
+                raise ValueError(f"bag {self.path} is closed")
+            step_topics = {name for name, _ in items}
+            for k, more in extras.items():
+                if not 0 <= k < n:
+                    raise ValueError(f"extra messages for step {k} of a block of {n}")
+                for position, name, _ in more:
+                    if name not in topics:
+                        raise KeyError(f"topic {name!r} was not added to the bag (call add_topic first)")
+                    if name in step_topics or not 0 <= position <= len(items):
+                        raise ValueError(f"extra {name!r} at position {position}: a topic of every step, or "
+                                         f"outside 0..{len(items)}")
+            resolved = []
+            for name, payload in items:  # every topic first: a bad one writes nothing
+                t = topics.get(name)
+                if t is None:
+                    raise KeyError(f"topic {name!r} was not added to the bag (call add_topic first)")
+                if any(t is other for other, _ in resolved):
+                    raise ValueError(f"topic {name!r} appears twice in one step")
+                if payload.dtype != np.uint8 or payload.ndim != 2 or payload.shape[0] != n:
+                    raise ValueError(f"{name}: expected a ({n}, size) uint8 array, got {payload.dtype} "
+                                     f"{payload.shape}")
+                resolved.append((t, payload))
+            if not resolved:
+                raise ValueError("write_steps: no topic in the step")
+            if not n:
+                return
+            width = sum(31 + p.shape[1] for _, p in resolved)
+            rows = np.empty((n, width), dtype=np.uint8)
+            stamp8 = times.astype("<u8").view(np.uint8).reshape(n, 8)
+            channels = []
+            o = 0
+            for t, payload in resolved:
+                size = payload.shape[1]
+                rows[:, o:o + 11] = np.frombuffer(_p_msg_record(_OP_MESSAGE, 22 + size, t.channel_id, 0, 0, 0)[:11],
+                                                  dtype=np.uint8)
+                seq = (t.count + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF
+                rows[:, o + 11:o + 15] = seq.astype("<u4").view(np.uint8).reshape(n, 4)
+                rows[:, o + 15:o + 23] = stamp8
+                rows[:, o + 23:o + 31] = stamp8
+                rows[:, o + 31:o + 31 + size] = payload
+                channels.append((t.channel_id, o))
+                t.count += n
+                o += 31 + size
+            inserted: dict[int, list[tuple[int, int, int, bytes]]] = {}
+            for k in sorted(extras):
+                for position, name, data in sorted(extras[k], key=lambda e: e[0]):
+                    t = topics[name]
+                    inserted.setdefault(k, []).append((position, t.channel_id, t.count & 0xFFFFFFFF, bytes(data)))
+                    t.count += 1
+                    self._total += 1
+            self._writer.add_rows(rows, channels, times, inserted)
+            self._total += n * len(resolved)
+            first, last = int(times.min()), int(times.max())
+            if self._start is None or first < self._start:
+                self._start = first
+            if last > self._end:
+                self._end = last
 
     def write_message(self, topic: str, msg: Any, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Serialise a plain-Python message (module doc) of the topic's type and write it."""

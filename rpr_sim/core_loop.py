@@ -13,7 +13,8 @@ same order as the lockstep protocol (DESIGN.md), so the joint states agree bit f
 With a bag directory it writes the same topics and message contents as the recorder would, and what
 the recorder adds itself: /tf per joint state and /tf_static once (rpr_sim.tf), /robot_description
 (the plant's URDF), /environment/markers once and /controller/markers every MARKERS_EVERY steps
-(rpr_interfaces.markers, the bytes the nodes publish).
+(rpr_interfaces.markers, the bytes the nodes publish). rpr_sim.step_recorder encodes the bag a block of
+steps at a time with numpy; the file is the one step-by-step encoding writes, byte for byte.
 """
 
 from __future__ import annotations
@@ -34,11 +35,11 @@ from rpr_sim.contact import contact_from_config
 from rpr_sim.model import load_robot
 from rpr_sim.plant import Plant
 from rpr_sim.scenario import Scenario
+from rpr_sim.step_recorder import DEFAULT_BLOCK_STEPS, StepRecorder
 from rpr_sim.trajectories import reference_from_config
 
 DIAGNOSTICS_EVERY = 100  # steps; the plant node's default
 DIAG_T = T.TOPICS[T.PLANT_DIAGNOSTICS].type
-CART_T = T.TOPICS[T.CARTESIAN_REFERENCE].type
 
 
 @dataclass
@@ -103,17 +104,21 @@ class RunResult:
     sim_time: float = 0.0
 
 
-def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True) -> RunResult:
-    """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given."""
+def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True,
+        block_steps: int = DEFAULT_BLOCK_STEPS) -> RunResult:
+    """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given. The bag is
+    encoded ``block_steps`` steps at a time (rpr_sim.step_recorder; 1 = step by step, the same bytes)."""
+    if block_steps < 1:
+        raise ValueError(f"block_steps must be >= 1, got {block_steps}")
     world = build_world(sc)
     plant, contact, refs, controller = world.plant, world.contact, world.references, world.controller
     model = plant.model
-    names = model.joint_names
     needs_wrench = "wrench" in controller.law.NEEDS
     N = sc.steps
-    writer = None
+    writer = recorder = None
     topics = recorded_topics(world)
     markers = T.CONTROLLER_MARKERS in topics
+    counts: dict[str, int] = dict.fromkeys(topics, 0)
     if bag_dir is not None and record:
         from rpr_sim.tf import TfTree
         from rpr_sim.urdf import urdf_from_model
@@ -126,19 +131,12 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
         writer.write(T.TF_STATIC, tf.encode_static(0), 0)
         urdf = encode_cdr(T.TOPICS[T.ROBOT_DESCRIPTION].type, {"data": urdf_from_model(model)})
         writer.write(T.ROBOT_DESCRIPTION, urdf + b"\0" * (-len(urdf) & 3), 0)  # padded as on the wire
-        if contact is not None:
-            writer.write(T.ENVIRONMENT_MARKERS, MK.encode(MK.environment_markers(contact.describe())), 0)
-        marker_model = load_robot(sc.controller_robot)  # fk for the markers, apart from the law's model
-    nq = model.nq
-    js_bytes = W.JointStateBytes(names, nq, nq, nq)  # the same bytes the nodes publish (wire.py)
-    cmd_bytes = W.JointStateBytes(names, 0, 0, nq)
-    ref_bytes = W.JointReferenceBytes(names)
-    pose_bytes, six_bytes, state_bytes = W.PoseBytes(), W.SixBytes(), W.LabelledValuesBytes()
-    counts: dict[str, int] = dict.fromkeys(topics, 0)
-    if writer is not None:
         counts.update({T.TF: 0, T.TF_STATIC: 1, T.ROBOT_DESCRIPTION: 1})
         if contact is not None:
+            writer.write(T.ENVIRONMENT_MARKERS, MK.encode(MK.environment_markers(contact.describe())), 0)
             counts[T.ENVIRONMENT_MARKERS] = 1
+        marker_model = load_robot(sc.controller_robot)  # fk for the markers, apart from the law's model
+        recorder = StepRecorder(writer, model, tf, block_steps=block_steps)
     start = time.perf_counter()
     try:
         for k in range(N + 1):
@@ -150,41 +148,28 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
             reference = References(joint=sampled.get("joint"), cartesian=sampled.get("cartesian"),
                                    force=sampled["force"][0] if "force" in sampled else None)
             tau = controller.step(t, State(o.q, o.qd), reference, o.ee_wrench if needs_wrench else None)
-            if writer is not None:
-                msgs = [(T.CLOCK, W.clock_bytes(t_ns)), (T.JOINT_STATES, js_bytes(t_ns, o.q, o.qd, o.effort)),
-                        (T.TF, tf.encode(t_ns, o.q.tolist())),  # what the recorder derives from /joint_states
-                        (T.EE_POSE, pose_bytes(t_ns, o.ee_position, o.ee_quaternion)),
-                        (T.EE_TWIST, six_bytes(t_ns, o.ee_twist)), (T.EE_WRENCH, six_bytes(t_ns, o.ee_wrench))]
-                put = msgs.append
-                if k % DIAGNOSTICS_EVERY == 0:
-                    put((T.PLANT_DIAGNOSTICS, W.encode(DIAG_T, W.diagnostics(t_ns, model.name,
-                                                                             plant.counters.values(), "running"))))
-                for kind, (p, v, a) in sampled.items():
-                    if kind == "joint":
-                        put((T.JOINT_REFERENCE, ref_bytes(t_ns, p, v, a)))
-                    elif kind == "cartesian":
-                        put((T.CARTESIAN_REFERENCE, W.encode(CART_T, W.cartesian_reference(t_ns, p, v, a))))
-                    else:
-                        put((T.FORCE_REFERENCE, six_bytes(t_ns, p)))
-                if contact_w is not None:
-                    put((T.CONTACT_WRENCH, six_bytes(t_ns, contact_w)))
-                put((T.EFFORT_COMMAND, cmd_bytes(t_ns, tau)))
+            if recorder is not None:
                 labels, values = controller.law.diagnostics()
-                put((T.CONTROLLER_STATE, state_bytes(t_ns, labels, values)))
+                extras = None
+                if k % DIAGNOSTICS_EVERY == 0:
+                    extras = [("after_plant", T.PLANT_DIAGNOSTICS, W.encode(DIAG_T, W.diagnostics(
+                        t_ns, model.name, plant.counters.values(), "running")))]
                 if markers and (controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as the controller node does
-                    put((T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
+                    extras = [*(extras or []), ("last", T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
                         t_ns, law=controller.law, model=marker_model, q=o.q, reference=reference,
-                        wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values))))
-                writer.write_step(t_ns, msgs)
-                for topic, _ in msgs:
-                    counts[topic] += 1
+                        wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values)))]
+                recorder.record(o, sampled, contact_w, tau, labels, values, extras)
             if k < N:
                 plant.apply(tau, plant.check_contact(contact_w) if contact_w is not None else None)
             if progress is not None and k % 1000 == 0:
                 progress(k, N)
     finally:
-        if writer is not None:
-            writer.close()
+        if recorder is not None:
+            try:
+                recorder.close()
+            finally:
+                writer.close()
+                counts.update(recorder.counts)
     wall = time.perf_counter() - start
     return RunResult(steps=N, wall_time=wall, bag_dir=str(bag_dir) if writer else None, published=counts,
                      final_q=plant.q.copy(), sim_time=N * plant.period_ns / 1e9)

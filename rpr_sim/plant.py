@@ -75,6 +75,33 @@ def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
     return q if q[3] >= 0 else -q
 
 
+def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
+    """quaternion_from_matrix for a stack of rotations (B, 3, 3) -> (B, 4): the same operations per
+    branch on columns, so each row has the same bits."""
+    R = np.asarray(R, dtype=float)
+    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
+    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
+    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    out = np.empty((len(R), 4))
+    i = tr > 0
+    s = np.sqrt(tr[i] + 1.0) * 2
+    out[i] = np.column_stack(((r21[i] - r12[i]) / s, (r02[i] - r20[i]) / s, (r10[i] - r01[i]) / s, 0.25 * s))
+    rest = ~i
+    i = rest & (r00 > r11) & (r00 > r22)
+    s = np.sqrt(1.0 + r00[i] - r11[i] - r22[i]) * 2
+    out[i] = np.column_stack((0.25 * s, (r01[i] + r10[i]) / s, (r02[i] + r20[i]) / s, (r21[i] - r12[i]) / s))
+    rest &= ~i
+    i = rest & (r11 > r22)
+    s = np.sqrt(1.0 + r11[i] - r00[i] - r22[i]) * 2
+    out[i] = np.column_stack(((r01[i] + r10[i]) / s, 0.25 * s, (r12[i] + r21[i]) / s, (r02[i] - r20[i]) / s))
+    i = rest & ~i
+    s = np.sqrt(1.0 + r22[i] - r00[i] - r11[i]) * 2
+    out[i] = np.column_stack(((r02[i] + r20[i]) / s, (r12[i] + r21[i]) / s, 0.25 * s, (r10[i] - r01[i]) / s))
+    out[~(out[:, 3] >= 0)] *= -1.0
+    return out
+
+
 class PlantOutputs:
     """Everything the plant publishes at step k. The end-effector pose and twist are computed when first
     read (a loop that records nothing and has no contact never needs them)."""
@@ -94,6 +121,11 @@ class PlantOutputs:
         if self._pose is None:
             self._pose = self._model.fk(self.q)
         return self._pose
+
+    @property
+    def ee_transform(self) -> np.ndarray:
+        """The end effector's 4x4 pose in the base frame (do not modify: it is cached)."""
+        return self._fk()
 
     @property
     def ee_position(self) -> np.ndarray:

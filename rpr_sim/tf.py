@@ -255,6 +255,33 @@ class TfTree:
                 ext((sec, nsec, fid, cid, p[0] + v * ex[0], p[1] + v * ex[1], p[2] + v * ex[2], *qp))
         return self._pack.pack(*args)
 
+    def block(self, t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """encode() for B stamps and (B, nq) positions at once: (B, size) uint8, row k byte for byte
+        ``encode(t_ns[k], q[k])`` (the same float operations, column by column)."""
+        from rpr_interfaces.wire import arg_offsets, put_doubles, put_stamps, template_rows
+
+        q = np.asarray(q, dtype=float)
+        n = len(t_ns)
+        if q.shape != (n, self.nq):
+            raise ValueError(f"expected {n} rows of {self.nq} joint positions, got shape {q.shape}")
+        buf = template_rows(self.encode(0, [0.0] * self.nq), n)
+        offsets = arg_offsets(self._pack.format)  # header, count, then per transform sec nsec frame child 7 d
+        cos, sin = math.cos, math.sin
+        for i, (revolute, k, p, qp, ex, _fid, _cid) in enumerate(self._encode_steps):
+            at = 2 + 11 * i
+            put_stamps(buf, offsets[at], t_ns)
+            v = q[:, k]
+            if revolute:
+                half = (0.5 * v).tolist()
+                c = np.array([cos(x) for x in half])
+                s = np.array([sin(x) for x in half])
+                cols = [np.full(n, p[0]), np.full(n, p[1]), np.full(n, p[2]), c * qp[0] + s * ex[0],
+                        c * qp[1] + s * ex[1], c * qp[2] + s * ex[2], c * qp[3] + s * ex[3]]
+            else:
+                cols = [p[0] + v * ex[0], p[1] + v * ex[1], p[2] + v * ex[2], *(np.full(n, x) for x in qp)]
+            put_doubles(buf, offsets[at + 4], np.column_stack(cols), 7)
+        return buf
+
     def encode_static(self, t_ns: int = 0) -> bytes:
         sec, nsec = divmod(int(t_ns), NS_PER_S)
         args: list[Any] = []

@@ -1040,3 +1040,75 @@ def test_write_step_with_an_unknown_topic_writes_nothing(tmp_path: Path) -> None
             w.write_step(0, [("/a", good), ("/nope", good)])
         w.write_step(1, [("/a", good)])
     assert len(read_bag(tmp_path / "b")["/a"]) == 1
+
+
+@pytest.mark.parametrize("chunk_size", [1, 700, 4096, 1 << 20])
+def test_write_steps_gives_the_file_write_step_gives(tmp_path: Path, chunk_size: int) -> None:
+    """write_steps (B steps of fixed-size messages as numpy rows, extras inserted at their place) writes
+    the very file write_step gives step by step: records, sequence numbers, chunks and indexes."""
+    import numpy as np
+
+    steps = 60
+    t = np.arange(steps, dtype=np.int64) * 1_000_000 + 7
+    clock = np.array([list(encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": int(x)}}))
+                      for x in t], dtype=np.uint8)
+    text = np.array([list(encode_cdr("std_msgs/msg/String", {"data": f"m{k:03d}"})) for k in range(steps)],
+                    dtype=np.uint8)
+    def s(text: str) -> bytes:
+        return encode_cdr("std_msgs/msg/String", {"data": text})
+
+    extras = {0: [(0, "/x", s("first"))], 5: [(1, "/x", s("five")), (2, "/y", s("end"))],
+              59: [(2, "/y", s("last")), (2, "/x", s("also last"))], 17: [(1, "/y", s("mid" * 100))]}
+
+    def fill(d: Path, block: int) -> None:
+        with BagWriter(d, chunk_size=chunk_size) as w:
+            for topic in ("/b", "/a", "/x", "/y"):
+                w.add_topic(topic, "std_msgs/msg/String")
+            for a in range(0, steps, block):
+                rows = range(a, min(a + block, steps))
+                if block == 1:
+                    (k,) = rows
+                    items = [("/b", clock[k].tobytes()), ("/a", text[k].tobytes())]
+                    for i, (position, topic, data) in enumerate(sorted(extras.get(k, []), key=lambda e: e[0])):
+                        items.insert(position + i, (topic, data))  # before item `position` of the step
+                    w.write_step(int(t[k]), items)
+                else:
+                    w.write_steps(t[rows.start:rows.stop], [("/b", clock[rows.start:rows.stop]),
+                                                            ("/a", text[rows.start:rows.stop])],
+                                  {k - a: v for k, v in extras.items() if k in rows})
+
+    for block in (1, 7, steps):
+        fill(tmp_path / str(block) / "bag", block)
+    files = {b: (tmp_path / str(b) / "bag" / "bag_0.mcap").read_bytes() for b in (1, 7, steps)}
+    assert files[7] == files[1] and files[steps] == files[1]
+    meta = {b: (tmp_path / str(b) / "bag" / "metadata.yaml").read_text() for b in (1, steps)}
+    assert meta[steps] == meta[1]
+    assert yaml.safe_load(meta[1])["rosbag2_bagfile_information"]["message_count"] == 2 * steps + 6
+    bag = read_bag(tmp_path / str(steps) / "bag")
+    assert [m.data for _, m in bag["/a"]] == [f"m{k:03d}" for k in range(steps)]
+    assert [m.data for _, m in bag["/x"]] == ["first", "five", "also last"]
+
+
+@pytest.mark.parametrize(("items", "extras", "error", "match"), [
+    ([("/nope", 1)], None, KeyError, "/nope"),
+    ([("/a", 1), ("/a", 1)], None, ValueError, "twice"),
+    ([("/a", 2)], None, ValueError, r"\(3, size\) uint8"),
+    ([("/a", 1)], {3: [(0, "/b", b"x")]}, ValueError, "step 3 of a block of 3"),
+    ([("/a", 1)], {0: [(2, "/b", b"x")]}, ValueError, "position 2"),
+    ([("/a", 1)], {0: [(0, "/a", b"x")]}, ValueError, "a topic of every step"),
+    ([("/a", 1)], {0: [(0, "/nope", b"x")]}, KeyError, "/nope"),
+])
+def test_write_steps_refuses_a_bad_block_and_writes_nothing(tmp_path: Path, items, extras, error, match) -> None:
+    import numpy as np
+
+    good = np.frombuffer(encode_cdr("std_msgs/msg/String", {"data": "x"}), dtype=np.uint8)
+    t = np.arange(3, dtype=np.int64)
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/a", "std_msgs/msg/String")
+        w.add_topic("/b", "std_msgs/msg/String")
+        blocks = [(topic, np.tile(good, (3 if n == 1 else 2, 1))) for topic, n in items]
+        with pytest.raises(error, match=match):
+            w.write_steps(t, blocks, extras)
+        w.write_steps(t[:1], [("/a", np.tile(good, (1, 1)))])
+    bag = read_bag(tmp_path / "b")
+    assert len(bag["/a"]) == 1 and not bag.get("/b")

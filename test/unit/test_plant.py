@@ -59,3 +59,21 @@ def test_quaternion_from_matrix_agrees_with_pinocchio_on_every_branch():
         ref = ref if ref[3] >= 0 else -ref
         assert q[3] >= 0
         np.testing.assert_allclose(q, ref, atol=1e-12)
+
+
+def test_quaternions_from_matrices_give_the_bits_of_one_by_one():
+    """The stacked form (core_loop's bag, a block at a time) is quaternion_from_matrix per row, bit for bit,
+    on every branch of Shepperd's method."""
+    import pinocchio as pin
+
+    from rpr_sim.plant import quaternion_from_matrix, quaternions_from_matrices
+
+    rng = np.random.default_rng(5)
+    rotations = [pin.exp3(rng.normal(size=3) * 2.0) for _ in range(300)]
+    rotations += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    stacked = quaternions_from_matrices(np.array(rotations))
+    one_by_one = np.array([quaternion_from_matrix(R) for R in rotations])
+    assert stacked.tobytes() == one_by_one.tobytes()
+    branches = {int(np.trace(R) > 0) * 4 + int(np.argmax(np.diag(R))) for R in rotations}
+    assert len(branches) >= 4  # the trace branch and each diagonal branch were exercised
+    assert quaternions_from_matrices(np.zeros((0, 3, 3))).shape == (0, 4)

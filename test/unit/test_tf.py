@@ -194,3 +194,17 @@ def test_in_process_bag_carries_tf_for_every_joint_state(tmp_path):
         assert t_js == t_tf
         assert all(tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec == t_js for tr in tf.transforms)
         assert_placements(model, compose(decoded_items(tf) + static_items), js.position)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_block_is_encode_row_by_row(robot):
+    """TfTree.block (core_loop's bag, a block of steps at a time) gives encode's bytes for every row."""
+    model = load_robot(robot)
+    tree = TfTree(model)
+    rng = np.random.default_rng(2)
+    q = rng.uniform(model.lower - 0.5, model.upper + 0.5, size=(50, model.nq))
+    t = np.arange(50, dtype=np.int64) * 999_999_937
+    block = tree.block(t, q)
+    assert [row.tobytes() for row in block] == [tree.encode(int(x), r.tolist()) for x, r in zip(t, q, strict=True)]
+    with pytest.raises(ValueError, match="rows of"):
+        tree.block(t, q[:, :-1])

@@ -66,3 +66,62 @@ def test_labelled_values_follow_their_labels():
     enc = W.LabelledValuesBytes()
     for labels, values in ((["a", "b"], [1.0, 2.0]), (["a", "b", "c"], [1.0, 2.0, 3.0]), (["x"], [4.0])):
         assert enc(7, labels, np.array(values)) == generic("joint_state", W.joint_state(7, labels, values))
+
+
+def test_blocks_are_row_by_row_the_single_messages():
+    """``block`` gives B messages at once; row k is the single encoder's message k, byte for byte."""
+    rng = np.random.default_rng(11)
+    t = np.array([*STAMPS, 2**31 * 10**9 - 1], dtype=np.int64)
+    n = len(t)
+    q, qd, e = rng.normal(size=(3, n, 3))
+    v6, quat, labels = rng.normal(size=(n, 6)), rng.normal(size=(n, 4)), [f"error_{i}" for i in range(6)]
+    js3, js1, jsodd = W.JointStateBytes(NAMES, 3, 3, 3), W.JointStateBytes(NAMES, 0, 0, 3), W.JointStateBytes(
+        ["a"], 1, 0, 1, frame_id="odd")
+    values = np.hstack([q, qd])
+    cases = [
+        (W.clock_block, W.clock_bytes, ()),
+        (js3.block, js3, (q, qd, e)),
+        (js1.block, js1, (e,)),
+        (jsodd.block, jsodd, (q[:, :1], e[:, :1])),
+        (W.PoseBytes("tool").block, W.PoseBytes("tool"), (q, quat)),
+        (W.SixBytes().block, W.SixBytes(), (v6,)),
+        (W.SixBytes().block, W.SixBytes(), (v6[:, :3],)),
+        (W.JointReferenceBytes(NAMES).block, W.JointReferenceBytes(NAMES), (q, qd, e)),
+        (lambda t, v: W.LabelledValuesBytes().block(t, labels, v), lambda t, v: W.LabelledValuesBytes()(t, labels, v),
+         (values,)),
+        (lambda t, v: W.LabelledValuesBytes().block(t, [], v), lambda t, v: W.LabelledValuesBytes()(t, [], v),
+         (np.zeros((n, 0)),)),
+    ]
+    for block_of, single, matrices in cases:
+        block = block_of(t, *matrices)
+        singles = [single(int(x), *(m[k] for m in matrices)) for k, x in enumerate(t)]
+        assert block.dtype == np.uint8 and block.shape == (n, len(singles[0]))
+        assert [row.tobytes() for row in block] == singles
+
+
+@pytest.mark.parametrize("call", [
+    lambda: W.JointStateBytes(NAMES, 3, 3, 3).block(np.zeros(2, np.int64), np.zeros((2, 3)), np.zeros((2, 3))),
+    lambda: W.JointStateBytes(NAMES, 0, 0, 3).block(np.zeros(2, np.int64), np.zeros((2, 4))),
+    lambda: W.JointStateBytes(NAMES, 0, 0, 3).block(np.zeros(2, np.int64), np.zeros((3, 3))),
+    lambda: W.PoseBytes().block(np.zeros(2, np.int64), np.zeros((2, 3)), np.zeros((2, 3))),
+    lambda: W.SixBytes().block(np.zeros(2, np.int64), np.zeros((2, 5))),
+    lambda: W.JointReferenceBytes(NAMES).block(np.zeros(2, np.int64), *np.zeros((2, 2, 3)), np.zeros((2, 2))),
+])
+def test_a_block_of_the_wrong_shape_is_refused(call):
+    with pytest.raises(ValueError, match="expected"):
+        call()
+
+
+def test_arg_offsets_follow_struct():
+    import struct
+
+    fmt = "<4siI7sxxI3dx2dB"
+    offsets = W.arg_offsets(fmt)
+    args = [b"\x00\x01\x00\x00", -5, 7, b"abcdefg", 3, 1.5, 2.5, 3.5, 4.5, 5.5, 9]
+    data = struct.pack(fmt, *args)
+    assert len(offsets) == len(args)
+    assert struct.unpack_from("<i", data, offsets[1])[0] == -5 and data[offsets[3]:offsets[3] + 7] == b"abcdefg"
+    assert [struct.unpack_from("<d", data, o)[0] for o in offsets[5:10]] == [1.5, 2.5, 3.5, 4.5, 5.5]
+    assert data[offsets[10]] == 9
+    with pytest.raises(ValueError, match="'<'"):
+        W.arg_offsets("4si")
