@@ -152,21 +152,10 @@ def test_a_controller_started_into_a_running_realtime_loop_answers_nothing_befor
             ros.spin(0.01)
 
     feed(100)
-    assert plant_side == [], "the controller answered before its second subscriber was matched"
-    assert "joint_pd_gravity" not in ros.ready_nodes
-    recorder_side: list = []
-    ros.node.create_subscription(JointState, T.EFFORT_COMMAND, recorder_side.append, ros.qos())
-    ros.wait_for(ros.node_ready("joint_pd_gravity"), watch=[ctrl])
-    while len(plant_side) < 50:
-        feed(10)
-    ros.spin(0.5)
-    codes = ros.stop_all()
-    assert codes == {"joint_pd_gravity": 0}, ros.tails()
-    stamps = [[C.stamp_ns(m.header.stamp) for m in side] for side in (plant_side, recorder_side)]
-    assert stamps[0] and stamps[0] == stamps[1], "the late subscriber missed commands the first one got"
+    stamps = joined_late_misses_nothing(ros, ctrl, "joint_pd_gravity", T.EFFORT_COMMAND, JointState, plant_side, feed)
     summary = ctrl.summary()
     assert summary["states_before_ready"] > 0, summary  # the states did arrive, and went unanswered
-    assert summary["published"][T.EFFORT_COMMAND] == len(stamps[0])
+    assert summary["published"][T.EFFORT_COMMAND] == len(stamps)
     assert "states arrived before every subscriber was matched" in ctrl.output()
 
 
@@ -195,14 +184,25 @@ def test_a_trajectory_node_started_into_a_running_loop_streams_nothing_before_it
             ros.spin(0.01)
 
     tick(100)
-    assert controller_side == [], "the trajectory streamed before its second subscriber was matched"
-    recorder_side: list = []
-    ros.node.create_subscription(JointTrajectory, T.JOINT_REFERENCE, recorder_side.append, ros.qos())
-    ros.wait_for(ros.node_ready("trajectory"), watch=[traj])
-    while len(controller_side) < 50:
-        tick(10)
-    ros.spin(0.5)
-    assert ros.stop_all() == {"trajectory": 0}, ros.tails()
-    stamps = [[(m.header.stamp.sec, m.header.stamp.nanosec) for m in side] for side in (controller_side, recorder_side)]
-    assert stamps[0] and stamps[0] == stamps[1], "the late subscriber missed references the first one got"
+    joined_late_misses_nothing(ros, traj, "trajectory", T.JOINT_REFERENCE, JointTrajectory, controller_side, tick)
     assert traj.summary()["clocks_before_ready"] > 0
+
+
+def joined_late_misses_nothing(ros, proc, name: str, topic: str, msg_type, first: list, feed) -> list[int]:
+    """``first`` (subscribed before ``name`` started) got nothing while ``name`` waits for a second
+    subscriber; subscribe that one late (the recorder), feed until 50 messages: both got the same
+    stamps. Stops the node; returns the stamps."""
+    from rpr_interfaces import convert as C
+
+    assert first == [], f"{name} published on {topic} before its second subscriber was matched"
+    assert name not in ros.ready_nodes
+    late: list = []
+    ros.node.create_subscription(msg_type, topic, late.append, ros.qos())
+    ros.wait_for(ros.node_ready(name), watch=[proc])
+    while len(first) < 50:
+        feed(10)
+    ros.spin(0.5)
+    assert ros.stop_all() == {name: 0}, ros.tails()
+    stamps = [[C.stamp_ns(m.header.stamp) for m in side] for side in (first, late)]
+    assert stamps[0] and stamps[0] == stamps[1], f"the late subscriber missed messages on {topic}"
+    return stamps[0]
