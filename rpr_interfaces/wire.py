@@ -172,7 +172,8 @@ class JointStateBytes:
         self.names = list(names)
         pre = header_and_names_bytes(frame_id, self.names)
         fmt, _ = f64_sequences_format(12 + len(pre), self.counts)
-        self._pack = struct.Struct(f"<4siI{len(pre)}s" + fmt).pack
+        self._format = f"<4siI{len(pre)}s" + fmt
+        self._pack = struct.Struct(self._format).pack
         self._pre = pre
         # per non-empty vector: the counts packed before its values (the empty sequences' zeros, then its
         # own), its length; and the zeros of the empty sequences after the last one
@@ -184,7 +185,7 @@ class JointStateBytes:
                 self._slots.append((lead, n))
                 lead = []
         self._trail = lead
-        offsets = arg_offsets(self._pack.__self__.format)
+        offsets = arg_offsets(self._format)
         self._vector_offsets, i = [], 4  # after the CDR header, sec, nsec and the names
         for lead_j, n in self._slots:
             i += len(lead_j)
@@ -304,9 +305,10 @@ class JointReferenceBytes:
         fmt = f"<4siI{len(pre)}s" + "x" * pad + "I"
         seqs, o = f64_sequences_format(o + pad + 4, (n, n, n, 0))
         pad = -o & 3
-        self._pack = struct.Struct(fmt + seqs + "x" * pad + "iI").pack
+        self._format = fmt + seqs + "x" * pad + "iI"
+        self._pack = struct.Struct(self._format).pack
         self._pre = pre
-        offsets = arg_offsets(self._pack.__self__.format)
+        offsets = arg_offsets(self._format)
         self._vector_offsets = [offsets[6 + j * (n + 1)] for j in range(3)]  # after hdr sec nsec names 1 n
 
     def block(self, t_ns: np.ndarray, q: Any, qd: Any, qdd: Any) -> np.ndarray:
