@@ -356,3 +356,87 @@ class LabelledValuesBytes:
         self(0, labels, np.zeros(len(labels)))  # the layout of these labels
         assert self._enc is not None
         return self._enc.block(t_ns, values) if len(labels) else self._enc.block(t_ns)
+
+
+# --- reading: the hot inputs straight from the CDR bytes of a raw subscription --------------------
+# rclpy's deserialisation builds a message object (about 16 µs for a JointState); these read the few
+# fields a node needs with struct (2-4 µs). Little-endian plain CDR only; a truncated or malformed
+# buffer raises ValueError (the node refuses the message, as for a wrong size).
+
+_u32_at = struct.Struct("<I").unpack_from
+_stamp_at = struct.Struct("<iI").unpack_from
+_doubles_at: dict[int, Any] = {}
+
+
+class _Cdr:
+    """A cursor over one CDR buffer (offsets count from the byte after the 4-byte encapsulation)."""
+
+    __slots__ = ("data", "o")
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[1] != 1:
+            raise ValueError("not little-endian plain CDR")
+        self.data, self.o = data, 4
+
+    def u32(self) -> int:
+        self.o += -(self.o - 4) & 3
+        (v,) = _u32_at(self.data, self.o)
+        self.o += 4
+        return v
+
+    def stamp(self) -> int:
+        sec, nsec = _stamp_at(self.data, self.o)  # the header's stamp is first: 4-aligned
+        self.o += 8
+        return sec * NS_PER_S + nsec
+
+    def string(self) -> str:
+        n = self.u32()
+        if n < 1 or self.o + n > len(self.data):
+            raise ValueError("bad string length")
+        s = self.data[self.o:self.o + n - 1]
+        self.o += n
+        return s.decode("utf-8")
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self.u32()
+        if not n:
+            return ()
+        self.o += -(self.o - 4) & 7
+        unpack = _doubles_at.get(n)
+        if unpack is None:
+            unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from
+        v = unpack(self.data, self.o)
+        self.o += 8 * n
+        return v
+
+
+def read_joint_state(data: bytes) -> tuple[int, list[str], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(stamp ns, name, position, velocity, effort) of a sensor_msgs/msg/JointState CDR buffer."""
+    try:
+        c = _Cdr(data)
+        t = c.stamp()
+        c.string()  # frame_id
+        return t, c.strings(), c.doubles(), c.doubles(), c.doubles()
+    except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
+        raise ValueError(f"JointState CDR: malformed ({len(data)} bytes: {exc})") from None
+
+
+def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[tuple[tuple[float, ...], ...]]]:
+    """(stamp ns, joint_names, points) of a trajectory_msgs/msg/JointTrajectory CDR buffer; a point is
+    (positions, velocities, accelerations, effort)."""
+    try:
+        c = _Cdr(data)
+        t = c.stamp()
+        c.string()  # frame_id
+        names = c.strings()
+        points = []
+        for _ in range(c.u32()):
+            points.append((c.doubles(), c.doubles(), c.doubles(), c.doubles()))
+            c.u32()  # time_from_start: sec (int32, read as its bits) and nanosec
+            c.u32()
+        return t, names, points
+    except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
+        raise ValueError(f"JointTrajectory CDR: malformed ({len(data)} bytes: {exc})") from None

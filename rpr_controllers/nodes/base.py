@@ -136,10 +136,12 @@ def build_node(scheme: str):
             # realtime: keep only the newest input, so a controller that fell behind answers the newest state
             # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
             q_in = q if self.lockstep else C.qos(QosSpec(depth=1))
-            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q_in)}
+            # the two inputs of every step are read straight from their CDR bytes (wire.read_*)
+            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q_in,
+                                                             raw=True)}
             if "joint" in self.needs:
                 subs[T.JOINT_REFERENCE] = self.create_subscription(JointTrajectory, T.JOINT_REFERENCE,
-                                                                   self.on_joint, q_in)
+                                                                   self.on_joint, q_in, raw=True)
             if "cartesian" in self.needs:
                 subs[T.CARTESIAN_REFERENCE] = self.create_subscription(
                     MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q_in)
@@ -185,13 +187,17 @@ def build_node(scheme: str):
                 table[t] = self.latest[kind]
                 self.try_compute(t)
 
-        def on_state(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            q, qd = np.array(msg.position), np.array(msg.velocity)
+        def on_state(self, data: bytes) -> None:
+            try:
+                t, _names, q, qd, _effort = W.read_joint_state(data)
+            except ValueError as exc:
+                self.refuse("joint state", str(exc))
+                return
             n = self.model.nq
-            if q.shape != (n,) or qd.shape != (n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            if len(q) != n or len(qd) != n or not all(map(math.isfinite, q + qd)):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
+            q, qd = np.array(q), np.array(qd)
             self.last_t = max(self.last_t, t)
             if not self.live:  # a restart in realtime: no command before the recorder is matched too
                 self.states_before_ready += 1
@@ -202,20 +208,26 @@ def build_node(scheme: str):
                 self.states = {t: State(q, qd)}
             self.try_compute(t)
 
-        def on_joint(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            n = self.model.nq
+        def on_joint(self, data: bytes) -> None:
             try:
-                pt = msg.points[0]
-                ref = tuple(np.array(x) for x in (pt.positions, pt.velocities, pt.accelerations))
-                if any(r.shape != (n,) or not np.all(np.isfinite(r)) for r in ref):
-                    raise ValueError(f"expected {n} finite positions, velocities and accelerations, got "
-                                     f"{[r.tolist() for r in ref]}")
-            except (IndexError, ValueError) as exc:
-                self.refuse("joint reference", "no trajectory point" if isinstance(exc, IndexError) else str(exc), t)
+                t, _names, points = W.read_joint_trajectory(data)
+            except ValueError as exc:
+                self.refuse("joint reference", str(exc))
+                return
+            n = self.model.nq
+            if not points:
+                problem = "no trajectory point"
+            else:
+                p, v, a, _effort = points[0]
+                problem = ""
+                if len(p) != n or len(v) != n or len(a) != n or not all(map(math.isfinite, p + v + a)):
+                    problem = (f"expected {n} finite positions, velocities and accelerations, got "
+                               f"{[list(p), list(v), list(a)]}")
+            if problem:
+                self.refuse("joint reference", problem, t)
                 self.hold_last("joint", self.joint, t)
                 return
-            self.store("joint", self.joint, t, ref)
+            self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
 
         def on_cartesian(self, msg) -> None:
             t = C.stamp_ns(msg.header.stamp)

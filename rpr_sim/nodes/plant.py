@@ -152,7 +152,8 @@ def build_node():
             self.pub[T.ROBOT_DESCRIPTION].publish(String(data=urdf_from_model(self.model)))
             self.description_published = 1
             self.DiagnosticArray, self.DiagnosticStatus, self.KeyValue = DiagnosticArray, DiagnosticStatus, KeyValue
-            subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q)}
+            subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q,
+                                                               raw=True)}  # read by wire.read_joint_state
             if self.use_contact:
                 subs[T.CONTACT_WRENCH] = self.create_subscription(WrenchStamped, T.CONTACT_WRENCH,
                                                                   self.on_contact, q)
@@ -260,18 +261,23 @@ def build_node():
             self.plant.counters.reject_command(reason)
             self.warn(f"command.{reason}", f"effort command rejected ({reason}) at step {self.plant.k}: {message}")
 
-        def on_command(self, msg) -> None:
-            k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
-            exact = C.stamp_ns(msg.header.stamp) % self.plant.period_ns == 0
+        def on_command(self, data: bytes) -> None:
             try:
-                tau = self.plant.check_command(np.array(msg.effort), list(msg.name))
+                t_ns, names, _q, _qd, effort = W.read_joint_state(data)
+            except ValueError as exc:
+                self.reject("malformed", str(exc))
+                return
+            k, rest = divmod(t_ns, self.plant.period_ns)
+            exact = rest == 0
+            try:
+                tau = self.plant.check_command(np.array(effort), names)
             except CommandError as exc:
                 self.reject(exc.reason, str(exc))
                 tau = None
             now_k = self.plant.k
             if not exact or k > now_k:
                 self.reject("future_stamp" if exact else "bad_stamp",
-                            f"stamp {C.stamp_ns(msg.header.stamp)} ns is not a past or current step (now {now_k})")
+                            f"stamp {t_ns} ns is not a past or current step (now {now_k})")
                 return
             sent = self.wall_published.get(k)
             if sent is not None and tau is not None:

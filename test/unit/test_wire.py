@@ -125,3 +125,42 @@ def test_arg_offsets_follow_struct():
     assert data[offsets[10]] == 9
     with pytest.raises(ValueError, match="'<'"):
         W.arg_offsets("4si")
+
+
+@pytest.mark.parametrize("msg", [
+    W.joint_state(12_345_678_901, NAMES, [0.1, -0.2, 0.3], [1.0, 2.0, 3.0], [-4.0, 5.5, 6.25]),
+    W.joint_state(7, NAMES, None, None, [1.0, 2.0, 3.0]),
+    W.joint_state(0, [], None, None, None),
+    {**W.joint_state(3, ["a", "bb", "ccc", "dddd"], [1.0], None, [2.0, 3.0]), "header": W.header(3, "odd")},
+])
+def test_read_joint_state_gives_what_was_encoded(msg):
+    t, names, q, qd, e = W.read_joint_state(generic("joint_state", msg))
+    assert t == msg["header"]["stamp"]["sec"] * 10**9 + msg["header"]["stamp"]["nanosec"]
+    assert names == list(msg["name"])
+    assert [list(q), list(qd), list(e)] == [list(msg.get(k, [])) for k in ("position", "velocity", "effort")]
+
+
+@pytest.mark.parametrize("points", [
+    [{"positions": [0.1, 0.2, 0.3], "velocities": [1.0, 2.0, 3.0], "accelerations": [-1.0, 0.0, 1.0]}],
+    [],
+    [{"positions": [0.1], "velocities": [], "accelerations": [], "effort": [9.0]},
+     {"positions": [1.0, 2.0], "velocities": [3.0, 4.0], "accelerations": [5.0, 6.0]}],
+])
+def test_read_joint_trajectory_gives_what_was_encoded(points):
+    msg = {"header": W.header(2_000_000_001, "frame"), "joint_names": NAMES, "points": points}
+    t, names, got = W.read_joint_trajectory(generic("joint_reference", msg))
+    assert (t, names) == (2_000_000_001, NAMES)
+    assert [tuple(list(x) for x in p) for p in got] == [
+        tuple(list(p.get(k, [])) for k in ("positions", "velocities", "accelerations", "effort")) for p in points]
+
+
+def test_reading_a_truncated_or_foreign_buffer_raises_value_error():
+    data = W.JointStateBytes(NAMES, 3, 3, 3)(5, [1.0] * 3, [2.0] * 3, [3.0] * 3)
+    for cut in (0, 3, 10, 20, len(data) - 1):
+        with pytest.raises(ValueError, match="JointState CDR"):
+            W.read_joint_state(data[:cut])
+    with pytest.raises(ValueError, match="little-endian"):
+        W.read_joint_state(b"\x00\x00" + data[2:])  # big-endian CDR
+    ref = W.JointReferenceBytes(NAMES)(5, [1.0] * 3, [2.0] * 3, [3.0] * 3)
+    with pytest.raises(ValueError, match="JointTrajectory CDR"):
+        W.read_joint_trajectory(ref[:-9])
