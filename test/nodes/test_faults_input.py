@@ -137,6 +137,35 @@ def test_plant_rejects_bad_effort_commands_counts_logs_them_and_applies_the_safe
 
 
 @pytest.mark.ros
+def test_plant_counts_and_drops_a_malformed_effort_command(ros):
+    """The plant reads /effort_command from its CDR bytes: a truncated buffer is refused, counted and
+    logged, and the good command of that step is applied."""
+    model = load_robot("rpr")
+    steps = 20
+    pub = ros.publisher(T.EFFORT_COMMAND)
+
+    def answer(msg) -> None:
+        t = C.stamp_ns(msg.header.stamp)
+        if t // PERIOD >= steps:
+            return
+        if t // PERIOD == 5:
+            pub.publish(b"\x00\x01\x00\x00\x07\x00")  # serialised bytes: a JointState cut after 2 bytes
+        pub.publish(C.joint_state(t, model.joint_names, None, None, model.gravity(np.array(msg.position))))
+
+    plant, _ = start_plant_as_controller(ros, {"initial_q": [0.2, 0.05, -0.3], "duration": steps / 1000}, answer,
+                                         pub, record=False)
+    ros.wait_for([ros.got(T.JOINT_STATES, steps + 1), ros.status_is("done")], timeout=120)
+    assert ros.stop_all() == {"plant": 0}, ros.tails()
+    summary = plant.summary()
+    c = summary["counters"]
+    assert summary["steps"] == steps and c["rejected_commands"] == 1 and c["rejected_commands.malformed"] == 1
+    assert c["safe_hold_steps"] == 0
+    log = plant.output()
+    assert "effort command rejected (malformed) at step 5: JointState CDR: malformed" in log, log
+    assert "Traceback" not in log
+
+
+@pytest.mark.ros
 def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_absurd_ones(ros):
     model = load_robot("rpr")
     names = model.joint_names
