@@ -413,6 +413,15 @@ class _Cdr:
         return v
 
 
+def stamp_of(data: bytes) -> int | None:
+    """The header stamp (ns) of a stamped message's CDR bytes, or None if the buffer is too short or not
+    little-endian plain CDR (the stamp is the first field of every std_msgs/Header)."""
+    if len(data) < 12 or data[1] != 1:
+        return None
+    sec, nsec = _stamp_at(data, 4)
+    return sec * NS_PER_S + nsec
+
+
 def read_joint_state(data: bytes) -> tuple[int, list[str], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
     """(stamp ns, name, position, velocity, effort) of a sensor_msgs/msg/JointState CDR buffer."""
     try:

@@ -212,7 +212,10 @@ def build_node(scheme: str):
             try:
                 t, _names, points = W.read_joint_trajectory(data)
             except ValueError as exc:
-                self.refuse("joint reference", str(exc))
+                t = W.stamp_of(data)  # lockstep: a readable stamp still gets its step answered
+                self.refuse("joint reference", str(exc), t)
+                if t is not None:
+                    self.hold_last("joint", self.joint, t)
                 return
             n = self.model.nq
             if not points:

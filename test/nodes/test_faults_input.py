@@ -24,6 +24,7 @@ from faultkit import diagnostic_values, joint_arrays, metadata_counts, read_bag,
 
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
+from rpr_interfaces import wire as W
 from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED
 from rpr_sim.config import config_dir
 from rpr_sim.model import load_robot
@@ -229,7 +230,7 @@ def test_controller_refuses_bad_references_holds_the_last_valid_one_and_keeps_th
         s = 0.01 * k
         return np.array([0.1 + s, 0.02, -0.1 * s]), np.array([1.0, 0.0, -0.1]), np.zeros(3)
 
-    bad = {5: "size", 8: "nan", 12: "empty", 15: "inf"}
+    bad = {5: "size", 8: "nan", 12: "empty", 15: "inf", 17: "truncated"}
     expected = []
     law = load_law("joint_pd_gravity")(model, gains)
     reference = Controller(law)
@@ -249,7 +250,10 @@ def test_controller_refuses_bad_references_holds_the_last_valid_one_and_keeps_th
                 msg.points[0].velocities = [0.0, math.nan, 0.0]
             elif bad[k] == "inf":
                 msg.points[0].accelerations = [math.inf, 0.0, 0.0]
-            ref_pub.publish(msg)
+            if bad[k] == "truncated":  # serialised bytes cut inside the positions: only the stamp is readable
+                ref_pub.publish(W.JointReferenceBytes(model.joint_names)(t, p, v, a)[:80])
+            else:
+                ref_pub.publish(msg)
         else:
             held = (p, v, a)
             ref_pub.publish(C.joint_reference(t, model.joint_names, p, v, a))
@@ -262,14 +266,15 @@ def test_controller_refuses_bad_references_holds_the_last_valid_one_and_keeps_th
     for k in range(steps):
         np.testing.assert_array_equal(got[k], expected[k], err_msg=f"step {k}")
     summary = ctrl.summary()
-    assert summary["refused_inputs"] == 4 and summary["refused_by_input"] == {"joint reference": 4}
-    assert summary["published"][T.CONTROLLER_DIAGNOSTICS] == 4  # one counter update per refusal, on a topic
+    assert summary["refused_inputs"] == 5 and summary["refused_by_input"] == {"joint reference": 5}
+    assert summary["published"][T.CONTROLLER_DIAGNOSTICS] == 5  # one counter update per refusal, on a topic
     log = ctrl.output()
     assert "joint reference refused at t = 0.005 s: expected 3 finite positions, velocities and accelerations, " \
            "got [[0.1, 0.2]," in log, log
     assert "joint reference refused at t = 0.008 s" in log and "nan" in log
     assert "joint reference refused at t = 0.012 s: no trajectory point" in log, log
     assert "joint reference refused at t = 0.015 s" in log and "inf" in log
+    assert "joint reference refused at t = 0.017 s: JointTrajectory CDR: malformed" in log, log
     assert "Traceback" not in log
 
 

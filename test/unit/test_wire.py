@@ -164,3 +164,9 @@ def test_reading_a_truncated_or_foreign_buffer_raises_value_error():
     ref = W.JointReferenceBytes(NAMES)(5, [1.0] * 3, [2.0] * 3, [3.0] * 3)
     with pytest.raises(ValueError, match="JointTrajectory CDR"):
         W.read_joint_trajectory(ref[:-9])
+
+
+def test_stamp_of_reads_the_header_stamp_or_says_none():
+    data = W.JointReferenceBytes(NAMES)(3_000_000_007, [1.0] * 3, [2.0] * 3, [3.0] * 3)
+    assert W.stamp_of(data) == W.stamp_of(data[:12]) == 3_000_000_007
+    assert W.stamp_of(data[:11]) is None and W.stamp_of(b"\x00\x00" + data[2:]) is None
