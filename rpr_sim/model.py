@@ -391,6 +391,13 @@ class RobotModel:
         pin.forwardKinematics(self.pin_model, self.data, q, qd, self._zero)
         return pin.getFrameClassicalAcceleration(self.pin_model, self.data, self.ee_frame, LWA).vector
 
+    def ee_transform_and_twist(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """fk(q) and ee_velocity(q, qd) from one kinematics pass (the same bits as the two calls)."""
+        pin.forwardKinematics(self.pin_model, self.data, q, qd)
+        pin.updateFramePlacement(self.pin_model, self.data, self.ee_frame)
+        return (self.data.oMf[self.ee_frame].homogeneous,
+                pin.getFrameVelocity(self.pin_model, self.data, self.ee_frame, LWA).vector)
+
     def ee_velocity(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The end-effector twist [v; ω], base axes."""
         pin.forwardKinematics(self.pin_model, self.data, q, qd)

@@ -37,6 +37,7 @@ class StepRecorder:
         if block_steps < 1:
             raise ValueError(f"block_steps must be >= 1, got {block_steps}")
         self.writer = writer
+        self.model = model
         self.block_steps = int(block_steps)
         names, nq = model.joint_names, model.nq
         self.tf = tf
@@ -111,13 +112,14 @@ class StepRecorder:
         outs = [r[0] for r in rows]
         t = np.array([o.t_ns for o in outs], dtype=np.int64)
         q = np.array([o.q for o in outs])
-        poses = np.array([o.ee_transform for o in outs])
+        kinematics = [self.model.ee_transform_and_twist(o.q, o.qd) for o in outs]  # one pass for both
+        poses = np.array([h for h, _ in kinematics])
         items: list[tuple[str, np.ndarray]] = [
             (T.CLOCK, W.clock_block(t)),
             (T.JOINT_STATES, self.js.block(t, q, np.array([o.qd for o in outs]), np.array([o.effort for o in outs]))),
             (T.TF, self.tf.block(t, q)),
             (T.EE_POSE, self.pose.block(t, poses[:, :3, 3], quaternions_from_matrices(poses[:, :3, :3]))),
-            (T.EE_TWIST, self.six.block(t, np.array([o.ee_twist for o in outs]))),
+            (T.EE_TWIST, self.six.block(t, np.array([v for _, v in kinematics]))),
             (T.EE_WRENCH, self.six.block(t, np.array([o.ee_wrench for o in outs]))),
         ]
         for kind in self._kinds:
