@@ -88,6 +88,11 @@ def cases(model) -> tuple[list[tuple], list[tuple]]:
         pin.forwardKinematics(M, D, q, qd)
         return pin.getFrameVelocity(M, D, ee, LWA).vector
 
+    def raw_transform_and_twist():
+        pin.forwardKinematics(M, D, q, qd)
+        pin.updateFramePlacement(M, D, ee)
+        return D.oMf[ee].homogeneous, pin.getFrameVelocity(M, D, ee, LWA).vector
+
     wrappers = [
         ("fk", lambda: m.fk(q), raw_fk, "framesForwardKinematics + oMf[ee].homogeneous"),
         ("ee_position", lambda: m.ee_position(q), raw_ee_position, "framesForwardKinematics + oMf[ee].translation"),
@@ -101,6 +106,8 @@ def cases(model) -> tuple[list[tuple], list[tuple]]:
          "forwardKinematics(q, v, 0) + getFrameClassicalAcceleration(...).vector"),
         ("ee_velocity", lambda: m.ee_velocity(q, qd), raw_ee_velocity,
          "forwardKinematics(q, v) + getFrameVelocity(...).vector"),
+        ("ee_transform_and_twist", lambda: m.ee_transform_and_twist(q, qd), raw_transform_and_twist,
+         "forwardKinematics(q, v) + updateFramePlacement + homogeneous + getFrameVelocity(...).vector"),
         ("mass_matrix", lambda: m.mass_matrix(q), lambda: pin.crba(M, D, q), "crba (symmetric from the binding)"),
         ("coriolis_matrix", lambda: m.coriolis_matrix(q, qd), lambda: pin.computeCoriolisMatrix(M, D, q, qd),
          "computeCoriolisMatrix"),

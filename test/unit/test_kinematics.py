@@ -317,3 +317,12 @@ def test_jdot_qdot_is_the_acceleration_of_the_end_effector(rpr, rng):
         h = 1e-4
         acc = (eq_1_1(q + h * qd) - 2 * eq_1_1(q) + eq_1_1(q - h * qd)) / h**2
         np.testing.assert_allclose(rpr.jdot_qdot(q, qd)[:3], acc, atol=1e-5)
+
+
+def test_ee_transform_and_twist_is_fk_and_ee_velocity_bit_for_bit(rpr, rng):
+    """One kinematics pass for the recorder gives the very bits of the two separate calls."""
+    for _ in range(50):
+        q, qd = rng.uniform(-1, 1, 3) * [1.5, 0.1, 1.5], rng.normal(size=3)
+        H, twist = rpr.ee_transform_and_twist(q, qd)
+        assert H.tobytes() == rpr.fk(q).tobytes()
+        assert twist.tobytes() == rpr.ee_velocity(q, qd).tobytes()
