@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rpr_interfaces import topics as T
@@ -63,3 +64,32 @@ def test_a_run_that_diverges_keeps_every_step_it_recorded(tmp_path, monkeypatch)
         core_loop.run(short("bench_inverse_dynamics", 2.0), tmp_path / "bag", block_steps=500)
     states = read_bag(tmp_path / "bag", [T.JOINT_STATES])[T.JOINT_STATES]
     assert [t for t, _ in states] == [k * 1_000_000 for k in range(731)]
+
+
+def test_a_change_of_labels_mid_run_starts_a_new_block_and_keeps_the_bytes(tmp_path, monkeypatch):
+    """A controller whose diagnostics change layout (other labels, more values) mid-run: the block ends
+    there, and the bag is still the step-by-step one."""
+    from rpr_controllers.joint_inverse_dynamics import JointInverseDynamics
+
+    diagnostics = JointInverseDynamics.diagnostics
+
+    def changing(self):
+        labels, values = diagnostics(self)
+        if self.t > 0.3:  # from 0.3 s on, one more labelled value
+            return [*labels, "extra"], np.append(values, self.t)
+        return labels, values
+
+    def step_time(compute):
+        def wrapped(self, t, *args):
+            self.t = t
+            return compute(self, t, *args)
+        return wrapped
+
+    monkeypatch.setattr(JointInverseDynamics, "diagnostics", changing)
+    monkeypatch.setattr(JointInverseDynamics, "compute", step_time(JointInverseDynamics.compute))
+    sc = short("bench_inverse_dynamics")
+    for b in (1, 500):
+        core_loop.run(sc, tmp_path / str(b) / "bag", block_steps=b)
+    assert bag_files(tmp_path / "500" / "bag") == bag_files(tmp_path / "1" / "bag")
+    states = read_bag(tmp_path / "500" / "bag", [T.CONTROLLER_STATE])[T.CONTROLLER_STATE]
+    assert list(states[0][1].name)[-1] != "extra" and list(states[-1][1].name)[-1] == "extra"
