@@ -266,10 +266,10 @@ def test_rpr_run_names_a_peer_killed_mid_run_and_stops_the_rest(tmp_path, demo_y
 
 
 # --- recorder SIGKILL and rpr-bag-recover ------------------------------------------------------------
-def recorder_killed_graph(ros, demo_yaml, duration: float, *, kill_when):
-    """A lockstep demo whose recorder is SIGKILLed when ``kill_when(states, arrivals)`` holds; returns the
-    probe's joint states (all of them: the plant waits for the probe too) with their arrival times, the time
-    of the kill and the node processes."""
+def recorder_killed_graph(ros, demo_yaml, duration: float, *, kill_when, settle=None):
+    """A lockstep demo whose recorder is SIGKILLed when ``kill_when(states, arrivals)`` holds (and, with
+    ``settle``, once ``settle(procs)`` returns); returns the probe's joint states (all of them: the plant
+    waits for the probe too) with their arrival times, the time of the kill and the node processes."""
     from rpr_sim.runner import graph_spec
     from rpr_sim.scenario import load_scenario
 
@@ -283,6 +283,8 @@ def recorder_killed_graph(ros, demo_yaml, duration: float, *, kill_when):
                                                                  "plant": {"expected_subscribers": expected}})
     ros.wait_for([Cond("the plant started", lambda: "running" in ros.status),
                   Cond("the moment to kill", lambda: kill_when(states, arrivals))], timeout=180)
+    if settle is not None:
+        settle(procs)
     t_kill = time.monotonic()
     os.kill(procs["recorder"].pid, signal.SIGKILL)
     procs["recorder"].popen.wait(10)
@@ -300,23 +302,38 @@ def recover(ros) -> tuple[dict, str]:
 
 @pytest.mark.ros
 def test_recorder_sigkill_after_the_last_flush_loses_nothing_with_rpr_bag_recover(ros, demo_yaml):
-    """Killed once the run is done and more than flush_period (0.2 s) has passed: every message is on disk."""
-    seen: list[float] = []
+    """Killed after its last flush: the run is done, the producers have stopped (each waits until the
+    recorder acknowledged what it published) and the flushed chunks hold every message they report. A
+    fixed delay after 'done' was not enough under load: Fast DDS repairs a reader that fell behind only
+    on its 3 s heartbeat (the recorder once had 231 of 1001 references 1 s after its file stopped growing)."""
+    bag_file = ros.dir / "run" / "bag" / "bag_0.mcap"
+    published: dict[str, int] = {}  # topic -> messages the producers report, once they have stopped
 
-    def when(_states, _arrivals) -> bool:  # 1 s (5 flush periods) after the plant said done
-        if "done" in ros.status and not seen:
-            seen.append(time.monotonic())
-        return bool(seen) and time.monotonic() - seen[0] > 1.0
+    def settle(procs) -> None:
+        for p in procs.values():
+            if p.name != "recorder":
+                assert p.stop() == 0, p.tail()
+                for topic, n in p.summary()["published"].items():
+                    published[topic] = published.get(topic, 0) + n
+        checked = {"at": 0.0, "ok": False}
 
-    states, _arrivals, _t_kill, procs = recorder_killed_graph(ros, demo_yaml, 1.0, kill_when=when)
+        def all_on_disk() -> bool:  # the file is parsed at most every 0.1 s
+            if time.monotonic() - checked["at"] >= 0.1:
+                checked["at"] = time.monotonic()
+                on_disk = mcap_complete_counts(bag_file)
+                checked["ok"] = all(on_disk.get(t, 0) >= n for t, n in published.items())
+            return checked["ok"]
+
+        ros.wait_for([Cond("every reported message in the flushed chunks", all_on_disk),
+                      Cond("every state at the probe", lambda: len(ros.messages[T.JOINT_STATES]) >= 1001)],
+                     timeout=60, watch=[procs["recorder"]])
+
+    states, _arrivals, _t_kill, _procs = recorder_killed_graph(ros, demo_yaml, 1.0,
+                                                               kill_when=lambda *_: "done" in ros.status,
+                                                               settle=settle)
     codes = ros.stop_all()
     assert codes.pop("recorder") == -signal.SIGKILL and set(codes.values()) == {0}, ros.tails()
     data, stdout = recover(ros)
-    published: dict[str, int] = {}
-    for p in procs.values():
-        if p.name != "recorder":
-            for topic, n in p.summary()["published"].items():
-                published[topic] = published.get(topic, 0) + n
     recovered = {t: len(m) for t, m in data.items()}
     assert set(STEP_TOPICS) <= set(recovered)
     for topic, n in published.items():
