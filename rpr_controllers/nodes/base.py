@@ -197,11 +197,11 @@ def build_node(scheme: str):
             if len(q) != n or len(qd) != n or not all(map(math.isfinite, q + qd)):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
-            q, qd = np.array(q), np.array(qd)
             self.last_t = max(self.last_t, t)
             if not self.live:  # a restart in realtime: no command before the recorder is matched too
                 self.states_before_ready += 1
                 return
+            q, qd = np.array(q), np.array(qd)
             if self.lockstep:
                 self.states[t] = State(q, qd)
             else:  # only the newest: no backlog while a reference is missing
