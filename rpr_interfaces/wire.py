@@ -422,6 +422,16 @@ def stamp_of(data: bytes) -> int | None:
     return sec * NS_PER_S + nsec
 
 
+def read_clock(data: bytes) -> int:
+    """The time (ns) of a rosgraph_msgs/msg/Clock CDR buffer; ValueError if it is not one."""
+    if len(data) < _CLOCK.size or data[:2] != _CDR_HEADER[:2]:
+        raise ValueError(f"not a little-endian CDR rosgraph_msgs/msg/Clock ({len(data)} bytes)")
+    _, sec, nsec = _CLOCK.unpack_from(data)
+    if sec < 0 or nsec >= NS_PER_S:
+        raise ValueError(f"invalid clock time sec={sec} nanosec={nsec}")
+    return sec * NS_PER_S + nsec
+
+
 def read_joint_state(data: bytes) -> tuple[int, list[str], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
     """(stamp ns, name, position, velocity, effort) of a sensor_msgs/msg/JointState CDR buffer."""
     try:

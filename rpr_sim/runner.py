@@ -168,17 +168,15 @@ def find_executable(exe: str) -> str:
         raise RunFailed(f"cannot find the entry point '{exe}' (is rpr_arm installed? try `make venv`)")
     return found
 
-#: Fast DDS transport of the graph's processes unless the caller's environment sets one. UDP on the
-#: loopback: with shared memory (Fast DDS 2.14) a SIGKILLed subscriber can stall the publishers of the
-#: live ones (eProsima/Fast-DDS#5469; seen here as a lockstep run that froze after a recorder SIGKILL).
-#: Shared memory is about 15 % faster (make bench); FASTDDS_BUILTIN_TRANSPORTS=DEFAULT selects it.
-GRAPH_TRANSPORT = "UDPv4"
+#: The graph's transport is rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: shared memory plus
+#: UDP on 127.0.0.1. rmw_fastrtps builds those transports itself for LOCALHOST, so FASTDDS_BUILTIN_TRANSPORTS
+#: has no effect there (test_graph.py checks which transport the nodes use).
+GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
 def child_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", GRAPH_TRANSPORT)
-    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": GRAPH_DISCOVERY_RANGE,
                 "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env

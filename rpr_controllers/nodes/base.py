@@ -78,6 +78,7 @@ def build_node(scheme: str):
 
     class ControllerNode(RprNode):
         PARAMS = (*NODE_PARAMS, *law_params(law_cls))
+        SIM_TIME_SOURCE = T.JOINT_STATES  # the stamps of the states it answers drive its clock
 
         def __init__(self):
             super().__init__(scheme)
@@ -197,7 +198,9 @@ def build_node(scheme: str):
             if len(q) != n or len(qd) != n or not all(map(math.isfinite, q + qd)):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
                 return
-            self.last_t = max(self.last_t, t)
+            if t > self.last_t:
+                self.last_t = t
+                self.set_sim_time(t)
             if not self.live:  # a restart in realtime: no command before the recorder is matched too
                 self.states_before_ready += 1
                 return

@@ -115,6 +115,9 @@ def make_node_class():
         DESCRIPTION = ""
         TOPICS = ""
         PARAMS: tuple[Param, ...] = ()
+        #: use_sim_time: the input whose stamps (sim time t_k, the value /clock carries at step k) drive this
+        #: node's ROS clock, in place of rclpy's own /clock subscription (one delivery less per step)
+        SIM_TIME_SOURCE: str | None = None
 
         def __init__(self, name: str):
             super().__init__(name)
@@ -123,7 +126,40 @@ def make_node_class():
             self.failure: str | None = None
             self.summary: dict[str, Any] = {"node": name}
             self.live = False  # set by announce_ready: a node answers no input before every peer is matched
+            self.sim_time_from_input = False
             self._declare_all()
+            self._take_sim_time_from_input()
+
+        # --- sim time ---------------------------------------------------------------------
+        def _take_sim_time_from_input(self) -> None:
+            """With use_sim_time, rclpy's TimeSource subscribes to /clock (best effort) on top of the node's
+            own input of the same step: drop that subscription; set_sim_time() feeds the clock instead."""
+            if self.SIM_TIME_SOURCE is None or not self.get_parameter("use_sim_time").value:
+                return
+            source = self._time_source
+            sub = getattr(source, "_clock_sub", None)
+            if sub is None:
+                raise RuntimeError("rclpy's TimeSource has no /clock subscription to replace: the rclpy version "
+                                   "differs from the pinned one")
+            self.destroy_subscription(sub)
+            source._clock_sub = None
+            self.sim_time_from_input = True
+            from rclpy.clock_type import ClockType
+            from rclpy.time import Time
+
+            self._sim_clock, self._Time, self._ros_time = self.get_clock(), Time, ClockType.ROS_TIME
+
+        def set_sim_time(self, t_ns: int) -> None:
+            """The node's clock reads t_ns from now on (use_sim_time, with SIM_TIME_SOURCE)."""
+            if self.sim_time_from_input:
+                self._sim_clock.set_ros_time_override(self._Time(nanoseconds=t_ns, clock_type=self._ros_time))
+
+        def sim_time_summary(self) -> dict[str, Any]:
+            """What the node's clock reads, and where it comes from (for the summary)."""
+            use = bool(self.get_parameter("use_sim_time").value)
+            source = (self.SIM_TIME_SOURCE if self.sim_time_from_input else "/clock") if use else None
+            return {"use_sim_time": use, "sim_time_source": source,
+                    "clock_ns": self.get_clock().now().nanoseconds}
 
         # --- parameters -------------------------------------------------------------------
         def _declare_all(self) -> None:
@@ -323,6 +359,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             try:
                 node.finish()
                 node.summary["exit_code"] = code
+                node.summary["sim_time"] = node.sim_time_summary()
                 unacked = node.wait_for_acks(node.param("ack_timeout"))
                 if unacked:
                     node.get_logger().warning(

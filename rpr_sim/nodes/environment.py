@@ -50,6 +50,7 @@ def build_node():
 
     class EnvironmentNode(RprNode):
         PARAMS = PARAMS
+        SIM_TIME_SOURCE = T.EE_POSE  # the stamps of the poses it answers drive its clock
 
         def __init__(self):
             super().__init__("environment")
@@ -73,6 +74,7 @@ def build_node():
 
         def on_pose(self, msg) -> None:
             t = C.stamp_ns(msg.header.stamp)
+            self.set_sim_time(t)
             self.pose[t] = C.point_array(msg.pose.position)
             self.respond(t)
 

@@ -63,6 +63,7 @@ def build_node():
 
     class RecorderNode(RprNode):
         PARAMS = PARAMS
+        SIM_TIME_SOURCE = T.CLOCK  # what it records of /clock drives its clock too
 
         def __init__(self):
             super().__init__("recorder")
@@ -141,6 +142,7 @@ def build_node():
             tf = self.tf if topic == T.JOINT_STATES else None
             tf_written = self.tf_written
             latched = topic in self.latched
+            sim_time = self.set_sim_time if topic == T.CLOCK and self.sim_time_from_input else None
 
             def on_message(data: bytes) -> None:
                 if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
@@ -148,6 +150,8 @@ def build_node():
                     t = sec * 1_000_000_000 + nsec
                     if t > self.last_stamp:
                         self.last_stamp = t
+                    if sim_time is not None:
+                        sim_time(t)
                 else:  # latched descriptions belong to the start of the run: deterministic, whenever they arrive
                     t = 0 if latched else self.last_stamp
                 write(topic, data, t, t)

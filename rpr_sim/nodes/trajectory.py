@@ -63,6 +63,7 @@ def build_node():
 
     class TrajectoryNode(RprNode):
         PARAMS = PARAMS
+        SIM_TIME_SOURCE = T.CLOCK  # its own /clock subscription drives its clock too
 
         def __init__(self):
             super().__init__("trajectory")
@@ -83,6 +84,7 @@ def build_node():
             self.lookahead_ns = round(self.param("lookahead_period") * 1e9)
             self.end_ns = round(self.param("duration") * 1e9)
             self.clocks_before_ready = 0
+            self.malformed_clocks = 0
 
         def start(self, executor) -> None:
             q = C.qos()
@@ -90,18 +92,25 @@ def build_node():
                         for kind, _, topic in KINDS if kind in self.refs}
             self.topic_of = {kind: topic for kind, _, topic in KINDS}
             self.ref_bytes, self.six_bytes = W.JointReferenceBytes(self.model.joint_names), W.SixBytes()
-            sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q)
+            sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q, raw=True)  # wire.read_clock
             self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
             self.get_logger().info(f"streaming {', '.join(self.refs)} references")
             self.announce_ready()
             if self.lookahead_ns:
                 self.publish(0)
 
-        def on_clock(self, msg) -> None:
+        def on_clock(self, data: bytes) -> None:
+            try:
+                t_ns = W.read_clock(data)
+            except ValueError as exc:
+                self.malformed_clocks += 1
+                self.get_logger().warning(f"/clock message refused: {exc} ({self.malformed_clocks} so far)",
+                                          throttle_duration_sec=1.0)
+                return
+            self.set_sim_time(t_ns)
             if not self.live:  # restarted in realtime: nothing before the recorder is matched too
                 self.clocks_before_ready += 1
                 return
-            t_ns = C.stamp_ns(msg.clock)
             if self.lookahead_ns:
                 t_ns += self.lookahead_ns
                 if t_ns > self.end_ns:
@@ -123,7 +132,8 @@ def build_node():
                 self.published[topic] += 1
 
         def finish(self) -> None:
-            self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready})
+            self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready,
+                                 "malformed_clocks": self.malformed_clocks})
 
     return TrajectoryNode()
 

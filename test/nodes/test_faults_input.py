@@ -167,6 +167,32 @@ def test_plant_counts_and_drops_a_malformed_effort_command(ros):
 
 
 @pytest.mark.ros
+def test_trajectory_refuses_a_malformed_clock_counts_it_and_answers_the_next_one(ros):
+    """The trajectory reads /clock from its CDR bytes (wire.read_clock): a buffer that is not a Clock is
+    refused, counted and logged, its clock does not move, and the next good tick is answered."""
+    ros.subscribe(T.JOINT_REFERENCE)
+    clock = ros.publisher(T.CLOCK)
+    ref = yaml.safe_dump({"type": "setpoint", "value": [0.0, 0.1, 0.0]}, default_flow_style=True).strip()
+    traj = ros.launch("trajectory", {"robot": "rpr", "duration": 1.0, "use_sim_time": True, "joint_reference": ref,
+                                     "expected_subscribers": [f"{T.JOINT_REFERENCE}=1"]},
+                      ready=[ros.node_ready("trajectory"), ros.matched(clock)])
+    clock.publish(W.clock_bytes(3 * PERIOD))
+    clock.publish(b"\x00\x01\x00\x00\x07\x00")  # serialised bytes: a Clock cut after 2 bytes of sec
+    clock.publish(W.clock_bytes(4 * PERIOD))
+    ros.wait_for(ros.got(T.JOINT_REFERENCE, 2))
+    ros.spin(0.2)
+    assert [C.stamp_ns(m.header.stamp) for m in ros.messages[T.JOINT_REFERENCE]] == [3 * PERIOD, 4 * PERIOD]
+    assert ros.stop_all() == {"trajectory": 0}, ros.tails()
+    summary = traj.summary()
+    assert summary["malformed_clocks"] == 1 and summary["published"][T.JOINT_REFERENCE] == 2
+    assert summary["sim_time"]["clock_ns"] == 4 * PERIOD
+    log = traj.output()
+    # (DDS pads the 6 bytes to 8)
+    assert "/clock message refused: not a little-endian CDR rosgraph_msgs/msg/Clock (8 bytes) (1 so far)" in log, log
+    assert "Traceback" not in log
+
+
+@pytest.mark.ros
 def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_absurd_ones(ros):
     model = load_robot("rpr")
     names = model.joint_names

@@ -3,6 +3,8 @@ answers, message by message, checked against the core objects it wraps."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -38,6 +40,23 @@ def assert_node_topics(ros, name: str, publishes: dict[str, list[str]], subscrib
     pubs, subs = ros.topics_of(name)
     assert pubs == publishes, f"{name} publishes {pubs}"
     assert subs == subscribes, f"{name} subscribes {subs}"
+
+
+def assert_transport_is_shared_memory_and_udp(pid: int) -> None:
+    """What README and rpr_sim.runner say of the graph's transport: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+    rmw_fastrtps sets up shared memory and UDP itself, whatever FASTDDS_BUILTIN_TRANSPORTS says. Fast DDS
+    names its receive threads after their transport (dds.shm.<port>, dds.udp.<port>)."""
+    tasks = Path(f"/proc/{pid}/task")
+    if not tasks.is_dir():
+        pytest.skip("no /proc on this platform: the transport is not visible")
+    names = set()
+    for task in tasks.iterdir():
+        try:
+            names.add((task / "comm").read_text().strip())
+        except OSError:  # a thread that ended meanwhile
+            pass
+    kinds = {n.split(".")[1] for n in names if n.startswith("dds.") and n.count(".") >= 2}
+    assert {"shm", "udp"} <= kinds, f"Fast DDS threads {sorted(names)}"
 
 
 @pytest.mark.ros
@@ -149,6 +168,7 @@ def test_trajectory_answers_each_clock_with_its_references(ros):
     ros.launch("trajectory", params, ready=[ros.node_ready("trajectory"), ros.matched(clock)])
     assert_node_topics(ros, "trajectory", publishes=published_by("trajectory"),
                        subscribes=expected_types(T.CLOCK))
+    assert_transport_is_shared_memory_and_udp(ros.procs[0].pid)
 
     from rosgraph_msgs.msg import Clock
 
@@ -159,6 +179,7 @@ def test_trajectory_answers_each_clock_with_its_references(ros):
         clock.publish(msg)
     ros.wait_for([ros.got(topic, len(stamps)) for topic in topics.values()])
     ros.spin(0.2)  # nothing beyond one answer per clock
+    clock_subscriptions = sum(i.node_name == "trajectory" for i in ros.node.get_subscriptions_info_by_topic(T.CLOCK))
     m = ros.messages
     for kind, topic in topics.items():
         assert [C.stamp_ns(x.header.stamp) for x in m[topic]] == stamps, topic
@@ -176,6 +197,12 @@ def test_trajectory_answers_each_clock_with_its_references(ros):
             for g, e in zip(got, (p, v, a)[: len(got)], strict=True):
                 np.testing.assert_array_equal(np.asarray(g), e, err_msg=f"{topic} at t = {t} ns")
     assert ros.stop_all() == {"trajectory": 0}, ros.tails()
+    summary = ros.procs[0].summary()
+    # use_sim_time from its own /clock subscription (rclpy's second, best-effort one is dropped): the clock
+    # reads the last /clock, and exactly one /clock subscription belongs to the node
+    assert summary["sim_time"] == {"use_sim_time": True, "sim_time_source": T.CLOCK, "clock_ns": stamps[-1]}
+    assert summary["malformed_clocks"] == 0
+    assert clock_subscriptions == 1
 
 
 @pytest.mark.ros
@@ -191,7 +218,7 @@ def test_environment_answers_pose_and_twist_with_the_contact_wrench_of_the_same_
                                "use_sim_time": True, "expected_subscribers": [f"{T.CONTACT_WRENCH}=1"]},
                ready=[ros.node_ready("environment"), ros.matched(pose_pub), ros.matched(twist_pub)])
     assert_node_topics(ros, "environment", publishes=published_by("environment"),
-                       subscribes=expected_types(T.EE_POSE, T.EE_TWIST, T.CLOCK))  # + use_sim_time
+                       subscribes=expected_types(T.EE_POSE, T.EE_TWIST))  # sim time from /ee_pose
 
     rng = np.random.default_rng(3)
     cases = []
@@ -241,7 +268,7 @@ def test_controller_answers_each_state_with_an_effort_command_of_the_same_stamp(
                ready=[ros.node_ready("joint_pd_gravity"), ros.matched(state_pub), ros.matched(ref_pub)])
     assert_node_topics(ros, "joint_pd_gravity",
                        publishes=published_by("controller"),
-                       subscribes=expected_types(T.JOINT_STATES, T.JOINT_REFERENCE, T.CLOCK))
+                       subscribes=expected_types(T.JOINT_STATES, T.JOINT_REFERENCE))  # sim time from the states
 
     rng = np.random.default_rng(7)
     steps = 30
@@ -274,3 +301,6 @@ def test_controller_answers_each_state_with_an_effort_command_of_the_same_stamp(
     summary = ros.procs[0].summary()
     assert summary["published"][T.EFFORT_COMMAND] == summary["published"][T.CONTROLLER_STATE] == steps
     assert summary["refused_inputs"] == 0
+    # use_sim_time: the clock reads the newest state's stamp (t_k, as /clock would), with no /clock subscription
+    assert summary["sim_time"] == {"use_sim_time": True, "sim_time_source": T.JOINT_STATES,
+                                   "clock_ns": max(expected)}

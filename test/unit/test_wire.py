@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rpr_interfaces import wire as W
-from rpr_sim.bag import decode_cdr
+from rpr_sim.bag import decode_cdr, encode_cdr
 
 NAMES = ["joint1", "joint2", "joint3"]
 STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]
@@ -170,3 +170,23 @@ def test_stamp_of_reads_the_header_stamp_or_says_none():
     data = W.JointReferenceBytes(NAMES)(3_000_000_007, [1.0] * 3, [2.0] * 3, [3.0] * 3)
     assert W.stamp_of(data) == W.stamp_of(data[:12]) == 3_000_000_007
     assert W.stamp_of(data[:11]) is None and W.stamp_of(b"\x00\x00" + data[2:]) is None
+
+
+@pytest.mark.parametrize("t_ns", [0, 1, 999_999_999, 1_000_000_000, 731_100_000, 2**31 * 1_000_000_000 - 1])
+def test_read_clock_gives_what_clock_bytes_encoded_and_the_generic_encoder_agrees(t_ns):
+    data = W.clock_bytes(t_ns)
+    assert W.read_clock(data) == t_ns
+    assert W.read_clock(bytes(encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {
+        "sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}}))) == t_ns
+
+
+def test_read_clock_refuses_what_is_not_a_clock():
+    data = W.clock_bytes(5)
+    with pytest.raises(ValueError, match="Clock"):
+        W.read_clock(data[:11])
+    with pytest.raises(ValueError, match="little-endian"):
+        W.read_clock(b"\x00\x00" + data[2:])
+    with pytest.raises(ValueError, match="nanosec"):
+        W.read_clock(data[:8] + (1_000_000_000).to_bytes(4, "little"))
+    with pytest.raises(ValueError, match="sec=-1"):
+        W.read_clock(data[:4] + (-1).to_bytes(4, "little", signed=True) + data[8:])
