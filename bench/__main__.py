@@ -277,14 +277,30 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
     mirrored = procs == 4 and [n.name for n in nodes if n.name not in ("plant", "recorder")] == ["trajectory",
                                                                                                  sc.scheme]
-    variants = ["minimal", *(("traffic", "traffic_prefetch") if mirrored else ())]
+    # the ceiling where the scheduler puts it ("minimal_off") and placed as rpr-run places the graph
+    # ("minimal": cpu_affinity auto); the ceiling is the faster of the two. The traffic diagnostics are
+    # placed as the graph is.
+    variants = ["minimal", "minimal_off", *(("traffic", "traffic_prefetch") if mirrored else ())]
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
+
+    def ceiling_run(v: str) -> dict[str, Any]:
+        placement = "off" if v.endswith("_off") else "auto"
+        return run_ceiling(v.removesuffix("_off"), procs, sc.steps, work / "ceiling" / placement,
+                           cpu_affinity=placement)
+
     for v in variants:  # before the graph run, and again after it: a busy moment shows as a spread
-        runs[v].append(run_ceiling(v, procs, sc.steps, work / "ceiling"))
+        runs[v].append(ceiling_run(v))
     graph = run_node_graph(sc, work / "graph", full_run=True)
+    graph_off = run_node_graph(sc, work / "graph_off", full_run=False, cpu_affinity="off")
     for v in variants:
-        runs[v].append(run_ceiling(v, procs, sc.steps, work / "ceiling"))
-    ceilings = runs["minimal"]
+        runs[v].append(ceiling_run(v))
+
+    def rate_of(v: str) -> float | None:
+        good = [c["steps_per_s"] for c in runs[v] if c.get("steps_per_s")]
+        return float(np.mean(good)) if good else None
+
+    best = max(("minimal", "minimal_off"), key=lambda v: rate_of(v) or 0.0)
+    ceilings = runs[best]
 
     def mean_of(v: str) -> dict[str, Any] | None:
         if v not in runs:
@@ -300,12 +316,14 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     prof = run_node_graph(sc, work / "graph_profile", full_run=False, profile_seconds=profile_seconds) \
         if profile_seconds > 0 else None
     res["ceiling_runs"] = ceilings
+    res["ceiling_placement"] = "auto" if best == "minimal" else "off"
+    res["ceiling_runs_other_placement"] = runs["minimal_off" if best == "minimal" else "minimal"]
     res["traffic"] = traffic
     res["traffic_prefetch"] = prefetch
     res["graph"] = graph
+    res["graph_off"] = graph_off
     res["profile_run"] = prof
-    good = [c["steps_per_s"] for c in ceilings if c.get("steps_per_s")]
-    ceiling = float(np.mean(good)) if good else None
+    ceiling = rate_of(best)
     res["ceiling_steps_per_s"] = ceiling
     rate, rtf = graph.get("steps_per_s"), graph.get("rtf")
     ratio = rate / ceiling if rate and ceiling else None
@@ -314,8 +332,11 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     table.add("2", f"node graph lockstep steps/s vs minimal ping-pong ceiling ({procs} processes)", _n(rate),
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
               _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
-              (f"steady rate (10-90% of the run, from /plant/diagnostics); ceiling runs "
-               f"{', '.join(_n(c.get('steps_per_s')) for c in ceilings)} (before/after)"
+              (f"steady rate (10-90% of the run, from /plant/diagnostics), placed as rpr-run places it "
+               f"(--cpu-affinity auto: the control loop on one CPU, the recorder on the other); ceiling: the faster "
+               f"placement, {'auto' if best == 'minimal' else 'off'}, runs "
+               f"{', '.join(_n(c.get('steps_per_s')) for c in ceilings)} (before/after; the other placement "
+               f"{', '.join(_n(c.get('steps_per_s')) for c in res['ceiling_runs_other_placement'])})"
                + (f"; ceiling recorder LOST {lost}" if lost else "; ceiling recorder got every message")
                + ("" if graph.get("ok") else f"; graph run FAILED: {graph.get('error')}")
                + (f"; rpr-run's report step after the run failed: {graph['report_error']}"
@@ -324,6 +345,12 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
               f">= {TARGETS['graph_rtf']:.1f}", _verdict(None if rtf is None else rtf >= TARGETS["graph_rtf"]),
               f"end to end as rpr-run reports it (start-up and shutdown included): {_n(graph.get('runner_rtf'), 2)} "
               f"in {_n(graph.get('runner_wall_s'), 1)} s")
+    off_rate = graph_off.get("steps_per_s")
+    table.add("2", "(diagnostic) node graph with --cpu-affinity off (the scheduler places the processes)",
+              _n(rate), _n(off_rate), _x(rate / off_rate if rate and off_rate else None), "(info)", "-",
+              f"auto vs off; CPU us/step auto {_fmt_cpu(graph.get('cpu_us_per_step'))}; off "
+              f"{_fmt_cpu(graph_off.get('cpu_us_per_step'))}"
+              + ("" if graph_off.get("ok") else f"; the off run FAILED: {graph_off.get('error')}"))
     # every message in the bag
     bag = work / "graph" / "bag"
     bag_ok, note = None, ""

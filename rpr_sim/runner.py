@@ -174,6 +174,41 @@ def find_executable(exe: str) -> str:
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
+#: --cpu-affinity: "auto" places a lockstep run's processes on the CPUs (Linux), "off" leaves it to the scheduler
+CPU_AFFINITY_CHOICES = ("auto", "off")
+
+
+def cpu_placement(nodes: Sequence[NodeSpec], mode: str, policy: str,
+                  cpus: Sequence[int] | None = None) -> dict[str, list[int]]:
+    """node name -> the CPUs its process may run on; {} leaves every process to the scheduler.
+
+    "auto", lockstep, two CPUs or more: the control loop (plant, controller, trajectory, environment) on
+    the last CPU, the recorder on the others. The loop is a chain, one process at a time, and a wake-up
+    on another CPU costs much more than one on the same CPU (make bench: the graph is faster, and
+    uses less CPU a step, placed like this). Realtime needs the CPU time of every core, so it is left alone.
+    """
+    if policy not in CPU_AFFINITY_CHOICES:
+        raise ConfigError(f"--cpu-affinity: expected one of {', '.join(CPU_AFFINITY_CHOICES)}, got {policy!r}",
+                          key="cpu_affinity")
+    if policy == "off" or mode != "lockstep" or not hasattr(os, "sched_setaffinity"):
+        return {}
+    allowed = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+    if len(allowed) < 2:
+        return {}
+    control, others = [allowed[-1]], allowed[:-1]
+    return {n.name: others if n.exe == "recorder" else control for n in nodes}
+
+
+def place_process(pid: int, cpus: Sequence[int]) -> None:
+    """Pin a process that has just been started (its threads, and those it creates later) to ``cpus``."""
+    os.sched_setaffinity(pid, cpus)
+    for task in Path(f"/proc/{pid}/task").glob("*"):  # a thread started before this call
+        try:
+            os.sched_setaffinity(int(task.name), cpus)
+        except (OSError, ValueError):  # it ended meanwhile
+            pass
+
+
 def child_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": GRAPH_DISCOVERY_RANGE,
@@ -226,7 +261,7 @@ def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
     return p.returncode
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
-              timeout: float = 60.0, quiet: bool = False) -> dict[str, Any]:
+              timeout: float = 60.0, quiet: bool = False, cpu_affinity: str = "auto") -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -237,6 +272,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
 
     claim = claim_domain(domain_id)
     nodes = graph_spec(sc, out, mode, record)
+    placement = cpu_placement(nodes, mode, cpu_affinity)
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
     env = child_env(claim.domain_id)
@@ -273,6 +309,12 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
                                              stdout=log, stderr=subprocess.STDOUT, env=env,
                                              start_new_session=True)
+            if n.name in placement:
+                try:
+                    place_process(n.process.pid, placement[n.name])
+                except OSError as exc:  # not fatal: the run goes on where the scheduler puts it
+                    print(f"rpr-run: warning: cannot pin {n.name} to CPUs {placement[n.name]}: {exc}",
+                          file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
         while True:
             ex.spin_once(timeout_sec=0.05)
@@ -314,7 +356,8 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         claim.release()
     if interrupted:
         raise KeyboardInterrupt
-    info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes}
+    info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes,
+                            "cpu_affinity": placement}
     summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
     info["summaries"] = summaries
     if failure:
@@ -345,7 +388,8 @@ def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
     return in_bag
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
-                 record: bool = True, quiet: bool = False, figures: bool = True) -> dict[str, Any]:
+                 record: bool = True, quiet: bool = False, figures: bool = True,
+                 cpu_affinity: str = "auto") -> dict[str, Any]:
     from rpr_sim.scenario import load_scenario
 
     sc = load_scenario(name)
@@ -366,7 +410,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
             progress.close()
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
-        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet)
+        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, cpu_affinity=cpu_affinity)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
@@ -390,6 +434,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
+    p.add_argument("--cpu-affinity", choices=CPU_AFFINITY_CHOICES, default="auto",
+                   help="auto: in lockstep, the control loop (plant, controller, trajectory, environment) on one "
+                        "CPU and the recorder on the others (faster: see README); off: the scheduler places them. "
+                        "--all with --jobs > 1 is always off")
     a = p.parse_args(argv)
     from rpr_sim.scenario import list_scenarios
 
@@ -402,11 +450,12 @@ def _main(argv: Sequence[str] | None) -> int:
     if a.all:
         from rpr_sim.report import run_all
 
-        return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process)
+        return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process,
+                       cpu_affinity=a.cpu_affinity if a.jobs <= 1 else "off")
     if not a.scenario:
         p.error("a scenario is required (or --list / --all)")
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
-                        figures=not a.no_figures)
+                        figures=not a.no_figures, cpu_affinity=a.cpu_affinity)
     out = a.out or Path("runs") / info["scenario"]
     print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
           f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")

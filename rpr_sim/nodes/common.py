@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -275,6 +276,19 @@ def make_node_class():
     return RprNode
 
 
+def process_cpus() -> list[int] | None:
+    """The CPUs that some thread of this process may run on (Linux; None elsewhere): rpr-run's placement."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    cpus = set(os.sched_getaffinity(0))
+    for task in Path("/proc/self/task").glob("*"):
+        try:
+            cpus |= os.sched_getaffinity(int(task.name))
+        except (OSError, ValueError):  # a thread that ended meanwhile
+            pass
+    return sorted(cpus)
+
+
 def _jsonable(x: Any) -> Any:
     try:
         return x.tolist()
@@ -360,6 +374,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
                 node.finish()
                 node.summary["exit_code"] = code
                 node.summary["sim_time"] = node.sim_time_summary()
+                node.summary["cpu_affinity"] = process_cpus()
                 unacked = node.wait_for_acks(node.param("ack_timeout"))
                 if unacked:
                     node.get_logger().warning(

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -78,9 +79,11 @@ def demo_runs(tmp_path_factory, demo_yaml):
     base = tmp_path_factory.mktemp("demo_runs")
     scenario = demo_yaml(base, DEMO_SECONDS)
     runs = {}
-    for key, in_process in (("graph_a", False), ("graph_b", False), ("in_process", True)):
+    # graph_a as rpr-run places it (--cpu-affinity auto), graph_b where the scheduler puts it
+    for key, in_process, placement in (("graph_a", False, "auto"), ("graph_b", False, "off"),
+                                       ("in_process", True, "off")):
         out = base / key
-        info = run_scenario(str(scenario), out, None, in_process, quiet=True, figures=False)
+        info = run_scenario(str(scenario), out, None, in_process, quiet=True, figures=False, cpu_affinity=placement)
         runs[key] = (out, info)
     return runs
 
@@ -106,6 +109,24 @@ def test_lockstep_runs_twice_give_identical_bags(demo_runs):
     assert counts[T.PLANT_DIAGNOSTICS] == steps // 100 + 1
     keys = [kv["key"] for kv in dec_a[T.PLANT_DIAGNOSTICS][-1][1]["status"][0]["values"]]
     assert "step" in keys and not any(k.startswith("latency") or "deadline" in k for k in keys), keys
+
+
+@pytest.mark.ros
+def test_cpu_affinity_auto_puts_the_control_loop_on_one_cpu_and_the_recorder_on_the_others(demo_runs):
+    """What each node reports of its threads' CPUs (its summary) is the placement rpr-run chose."""
+    cpus = sorted(os.sched_getaffinity(0))
+    (a, info_a), (b, info_b) = demo_runs["graph_a"], demo_runs["graph_b"]
+    reported = {}
+    for out in (a, b):
+        reported[out] = {p.stem: json.loads(p.read_text())["cpu_affinity"] for p in (out / "summaries").glob("*.json")}
+    assert {"plant", "trajectory", "joint_pd_gravity", "recorder"} <= set(reported[a])
+    if len(cpus) >= 2:
+        expected = {n: cpus[:-1] if n == "recorder" else cpus[-1:] for n in reported[a]}
+    else:  # one CPU: nothing to place
+        expected = {}
+    assert info_a["cpu_affinity"] == expected
+    assert reported[a] == (expected or dict.fromkeys(reported[a], cpus))
+    assert info_b["cpu_affinity"] == {} and reported[b] == dict.fromkeys(reported[b], cpus)
 
 
 @pytest.mark.ros
