@@ -277,21 +277,23 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
     mirrored = procs == 4 and [n.name for n in nodes if n.name not in ("plant", "recorder")] == ["trajectory",
                                                                                                  sc.scheme]
-    # the ceiling where the scheduler puts it ("minimal_off") and placed as rpr-run places the graph
-    # ("minimal": cpu_affinity auto); the ceiling is the faster of the two. The traffic diagnostics are
-    # placed as the graph is.
-    variants = ["minimal", "minimal_off", *(("traffic", "traffic_prefetch") if mirrored else ())]
+    # The ceiling under every --placement (auto: the control-loop stand-ins on one CPU under SCHED_BATCH;
+    # pin: the same CPUs; off: the scheduler's), and the fastest of them is the ceiling. The traffic
+    # diagnostics are placed as the graph is (auto).
+    placements = ("auto", "pin", "off")
+    variants = [f"minimal@{p}" for p in placements]
+    if mirrored:
+        variants += ["traffic@auto", "traffic_prefetch@auto"]
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
 
     def ceiling_run(v: str) -> dict[str, Any]:
-        placement = "off" if v.endswith("_off") else "auto"
-        return run_ceiling(v.removesuffix("_off"), procs, sc.steps, work / "ceiling" / placement,
-                           cpu_affinity=placement)
+        variant, _, placement = v.partition("@")
+        return run_ceiling(variant, procs, sc.steps, work / "ceiling" / placement, placement=placement)
 
     for v in variants:  # before the graph run, and again after it: a busy moment shows as a spread
         runs[v].append(ceiling_run(v))
     graph = run_node_graph(sc, work / "graph", full_run=True)
-    graph_off = run_node_graph(sc, work / "graph_off", full_run=False, cpu_affinity="off")
+    graph_off = run_node_graph(sc, work / "graph_off", full_run=False, placement="off")
     for v in variants:
         runs[v].append(ceiling_run(v))
 
@@ -299,11 +301,12 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
         good = [c["steps_per_s"] for c in runs[v] if c.get("steps_per_s")]
         return float(np.mean(good)) if good else None
 
-    best = max(("minimal", "minimal_off"), key=lambda v: rate_of(v) or 0.0)
+    best = max((f"minimal@{p}" for p in placements), key=lambda v: rate_of(v) or 0.0)
     ceilings = runs[best]
+    runs["traffic"], runs["traffic_prefetch"] = runs.get("traffic@auto", []), runs.get("traffic_prefetch@auto", [])
 
     def mean_of(v: str) -> dict[str, Any] | None:
-        if v not in runs:
+        if not runs.get(v):
             return None
         rates = [r["steps_per_s"] for r in runs[v] if r.get("steps_per_s")]
         out = dict(runs[v][0])
@@ -316,8 +319,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     prof = run_node_graph(sc, work / "graph_profile", full_run=False, profile_seconds=profile_seconds) \
         if profile_seconds > 0 else None
     res["ceiling_runs"] = ceilings
-    res["ceiling_placement"] = "auto" if best == "minimal" else "off"
-    res["ceiling_runs_other_placement"] = runs["minimal_off" if best == "minimal" else "minimal"]
+    res["ceiling_placement"] = best.partition("@")[2]
+    res["ceiling_by_placement"] = {p: [c.get("steps_per_s") for c in runs[f"minimal@{p}"]] for p in placements}
     res["traffic"] = traffic
     res["traffic_prefetch"] = prefetch
     res["graph"] = graph
@@ -333,10 +336,9 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
               _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
               (f"steady rate (10-90% of the run, from /plant/diagnostics), placed as rpr-run places it "
-               f"(--cpu-affinity auto: the control loop on one CPU, the recorder on the other); ceiling: the faster "
-               f"placement, {'auto' if best == 'minimal' else 'off'}, runs "
-               f"{', '.join(_n(c.get('steps_per_s')) for c in ceilings)} (before/after; the other placement "
-               f"{', '.join(_n(c.get('steps_per_s')) for c in res['ceiling_runs_other_placement'])})"
+               f"(--placement auto: the control loop on one CPU under SCHED_BATCH, the recorder on the other); "
+               f"ceiling: its fastest placement, {res['ceiling_placement']}; runs before/after by placement "
+               + "; ".join(f"{p} {', '.join(_n(x) for x in xs)}" for p, xs in res["ceiling_by_placement"].items())
                + (f"; ceiling recorder LOST {lost}" if lost else "; ceiling recorder got every message")
                + ("" if graph.get("ok") else f"; graph run FAILED: {graph.get('error')}")
                + (f"; rpr-run's report step after the run failed: {graph['report_error']}"
@@ -346,7 +348,7 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
               f"end to end as rpr-run reports it (start-up and shutdown included): {_n(graph.get('runner_rtf'), 2)} "
               f"in {_n(graph.get('runner_wall_s'), 1)} s")
     off_rate = graph_off.get("steps_per_s")
-    table.add("2", "(diagnostic) node graph with --cpu-affinity off (the scheduler places the processes)",
+    table.add("2", "(diagnostic) node graph with --placement off (the scheduler places the processes)",
               _n(rate), _n(off_rate), _x(rate / off_rate if rate and off_rate else None), "(info)", "-",
               f"auto vs off; CPU us/step auto {_fmt_cpu(graph.get('cpu_us_per_step'))}; off "
               f"{_fmt_cpu(graph_off.get('cpu_us_per_step'))}"

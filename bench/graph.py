@@ -358,19 +358,19 @@ def _free_domain() -> int:
 
 
 def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout: float = 120.0,
-                cpu_affinity: str = "off") -> dict[str, Any]:
+                placement: str = "off") -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect.
-    ``cpu_affinity`` "auto" places them as rpr-run places the graph (rpr_sim.runner.cpu_placement): the
-    plant and the responders on one CPU, the recorder on the others."""
+    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of): the plant and the responders
+    play the control loop, the recorder the recorder."""
     from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import NodeSpec, child_env, cpu_placement, place_process, stop_process
+    from rpr_sim.runner import NodeSpec, child_env, place_process, placement_of, stop_process
 
     responders = processes - 2
     if responders < 1:
         raise ValueError("a ceiling needs at least 3 processes (plant, a responder, the recorder)")
     topo = _topology(variant, responders)
     roles = ["recorder", *(r["name"] for r in topo["responders"]), "plant"]
-    placement = cpu_placement([NodeSpec(r, r, {}) for r in roles], "lockstep", cpu_affinity)
+    where = placement_of([NodeSpec(r, r, {}) for r in roles], "lockstep", placement)
     workdir.mkdir(parents=True, exist_ok=True)
     claim = claim_domain()
     env = child_env(claim.domain_id)
@@ -387,8 +387,8 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
                 [sys.executable, "-m", "bench.graph", "--role", role, "--variant", variant, "--responders",
                  str(responders), "--steps", str(steps), "--summary", str(workdir / f"{variant}_{role}.json")],
                 cwd=REPO, env=env, stdout=logs[role], stderr=subprocess.STDOUT, start_new_session=True)
-            if role in placement:
-                place_process(procs[role].pid, placement[role])
+            if role in where:
+                place_process(procs[role].pid, where[role])
         plant_summary = workdir / f"{variant}_plant.json"
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and procs["plant"].poll() is None and not plant_summary.exists():
@@ -414,8 +414,9 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
         f = workdir / f"{variant}_{role}.json"
         summaries[role] = json.loads(f.read_text()) if f.exists() else {"exit_code": procs[role].returncode}
     plant = summaries["plant"]
-    out: dict[str, Any] = {"variant": variant, "processes": processes, "steps": steps, "cpu_affinity": cpu_affinity,
-                           "placement": placement, "total_wall_s": time.monotonic() - t_start, "roles": summaries}
+    out: dict[str, Any] = {"variant": variant, "processes": processes, "steps": steps, "placement": placement,
+                           "where": {r: p.as_dict() for r, p in where.items()},
+                           "total_wall_s": time.monotonic() - t_start, "roles": summaries}
     if "wall_s" not in plant:
         tail = (workdir / f"{variant}_plant.log").read_text()[-500:]
         out["error"] = f"the plant stand-in did not finish: {tail.strip()}"
@@ -632,7 +633,7 @@ def _py_spy(pid: int, seconds: float, out: Path, native: bool = False) -> dict[s
 
 def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: float = 0.0, native: bool = True,
                    full_run: bool = True, cpu_window: tuple[float, float] = (0.1, 0.9),
-                   cpu_affinity: str = "auto") -> dict[str, Any]:
+                   placement: str = "auto") -> dict[str, Any]:
     """Run the scenario's node graph (with the recorder) and measure it from the outside.
 
     ``full_run``: through ``rpr_sim.runner.run_scenario`` (as ``rpr-run`` does, figures off), else
@@ -684,15 +685,15 @@ def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: fl
             profile()
         listener.at_step(int(0.1 * N), start_profile)
     listener.start()
-    result: dict[str, Any] = {"mode": mode, "steps": N, "domain_id": domain, "cpu_affinity": cpu_affinity}
+    result: dict[str, Any] = {"mode": mode, "steps": N, "domain_id": domain, "placement": placement}
     t0 = time.monotonic()
     try:
         if full_run:
             info = run_scenario(sc.file, out, mode, False, domain_id=domain, record=True, quiet=True, figures=False,
-                                cpu_affinity=cpu_affinity)
+                                placement=placement)
         else:
             out.mkdir(parents=True, exist_ok=True)
-            info = run_graph(sc, out, mode, domain_id=domain, record=True, quiet=True, cpu_affinity=cpu_affinity)
+            info = run_graph(sc, out, mode, domain_id=domain, record=True, quiet=True, placement=placement)
         result["ok"] = True
     except RunFailed as exc:
         info = {}

@@ -434,7 +434,7 @@ def headline(name: str, metrics: dict[str, Any]) -> tuple[str, str]:
     return what, fmt.format(value)
 
 
-def run_all(out: Path, jobs: int = 1, in_process: bool = False, cpu_affinity: str = "auto") -> int:
+def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto") -> int:
     """Run every scenario that reproduces a report figure, then print a table of their metrics."""
     from concurrent.futures import ProcessPoolExecutor
 
@@ -453,7 +453,7 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, cpu_affinity: st
 
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
-                               cpu_affinity=cpu_affinity if jobs <= 1 else "off"): n for n in names}
+                               placement=placement if jobs <= 1 else "off"): n for n in names}
         for fut, n in futures.items():
             try:
                 results[n] = fut.result()

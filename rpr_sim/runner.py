@@ -174,39 +174,60 @@ def find_executable(exe: str) -> str:
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
-#: --cpu-affinity: "auto" places a lockstep run's processes on the CPUs (Linux), "off" leaves it to the scheduler
-CPU_AFFINITY_CHOICES = ("auto", "off")
+#: --placement (Linux) of a lockstep run's processes: "auto" pins the control loop to one CPU and runs it
+#: under SCHED_BATCH, "pin" only pins, "off" leaves both to the scheduler
+PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 
-def cpu_placement(nodes: Sequence[NodeSpec], mode: str, policy: str,
-                  cpus: Sequence[int] | None = None) -> dict[str, list[int]]:
-    """node name -> the CPUs its process may run on; {} leaves every process to the scheduler.
+@dataclass(frozen=True)
+class Placement:
+    """Where one process runs: the CPUs it may use, and whether it runs under SCHED_BATCH."""
 
-    "auto", lockstep, two CPUs or more: the control loop (plant, controller, trajectory, environment) on
-    the last CPU, the recorder on the others. The loop is a chain, one process at a time, and a wake-up
-    on another CPU costs much more than one on the same CPU (make bench: the graph is faster, and
-    uses less CPU a step, placed like this). Realtime needs the CPU time of every core, so it is left alone.
+    cpus: tuple[int, ...]
+    batch: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"cpus": list(self.cpus), "policy": "batch" if self.batch else "other"}
+
+
+def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
+                 cpus: Sequence[int] | None = None) -> dict[str, Placement]:
+    """node name -> its Placement; {} leaves every process to the scheduler.
+
+    Lockstep, two CPUs or more. "pin" puts the control loop (plant, controller, trajectory, environment)
+    on the last CPU and the recorder on the others. The loop is a chain, one process at a time, and
+    waking a process on another CPU costs much more than waking one on the same CPU. "auto" also runs
+    the control loop under SCHED_BATCH: a process woken by a message does not preempt the one that is
+    finishing its step, so each step runs through without being cut off (fewer switches, warmer
+    caches). make bench measures all three. Realtime needs the CPU time of every core and is left alone.
     """
-    if policy not in CPU_AFFINITY_CHOICES:
-        raise ConfigError(f"--cpu-affinity: expected one of {', '.join(CPU_AFFINITY_CHOICES)}, got {policy!r}",
-                          key="cpu_affinity")
+    if policy not in PLACEMENT_CHOICES:
+        raise ConfigError(f"--placement: expected one of {', '.join(PLACEMENT_CHOICES)}, got {policy!r}",
+                          key="placement")
     if policy == "off" or mode != "lockstep" or not hasattr(os, "sched_setaffinity"):
         return {}
     allowed = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
     if len(allowed) < 2:
         return {}
-    control, others = [allowed[-1]], allowed[:-1]
-    return {n.name: others if n.exe == "recorder" else control for n in nodes}
+    control = Placement((allowed[-1],), batch=policy == "auto" and hasattr(os, "SCHED_BATCH"))
+    recorder = Placement(tuple(allowed[:-1]))
+    return {n.name: recorder if n.exe == "recorder" else control for n in nodes}
 
 
-def place_process(pid: int, cpus: Sequence[int]) -> None:
-    """Pin a process that has just been started (its threads, and those it creates later) to ``cpus``."""
-    os.sched_setaffinity(pid, cpus)
+def place_process(pid: int, placement: Placement) -> None:
+    """Place a process that has just been started: its threads, and those it creates later."""
+    tids = [pid]
     for task in Path(f"/proc/{pid}/task").glob("*"):  # a thread started before this call
+        if task.name.isdigit() and int(task.name) != pid:
+            tids.append(int(task.name))
+    for i, tid in enumerate(tids):
         try:
-            os.sched_setaffinity(int(task.name), cpus)
-        except (OSError, ValueError):  # it ended meanwhile
-            pass
+            os.sched_setaffinity(tid, placement.cpus)
+            if placement.batch:
+                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+        except OSError:
+            if i == 0:  # the process itself: the caller says so; a thread may have ended meanwhile
+                raise
 
 
 def child_env(domain_id: int) -> dict[str, str]:
@@ -261,7 +282,7 @@ def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
     return p.returncode
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
-              timeout: float = 60.0, quiet: bool = False, cpu_affinity: str = "auto") -> dict[str, Any]:
+              timeout: float = 60.0, quiet: bool = False, placement: str = "auto") -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -272,7 +293,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
 
     claim = claim_domain(domain_id)
     nodes = graph_spec(sc, out, mode, record)
-    placement = cpu_placement(nodes, mode, cpu_affinity)
+    where = placement_of(nodes, mode, placement)
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
     env = child_env(claim.domain_id)
@@ -309,11 +330,11 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
                                              stdout=log, stderr=subprocess.STDOUT, env=env,
                                              start_new_session=True)
-            if n.name in placement:
+            if n.name in where:
                 try:
-                    place_process(n.process.pid, placement[n.name])
+                    place_process(n.process.pid, where[n.name])
                 except OSError as exc:  # not fatal: the run goes on where the scheduler puts it
-                    print(f"rpr-run: warning: cannot pin {n.name} to CPUs {placement[n.name]}: {exc}",
+                    print(f"rpr-run: warning: cannot place {n.name} ({where[n.name].as_dict()}): {exc}",
                           file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
         while True:
@@ -357,7 +378,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     if interrupted:
         raise KeyboardInterrupt
     info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes,
-                            "cpu_affinity": placement}
+                            "placement": {name: p.as_dict() for name, p in where.items()}}
     summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
     info["summaries"] = summaries
     if failure:
@@ -389,7 +410,7 @@ def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
-                 cpu_affinity: str = "auto") -> dict[str, Any]:
+                 placement: str = "auto") -> dict[str, Any]:
     from rpr_sim.scenario import load_scenario
 
     sc = load_scenario(name)
@@ -410,7 +431,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
             progress.close()
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
-        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, cpu_affinity=cpu_affinity)
+        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
@@ -434,9 +455,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
-    p.add_argument("--cpu-affinity", choices=CPU_AFFINITY_CHOICES, default="auto",
-                   help="auto: in lockstep, the control loop (plant, controller, trajectory, environment) on one "
-                        "CPU and the recorder on the others (faster: see README); off: the scheduler places them. "
+    p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
+                   help="lockstep on 2+ CPUs. auto: the control loop (plant, controller, trajectory, environment) "
+                        "on one CPU under SCHED_BATCH, the recorder on the others (the fastest: see README); "
+                        "pin: the same CPUs, default scheduling; off: the scheduler decides. "
                         "--all with --jobs > 1 is always off")
     a = p.parse_args(argv)
     from rpr_sim.scenario import list_scenarios
@@ -451,11 +473,11 @@ def _main(argv: Sequence[str] | None) -> int:
         from rpr_sim.report import run_all
 
         return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process,
-                       cpu_affinity=a.cpu_affinity if a.jobs <= 1 else "off")
+                       placement=a.placement if a.jobs <= 1 else "off")
     if not a.scenario:
         p.error("a scenario is required (or --list / --all)")
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
-                        figures=not a.no_figures, cpu_affinity=a.cpu_affinity)
+                        figures=not a.no_figures, placement=a.placement)
     out = a.out or Path("runs") / info["scenario"]
     print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
           f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")

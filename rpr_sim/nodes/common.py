@@ -276,17 +276,22 @@ def make_node_class():
     return RprNode
 
 
-def process_cpus() -> list[int] | None:
-    """The CPUs that some thread of this process may run on (Linux; None elsewhere): rpr-run's placement."""
+def process_placement() -> dict[str, Any] | None:
+    """The CPUs that some thread of this process may run on, and the scheduling policies of its threads
+    (Linux; None elsewhere): what rpr-run's --placement set, seen from inside."""
     if not hasattr(os, "sched_getaffinity"):
         return None
-    cpus = set(os.sched_getaffinity(0))
+    names = {getattr(os, n): n[len("SCHED_"):].lower() for n in ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE",
+                                                                   "SCHED_FIFO", "SCHED_RR") if hasattr(os, n)}
+    cpus, policies = set(os.sched_getaffinity(0)), {names.get(os.sched_getscheduler(0), "?")}
     for task in Path("/proc/self/task").glob("*"):
         try:
-            cpus |= os.sched_getaffinity(int(task.name))
+            tid = int(task.name)
+            cpus |= os.sched_getaffinity(tid)
+            policies.add(names.get(os.sched_getscheduler(tid), "?"))
         except (OSError, ValueError):  # a thread that ended meanwhile
             pass
-    return sorted(cpus)
+    return {"cpus": sorted(cpus), "policies": sorted(policies)}
 
 
 def _jsonable(x: Any) -> Any:
@@ -374,7 +379,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
                 node.finish()
                 node.summary["exit_code"] = code
                 node.summary["sim_time"] = node.sim_time_summary()
-                node.summary["cpu_affinity"] = process_cpus()
+                node.summary["placement"] = process_placement()
                 unacked = node.wait_for_acks(node.param("ack_timeout"))
                 if unacked:
                     node.get_logger().warning(

@@ -79,11 +79,11 @@ def demo_runs(tmp_path_factory, demo_yaml):
     base = tmp_path_factory.mktemp("demo_runs")
     scenario = demo_yaml(base, DEMO_SECONDS)
     runs = {}
-    # graph_a as rpr-run places it (--cpu-affinity auto), graph_b where the scheduler puts it
+    # graph_a as rpr-run places it (--placement auto), graph_b where the scheduler puts it
     for key, in_process, placement in (("graph_a", False, "auto"), ("graph_b", False, "off"),
                                        ("in_process", True, "off")):
         out = base / key
-        info = run_scenario(str(scenario), out, None, in_process, quiet=True, figures=False, cpu_affinity=placement)
+        info = run_scenario(str(scenario), out, None, in_process, quiet=True, figures=False, placement=placement)
         runs[key] = (out, info)
     return runs
 
@@ -112,21 +112,24 @@ def test_lockstep_runs_twice_give_identical_bags(demo_runs):
 
 
 @pytest.mark.ros
-def test_cpu_affinity_auto_puts_the_control_loop_on_one_cpu_and_the_recorder_on_the_others(demo_runs):
-    """What each node reports of its threads' CPUs (its summary) is the placement rpr-run chose."""
+def test_placement_auto_puts_the_control_loop_on_one_cpu_under_sched_batch_and_the_recorder_on_the_others(demo_runs):
+    """What each node reports of its threads (CPUs, scheduling policies; its summary) is what rpr-run set."""
     cpus = sorted(os.sched_getaffinity(0))
     (a, info_a), (b, info_b) = demo_runs["graph_a"], demo_runs["graph_b"]
     reported = {}
     for out in (a, b):
-        reported[out] = {p.stem: json.loads(p.read_text())["cpu_affinity"] for p in (out / "summaries").glob("*.json")}
+        reported[out] = {p.stem: json.loads(p.read_text())["placement"] for p in (out / "summaries").glob("*.json")}
     assert {"plant", "trajectory", "joint_pd_gravity", "recorder"} <= set(reported[a])
+    unplaced = {"cpus": cpus, "policies": ["other"]}
     if len(cpus) >= 2:
-        expected = {n: cpus[:-1] if n == "recorder" else cpus[-1:] for n in reported[a]}
+        expected = {n: {"cpus": cpus[:-1], "policies": ["other"]} if n == "recorder"
+                    else {"cpus": cpus[-1:], "policies": ["batch"]} for n in reported[a]}
+        assert info_a["placement"] == {n: {"cpus": e["cpus"], "policy": e["policies"][0]} for n, e in expected.items()}
     else:  # one CPU: nothing to place
-        expected = {}
-    assert info_a["cpu_affinity"] == expected
-    assert reported[a] == (expected or dict.fromkeys(reported[a], cpus))
-    assert info_b["cpu_affinity"] == {} and reported[b] == dict.fromkeys(reported[b], cpus)
+        expected = dict.fromkeys(reported[a], unplaced)
+        assert info_a["placement"] == {}
+    assert reported[a] == expected
+    assert info_b["placement"] == {} and reported[b] == dict.fromkeys(reported[b], unplaced)
 
 
 @pytest.mark.ros

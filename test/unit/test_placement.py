@@ -1,0 +1,33 @@
+"""rpr-run's --placement rule (rpr_sim.runner.placement_of): no processes needed."""
+
+from __future__ import annotations
+
+import pytest
+
+from rpr_sim.config import ConfigError
+from rpr_sim.runner import NodeSpec, Placement, placement_of
+
+NODES = [NodeSpec(name, exe, {}) for name, exe in (("trajectory", "trajectory"), ("environment", "environment"),
+                                                    ("force_control", "force_control"), ("recorder", "recorder"),
+                                                    ("plant", "plant"))]
+
+
+@pytest.mark.parametrize("policy, batch", [("auto", True), ("pin", False)])
+@pytest.mark.parametrize("cpus, control, recorder", [([0, 1], (1,), (0,)), ([2, 5, 7, 9], (9,), (2, 5, 7))])
+def test_lockstep_puts_the_control_loop_on_the_last_cpu_and_the_recorder_on_the_others(policy, batch, cpus, control,
+                                                                                      recorder):
+    where = placement_of(NODES, "lockstep", policy, cpus=cpus)
+    assert where == {n.name: Placement(recorder) if n.exe == "recorder" else Placement(control, batch=batch)
+                     for n in NODES}
+    assert where["plant"].as_dict() == {"cpus": list(control), "policy": "batch" if batch else "other"}
+
+
+@pytest.mark.parametrize("mode, policy, cpus", [("realtime", "auto", [0, 1]), ("realtime", "pin", [0, 1]),
+                                                ("lockstep", "off", [0, 1]), ("lockstep", "auto", [3])])
+def test_nothing_is_placed_in_realtime_with_off_or_on_one_cpu(mode, policy, cpus):
+    assert placement_of(NODES, mode, policy, cpus=cpus) == {}
+
+
+def test_an_unknown_policy_is_refused_by_name():
+    with pytest.raises(ConfigError, match="--placement: expected one of auto, pin, off, got 'fast'"):
+        placement_of(NODES, "lockstep", "fast", cpus=[0, 1])
