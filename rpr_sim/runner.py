@@ -170,7 +170,7 @@ def find_executable(exe: str) -> str:
 
 #: The graph's transport is rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: shared memory plus
 #: UDP on 127.0.0.1. rmw_fastrtps builds those transports itself for LOCALHOST, so FASTDDS_BUILTIN_TRANSPORTS
-#: has no effect there (test_graph.py checks which transport the nodes use).
+#: has no effect there (test_node_topics.py checks which transport the nodes use).
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
