@@ -347,6 +347,16 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
               f">= {TARGETS['graph_rtf']:.1f}", _verdict(None if rtf is None else rtf >= TARGETS["graph_rtf"]),
               f"end to end as rpr-run reports it (start-up and shutdown included): {_n(graph.get('runner_rtf'), 2)} "
               f"in {_n(graph.get('runner_wall_s'), 1)} s")
+    from bench import wakeup
+
+    wake = res["wakeup"] = wakeup.measure()
+    if "error" not in wake:
+        same, across = wake["same_cpu"], wake["across_cpus"]
+        table.add("2", "(diagnostic) wake-up cost: pipe ping-pong between two processes, across CPUs vs one CPU",
+                  f"{across['round_trip_us']:.1f} us", f"{same['round_trip_us']:.1f} us",
+                  _x(across["round_trip_us"] / same["round_trip_us"]), "(info)", "-",
+                  f"the sender's CPU per round trip {across['parent_cpu_us']:.1f} vs {same['parent_cpu_us']:.1f} us; "
+                  "why --placement keeps the lockstep control loop on one CPU (python -m bench.wakeup)")
     off_rate = graph_off.get("steps_per_s")
     table.add("2", "(diagnostic) node graph with --placement off (the scheduler places the processes)",
               _n(rate), _n(off_rate), _x(rate / off_rate if rate and off_rate else None), "(info)", "-",
