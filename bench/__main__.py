@@ -466,25 +466,36 @@ def realtime_section(sc, work: Path, table: Table, duration: float) -> dict[str,
     from bench import realtime
 
     r = realtime.run(sc, work / "realtime", duration)
+    _realtime_rows(table, r, duration, "with recorder (nothing placed)")
+    bare = realtime.run(sc, work / "realtime_no_record", duration, record=False)
+    placed = (bare.get("placement") or {}).get("set") or {}
+    refused = (bare.get("placement") or {}).get("refused")
+    how = ("the control loop under SCHED_FIFO" if placed and all(p.get("policy") == "fifo" for p in placed.values())
+           else f"SCHED_FIFO refused ({next(iter(refused.values()))}), nothing placed" if refused
+           else "nothing placed")
+    _realtime_rows(table, bare, duration, f"no recorder (--no-record: {how})")
+    return {**r, "no_record": bare}
+
+
+def _realtime_rows(table: Table, r: dict[str, Any], duration: float, what: str) -> None:
     steps = r.get("steps") or 0
     frac = r.get("deadline_miss_fraction")
     ok_run = r.get("ok")
     fail = "" if ok_run else f"; the run FAILED: {r.get('error')}"
-    table.add("3", f"realtime 1 kHz, {duration:g} s, with recorder: deadline misses",
+    table.add("3", f"realtime 1 kHz, {duration:g} s, {what}: deadline misses",
               f"{r.get('deadline_misses')} ({_n(None if frac is None else 100 * frac, 2)}%)", f"{steps:,} ticks", "",
               "< 1%", _verdict(None if frac is None else (frac < TARGETS["deadline_miss_fraction"] and ok_run)),
               f"stale commands {r.get('stale_commands')}, safe-hold steps {r.get('safe_hold_steps')}" + fail)
     p50, p99 = r.get("latency_p50_ms"), r.get("latency_p99_ms")
-    table.add("3", "command latency (state stamp published -> command received) p50 / p99",
+    table.add("3", f"{what}: command latency (state stamp published -> command received) p50 / p99",
               f"{_n(p50, 2)} / {_n(p99, 2)} ms", "", "", "p99 < 2 ms",
               _verdict(None if p99 is None else p99 < TARGETS["latency_p99_ms"]),
               f"max {_n(r.get('latency_max_ms'), 2)} ms")
     age, wd = r.get("max_command_age_ms"), r.get("watchdog_timeout_ms")
     trips = r.get("watchdog_trips")
-    table.add("3", "oldest command applied vs watchdog timeout", f"{_n(age, 1)} ms", f"{_n(wd, 0)} ms", "",
+    table.add("3", f"{what}: oldest command applied vs watchdog timeout", f"{_n(age, 1)} ms", f"{_n(wd, 0)} ms", "",
               "< timeout, 0 trips", _verdict(None if age is None else (age < wd and trips == 0)),
               f"watchdog trips {trips}; CPU us/step {_fmt_cpu(r.get('cpu_us_per_step'))}")
-    return r
 
 
 # ------------------------------------------------------------------------------------------------ 4 model

@@ -633,8 +633,9 @@ def _py_spy(pid: int, seconds: float, out: Path, native: bool = False) -> dict[s
 
 def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: float = 0.0, native: bool = True,
                    full_run: bool = True, cpu_window: tuple[float, float] = (0.1, 0.9),
-                   placement: str = "auto") -> dict[str, Any]:
-    """Run the scenario's node graph (with the recorder) and measure it from the outside.
+                   placement: str = "auto", record: bool = True) -> dict[str, Any]:
+    """Run the scenario's node graph (with the recorder unless ``record`` is False) and measure it from
+    the outside.
 
     ``full_run``: through ``rpr_sim.runner.run_scenario`` (as ``rpr-run`` does, figures off), else
     through ``run_graph`` alone (no report step). ``profile_seconds`` > 0: py-spy records every node
@@ -685,15 +686,16 @@ def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: fl
             profile()
         listener.at_step(int(0.1 * N), start_profile)
     listener.start()
-    result: dict[str, Any] = {"mode": mode, "steps": N, "domain_id": domain, "placement": placement}
+    result: dict[str, Any] = {"mode": mode, "steps": N, "domain_id": domain, "placement": placement,
+                              "record": record}
     t0 = time.monotonic()
     try:
         if full_run:
-            info = run_scenario(sc.file, out, mode, False, domain_id=domain, record=True, quiet=True, figures=False,
-                                placement=placement)
+            info = run_scenario(sc.file, out, mode, False, domain_id=domain, record=record, quiet=True,
+                                figures=False, placement=placement)
         else:
             out.mkdir(parents=True, exist_ok=True)
-            info = run_graph(sc, out, mode, domain_id=domain, record=True, quiet=True, placement=placement)
+            info = run_graph(sc, out, mode, domain_id=domain, record=record, quiet=True, placement=placement)
         result["ok"] = True
     except RunFailed as exc:
         info = {}
@@ -725,6 +727,7 @@ def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: fl
             except (OSError, ValueError):
                 pass
     result["summaries"] = summaries
+    result["placement_applied"] = {"set": info.get("placement"), "refused": info.get("placement_refused")}
     result["counters"] = info.get("counters") or summaries.get("plant", {}).get("counters", {})
     rate = listener.rate(*cpu_window, total=N)
     result["steps_per_s"] = rate

@@ -5,7 +5,8 @@ clock with a zero-order hold on the newest command and a watchdog. Everything is
 summary (``summaries/plant.json`` "counters", over every command of the run): deadline misses (a tick
 more than one period late), command latency (state stamp published -> command for it received) p50,
 p99 and max, stale commands, the oldest command ever applied (``max_command_age_ms``), and watchdog
-trips. The runner also checks that the bag holds every message.
+trips. The runner also checks that the bag holds every message. ``make bench`` also runs it without the
+recorder, where ``rpr-run --placement auto`` puts the control loop under SCHED_FIFO.
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ def realtime_scenario(sc, workdir: Path, duration: float = DURATION):
     return scenario_copy(sc, workdir, "realtime", mode="realtime", duration=float(duration))
 
 
-def run(sc, workdir: Path, duration: float = DURATION) -> dict[str, Any]:
+def run(sc, workdir: Path, duration: float = DURATION, record: bool = True) -> dict[str, Any]:
+    """``record`` False: no recorder, so rpr-run's --placement auto runs the control loop under SCHED_FIFO."""
     from bench.graph import run_node_graph
 
     rt = realtime_scenario(sc, workdir, duration)
-    res = run_node_graph(rt, workdir / "run", mode="realtime", full_run=False)
+    res = run_node_graph(rt, workdir / "run", mode="realtime", full_run=False, record=record)
     counters = res.get("counters") or res.get("summaries", {}).get("plant", {}).get("counters", {})
     steps = int(counters.get("step", 0)) or rt.steps
     watchdog_ms = 1e3 * rt.plant["watchdog_timeout"]
@@ -40,6 +42,7 @@ def run(sc, workdir: Path, duration: float = DURATION) -> dict[str, Any]:
         "max_command_age_ms": counters.get("max_command_age_ms"), "watchdog_trips": counters.get("watchdog_trips"),
         "safe_hold_steps": counters.get("safe_hold_steps"), "cpu_us_per_step": res.get("cpu_us_per_step"),
         "cpu_utilisation": res.get("cpu_utilisation"), "runner_wall_s": res.get("runner_wall_s"),
+        "record": record, "placement": res.get("placement_applied"),
     }
     if out["deadline_misses"] is not None and steps:
         out["deadline_miss_fraction"] = out["deadline_misses"] / steps

@@ -174,20 +174,39 @@ def find_executable(exe: str) -> str:
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
-#: --placement (Linux) of a lockstep run's processes: "auto" pins the control loop to one CPU and runs it
-#: under SCHED_BATCH, "pin" only pins, "off" leaves both to the scheduler
+#: --placement (Linux). Lockstep: "auto" pins the control loop to one CPU and runs it under SCHED_BATCH,
+#: "pin" only pins. Realtime without a recorder: "auto" runs the control loop under SCHED_FIFO. "off"
+#: leaves all to the scheduler.
 PLACEMENT_CHOICES = ("auto", "pin", "off")
+
+#: realtime --placement auto (no recorder): the SCHED_FIFO priority of each control-loop role. The plant's
+#: tick is the deadline, so it preempts the controller, which preempts the rest.
+REALTIME_PRIORITY = {"plant": 50, "controller": 49, "environment": 48, "trajectory": 47}
 
 
 @dataclass(frozen=True)
 class Placement:
-    """Where one process runs: the CPUs it may use, and whether it runs under SCHED_BATCH."""
+    """Where one process runs: the CPUs it may use, and its scheduling policy (other, batch or fifo, with
+    a priority for fifo)."""
 
     cpus: tuple[int, ...]
     batch: bool = False
+    fifo_priority: int = 0  # > 0: SCHED_FIFO at this priority
+
+    @property
+    def policy(self) -> str:
+        return "fifo" if self.fifo_priority else "batch" if self.batch else "other"
 
     def as_dict(self) -> dict[str, Any]:
-        return {"cpus": list(self.cpus), "policy": "batch" if self.batch else "other"}
+        out: dict[str, Any] = {"cpus": list(self.cpus), "policy": self.policy}
+        if self.fifo_priority:
+            out["priority"] = self.fifo_priority
+        return out
+
+
+def role_of(node: NodeSpec) -> str:
+    """plant, trajectory, environment, recorder, or controller (every other executable is a control law)."""
+    return node.exe if node.exe in ("plant", "trajectory", "environment", "recorder") else "controller"
 
 
 def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
@@ -196,26 +215,39 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
 
     Lockstep, two CPUs or more. "pin" puts the control loop (plant, controller, trajectory, environment)
     on the last CPU and the recorder on the others. The loop is a chain, one process at a time, and
-    waking a process on another CPU costs much more than waking one on the same CPU. "auto" also runs
-    the control loop under SCHED_BATCH: a process woken by a message does not preempt the one that is
+    waking a process on another CPU costs more than waking one on the same CPU. "auto" also runs the
+    control loop under SCHED_BATCH: a process woken by a message does not preempt the one that is
     finishing its step, so each step runs through without being cut off (fewer switches, warmer
-    caches). make bench measures all three. Realtime needs the CPU time of every core and is left alone.
+    caches). make bench measures all three.
+
+    Realtime needs the CPU time of every core, so nothing is pinned. Without a recorder, "auto" runs the
+    control loop under SCHED_FIFO (REALTIME_PRIORITY), so that its processes wake on time. With a
+    recorder nothing is placed: at 1 kHz on two cores the recorder then starves, its reliable writers
+    spend ever more CPU on a reader that lags, and the bag loses what was not acknowledged by the end
+    (README, Benchmarks). SCHED_FIFO needs CAP_SYS_NICE or an RLIMIT_RTPRIO; rpr-run says when it is
+    refused and runs on unplaced. "pin" does nothing in realtime.
     """
     if policy not in PLACEMENT_CHOICES:
         raise ConfigError(f"--placement: expected one of {', '.join(PLACEMENT_CHOICES)}, got {policy!r}",
                           key="placement")
-    if policy == "off" or mode != "lockstep" or not hasattr(os, "sched_setaffinity"):
+    if policy == "off" or not hasattr(os, "sched_setaffinity"):
         return {}
-    allowed = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
-    if len(allowed) < 2:
+    allowed = tuple(sorted(os.sched_getaffinity(0) if cpus is None else cpus))
+    if mode == "realtime":
+        if policy != "auto" or not hasattr(os, "SCHED_FIFO") or any(role_of(n) == "recorder" for n in nodes):
+            return {}
+        return {n.name: Placement(allowed, fifo_priority=REALTIME_PRIORITY[role_of(n)])
+                for n in nodes if role_of(n) != "recorder"}
+    if mode != "lockstep" or len(allowed) < 2:
         return {}
     control = Placement((allowed[-1],), batch=policy == "auto" and hasattr(os, "SCHED_BATCH"))
-    recorder = Placement(tuple(allowed[:-1]))
+    recorder = Placement(allowed[:-1])
     return {n.name: recorder if n.exe == "recorder" else control for n in nodes}
 
 
 def place_process(pid: int, placement: Placement) -> None:
-    """Place a process that has just been started: its threads, and those it creates later."""
+    """Place a process that has just been started: its threads, and those it creates later. OSError
+    (EPERM: SCHED_FIFO not permitted) if the process itself cannot be placed."""
     tids = [pid]
     for task in Path(f"/proc/{pid}/task").glob("*"):  # a thread started before this call
         if task.name.isdigit() and int(task.name) != pid:
@@ -223,7 +255,9 @@ def place_process(pid: int, placement: Placement) -> None:
     for i, tid in enumerate(tids):
         try:
             os.sched_setaffinity(tid, placement.cpus)
-            if placement.batch:
+            if placement.fifo_priority:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(placement.fifo_priority))
+            elif placement.batch:
                 os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
         except OSError:
             if i == 0:  # the process itself: the caller says so; a thread may have ended meanwhile
@@ -321,6 +355,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     wall0 = time.monotonic()
     interrupted = False
     failure = None
+    unplaced: dict[str, str] = {}  # node -> why its placement was refused
     try:
         for n in nodes:
             pfile = out / "params" / f"{n.name}.yaml"
@@ -333,8 +368,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
             if n.name in where:
                 try:
                     place_process(n.process.pid, where[n.name])
-                except OSError as exc:  # not fatal: the run goes on where the scheduler puts it
-                    print(f"rpr-run: warning: cannot place {n.name} ({where[n.name].as_dict()}): {exc}",
+                except OSError as exc:  # not fatal: the run goes on where the scheduler puts it, and says so
+                    unplaced[n.name] = f"cannot place {n.name} ({where.pop(n.name).as_dict()}): {exc}"
+                    print(f"rpr-run: warning: {unplaced[n.name]}; it runs where the scheduler puts it",
                           file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
         while True:
@@ -379,6 +415,8 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         raise KeyboardInterrupt
     info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes,
                             "placement": {name: p.as_dict() for name, p in where.items()}}
+    if unplaced:
+        info["placement_refused"] = unplaced
     summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
     info["summaries"] = summaries
     if failure:
@@ -458,8 +496,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
                    help="lockstep on 2+ CPUs. auto: the control loop (plant, controller, trajectory, environment) "
                         "on one CPU under SCHED_BATCH, the recorder on the others (the fastest: see README); "
-                        "pin: the same CPUs, default scheduling; off: the scheduler decides. "
-                        "--all with --jobs > 1 is always off")
+                        "pin: the same CPUs, default scheduling. realtime with --no-record: auto runs the control "
+                        "loop under SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused); realtime "
+                        "with a recorder, or pin: nothing is placed. "
+                        "off: the scheduler decides. --all with --jobs > 1 is always off")
     a = p.parse_args(argv)
     from rpr_sim.scenario import list_scenarios
 

@@ -28,6 +28,7 @@ def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_pa
     assert info["mode"] == "realtime" and all(c == 0 for c in info["exit_codes"].values()), info["exit_codes"]
     plant = json.loads((out / "summaries" / "plant.json").read_text())
     assert plant["mode"] == "realtime" and plant["done"] and plant["failure"] is None
+    assert info["placement"] == {}  # realtime with a recorder: nothing placed (placement_of)
     steps = plant["steps"]
     assert steps == round(SECONDS / 0.001)
     c = plant["counters"]
@@ -51,6 +52,67 @@ def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_pa
     assert {"latency_p50_ms", "latency_p99_ms", "deadline_misses", "stale_commands"} <= keys, keys
     # the controller kept the arm on track most of the time: commands did arrive
     assert c["safe_hold_steps"] < 0.5 * steps
+
+
+def fifo_permitted() -> bool:
+    """Whether a process started here may run under SCHED_FIFO (root, CAP_SYS_NICE or an RLIMIT_RTPRIO)."""
+    import subprocess
+    import sys
+
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.ros
+def test_realtime_without_a_recorder_runs_every_thread_of_the_control_loop_under_sched_fifo_or_says_why_not(
+        tmp_path, demo_yaml):
+    """rpr-run --mode realtime --no-record (--placement auto): SCHED_FIFO, the plant first; where that is
+    refused, each process is named with the reason, and the run goes on unplaced."""
+    scenario = demo_yaml(tmp_path, 1.0, name="demo_rt_fifo")
+    out = tmp_path / "run"
+    info = run_scenario(str(scenario), out, "realtime", False, record=False, quiet=True, figures=False)
+    summaries = {p.stem: json.loads(p.read_text()) for p in (out / "summaries").glob("*.json")}
+    assert "recorder" not in summaries and summaries["plant"]["done"], sorted(summaries)
+    loop = sorted(summaries)
+    assert "plant" in loop and len(loop) >= 3, loop
+    print("placement:", json.dumps(info["placement"]), json.dumps(info.get("placement_refused")))
+    if fifo_permitted():
+        assert sorted(info["placement"]) == loop and "placement_refused" not in info, info
+        for n in loop:
+            assert info["placement"][n]["policy"] == "fifo", info["placement"]
+            assert summaries[n]["placement"]["policies"] == ["fifo"], (n, summaries[n]["placement"])
+        prio = {n: p["priority"] for n, p in info["placement"].items()}
+        assert prio["plant"] > max(p for n, p in prio.items() if n != "plant"), prio
+    else:
+        assert info["placement"] == {} and sorted(info["placement_refused"]) == loop, info
+        assert all("Operation not permitted" in why for why in info["placement_refused"].values()), info
+        assert all(s["placement"]["policies"] == ["other"] for s in summaries.values())
+    assert summaries["plant"]["counters"]["latency_p50_ms"] > 0  # commands came: the loop ran
+
+
+@pytest.mark.ros
+def test_a_refused_sched_fifo_is_reported_for_each_process_and_the_run_goes_on_unplaced(tmp_path, demo_yaml,
+                                                                                       monkeypatch, capsys):
+    import errno
+
+    import rpr_sim.runner as runner
+
+    def refuse(pid, placement):
+        raise PermissionError(errno.EPERM, "Operation not permitted")
+
+    monkeypatch.setattr(runner, "place_process", refuse)  # what an unprivileged user gets
+    scenario = demo_yaml(tmp_path, 0.5, name="demo_rt_refused")
+    out = tmp_path / "run"
+    info = run_scenario(str(scenario), out, "realtime", False, record=False, quiet=True, figures=False)
+    summaries = {p.stem: json.loads(p.read_text()) for p in (out / "summaries").glob("*.json")}
+    assert summaries["plant"]["done"] and info["placement"] == {}, info
+    assert sorted(info["placement_refused"]) == sorted(summaries), info
+    assert all("'policy': 'fifo'" in why and "Operation not permitted" in why
+               for why in info["placement_refused"].values()), info
+    assert all(s["placement"]["policies"] == ["other"] for s in summaries.values())
+    err = capsys.readouterr().err
+    assert err.count("rpr-run: warning: cannot place") == len(summaries), err
+    assert json.loads((out / "run.json").read_text())["placement_refused"] == info["placement_refused"]
 
 
 def plant_watchdog(out) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from rpr_sim.config import ConfigError
-from rpr_sim.runner import NodeSpec, Placement, placement_of
+from rpr_sim.runner import REALTIME_PRIORITY, NodeSpec, Placement, placement_of
 
 NODES = [NodeSpec(name, exe, {}) for name, exe in (("trajectory", "trajectory"), ("environment", "environment"),
                                                     ("force_control", "force_control"), ("recorder", "recorder"),
@@ -22,10 +22,29 @@ def test_lockstep_puts_the_control_loop_on_the_last_cpu_and_the_recorder_on_the_
     assert where["plant"].as_dict() == {"cpus": list(control), "policy": "batch" if batch else "other"}
 
 
-@pytest.mark.parametrize("mode, policy, cpus", [("realtime", "auto", [0, 1]), ("realtime", "pin", [0, 1]),
+@pytest.mark.parametrize("mode, policy, cpus", [("realtime", "pin", [0, 1]), ("realtime", "off", [0, 1]),
                                                 ("lockstep", "off", [0, 1]), ("lockstep", "auto", [3])])
-def test_nothing_is_placed_in_realtime_with_off_or_on_one_cpu(mode, policy, cpus):
+def test_nothing_is_placed_with_off_with_pin_in_realtime_or_in_lockstep_on_one_cpu(mode, policy, cpus):
     assert placement_of(NODES, mode, policy, cpus=cpus) == {}
+
+
+def test_realtime_with_a_recorder_is_not_placed():
+    assert any(n.exe == "recorder" for n in NODES)
+    assert placement_of(NODES, "realtime", "auto", cpus=[0, 1]) == {}
+
+
+@pytest.mark.parametrize("cpus", [[0, 1], [3]])
+def test_realtime_auto_without_a_recorder_runs_the_control_loop_under_sched_fifo_plant_first_on_every_cpu(cpus):
+    loop = [n for n in NODES if n.exe != "recorder"]
+    where = placement_of(loop, "realtime", "auto", cpus=cpus)
+    assert sorted(where) == ["environment", "force_control", "plant", "trajectory"]
+    assert {p.cpus for p in where.values()} == {tuple(cpus)}  # not pinned: realtime needs every core
+    prio = {name: p.fifo_priority for name, p in where.items()}
+    assert prio == {"plant": REALTIME_PRIORITY["plant"], "force_control": REALTIME_PRIORITY["controller"],
+                    "environment": REALTIME_PRIORITY["environment"], "trajectory": REALTIME_PRIORITY["trajectory"]}
+    assert prio["plant"] > prio["force_control"] > max(prio["environment"], prio["trajectory"]) > 0
+    assert where["plant"].as_dict() == {"cpus": cpus, "policy": "fifo", "priority": REALTIME_PRIORITY["plant"]}
+    assert placement_of(loop, "realtime", "pin", cpus=cpus) == {}
 
 
 def test_an_unknown_policy_is_refused_by_name():
