@@ -174,10 +174,13 @@ def find_executable(exe: str) -> str:
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
-#: --placement (Linux). Lockstep: "auto" pins the control loop to one CPU and runs it under SCHED_BATCH,
-#: "pin" only pins. Realtime without a recorder: "auto" runs the control loop under SCHED_FIFO. "off"
+#: --placement (Linux). Lockstep: "auto" pins the plant-controller chain to one CPU and runs it under
+#: SCHED_BATCH, "pin" only pins. Realtime without a recorder: "auto" runs the control loop under SCHED_FIFO. "off"
 #: leaves all to the scheduler.
 PLACEMENT_CHOICES = ("auto", "pin", "off")
+
+#: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
+BESIDE_THE_CHAIN = ("recorder", "trajectory")
 
 #: realtime --placement auto (no recorder): the SCHED_FIFO priority of each control-loop role. The plant's
 #: tick is the deadline, so it preempts the controller, which preempts the rest.
@@ -213,12 +216,13 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
                  cpus: Sequence[int] | None = None) -> dict[str, Placement]:
     """node name -> its Placement; {} leaves every process to the scheduler.
 
-    Lockstep, two CPUs or more. "pin" puts the control loop (plant, controller, trajectory, environment)
-    on the last CPU and the recorder on the others. The loop is a chain, one process at a time, and
-    waking a process on another CPU costs more than waking one on the same CPU. "auto" also runs the
-    control loop under SCHED_BATCH: a process woken by a message does not preempt the one that is
-    finishing its step, so each step runs through without being cut off (fewer switches, warmer
-    caches). make bench measures all three.
+    Lockstep, two CPUs or more. "pin" puts the control loop's chain (plant, controller, environment) on
+    the last CPU, and the recorder and the trajectory on the others. The chain runs one process at a
+    time, and waking a process on another CPU costs more than waking one on the same CPU. The
+    trajectory is off that chain (it answers /clock t_k with the references of t_k+1), so its work runs
+    beside it, not in turn with it. "auto" also runs the chain under SCHED_BATCH: a process woken by a
+    message does not preempt the one that is finishing its step, so each step runs through without
+    being cut off (fewer switches, warmer caches). make bench measures all three.
 
     Realtime needs the CPU time of every core, so nothing is pinned. Without a recorder, "auto" runs the
     control loop under SCHED_FIFO (REALTIME_PRIORITY), so that its processes wake on time. With a
@@ -240,9 +244,9 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
                 for n in nodes if role_of(n) != "recorder"}
     if mode != "lockstep" or len(allowed) < 2:
         return {}
-    control = Placement((allowed[-1],), batch=policy == "auto" and hasattr(os, "SCHED_BATCH"))
-    recorder = Placement(allowed[:-1])
-    return {n.name: recorder if n.exe == "recorder" else control for n in nodes}
+    chain = Placement((allowed[-1],), batch=policy == "auto" and hasattr(os, "SCHED_BATCH"))
+    beside = Placement(allowed[:-1])
+    return {n.name: beside if role_of(n) in BESIDE_THE_CHAIN else chain for n in nodes}
 
 
 def place_process(pid: int, placement: Placement) -> None:
@@ -494,8 +498,8 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
     p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
-                   help="lockstep on 2+ CPUs. auto: the control loop (plant, controller, trajectory, environment) "
-                        "on one CPU under SCHED_BATCH, the recorder on the others (the fastest: see README); "
+                   help="lockstep on 2+ CPUs. auto: the plant, the controller and the environment on one CPU "
+                        "under SCHED_BATCH, the recorder and the trajectory on the others (the fastest: see README); "
                         "pin: the same CPUs, default scheduling. realtime with --no-record: auto runs the control "
                         "loop under SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused); realtime "
                         "with a recorder, or pin: nothing is placed. "

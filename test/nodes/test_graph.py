@@ -112,7 +112,8 @@ def test_lockstep_runs_twice_give_identical_bags(demo_runs):
 
 
 @pytest.mark.ros
-def test_placement_auto_puts_the_control_loop_on_one_cpu_under_sched_batch_and_the_recorder_on_the_others(demo_runs):
+def test_placement_auto_puts_plant_and_controller_on_one_cpu_under_sched_batch_recorder_and_trajectory_on_others(
+        demo_runs):
     """What each node reports of its threads (CPUs, scheduling policies; its summary) is what rpr-run set."""
     cpus = sorted(os.sched_getaffinity(0))
     (a, info_a), (b, info_b) = demo_runs["graph_a"], demo_runs["graph_b"]
@@ -122,7 +123,7 @@ def test_placement_auto_puts_the_control_loop_on_one_cpu_under_sched_batch_and_t
     assert {"plant", "trajectory", "joint_pd_gravity", "recorder"} <= set(reported[a])
     unplaced = {"cpus": cpus, "policies": ["other"]}
     if len(cpus) >= 2:
-        expected = {n: {"cpus": cpus[:-1], "policies": ["other"]} if n == "recorder"
+        expected = {n: {"cpus": cpus[:-1], "policies": ["other"]} if n in ("recorder", "trajectory")
                     else {"cpus": cpus[-1:], "policies": ["batch"]} for n in reported[a]}
         assert info_a["placement"] == {n: {"cpus": e["cpus"], "policy": e["policies"][0]} for n, e in expected.items()}
     else:  # one CPU: nothing to place

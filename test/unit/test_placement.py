@@ -13,13 +13,14 @@ NODES = [NodeSpec(name, exe, {}) for name, exe in (("trajectory", "trajectory"),
 
 
 @pytest.mark.parametrize("policy, batch", [("auto", True), ("pin", False)])
-@pytest.mark.parametrize("cpus, control, recorder", [([0, 1], (1,), (0,)), ([2, 5, 7, 9], (9,), (2, 5, 7))])
-def test_lockstep_puts_the_control_loop_on_the_last_cpu_and_the_recorder_on_the_others(policy, batch, cpus, control,
-                                                                                      recorder):
+@pytest.mark.parametrize("cpus, chain, beside", [([0, 1], (1,), (0,)), ([2, 5, 7, 9], (9,), (2, 5, 7))])
+def test_lockstep_puts_the_chain_on_the_last_cpu_and_the_recorder_and_trajectory_on_the_others(policy, batch, cpus,
+                                                                                             chain, beside):
     where = placement_of(NODES, "lockstep", policy, cpus=cpus)
-    assert where == {n.name: Placement(recorder) if n.exe == "recorder" else Placement(control, batch=batch)
-                     for n in NODES}
-    assert where["plant"].as_dict() == {"cpus": list(control), "policy": "batch" if batch else "other"}
+    assert where == {"plant": Placement(chain, batch=batch), "force_control": Placement(chain, batch=batch),
+                     "environment": Placement(chain, batch=batch),
+                     "recorder": Placement(beside), "trajectory": Placement(beside)}
+    assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "batch" if batch else "other"}
 
 
 @pytest.mark.parametrize("mode, policy, cpus", [("realtime", "pin", [0, 1]), ("realtime", "off", [0, 1]),
