@@ -76,7 +76,7 @@ class Integrator:
                 tau = tau - friction_torque(qd)
             if wrench is not None:
                 tau = tau - wrench_torque(q, wrench)
-            return aba(pm, data, q, qd, tau)  # Pinocchio's buffer: step() reads it before the next call
+            return aba(pm, data, q, qd, tau)  # a new array: pin 4 returns copies (test_dynamics)
 
         return acc
 

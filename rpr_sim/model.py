@@ -479,15 +479,17 @@ class RobotModel:
     # --- dynamics (section 2) -----------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """B(q), symmetric positive definite (eq 2.1)."""
-        return pin.crba(self.pin_model, self.data, q)  # pin 4's binding returns the symmetric B (test_dynamics)
+        # pin 4's bindings return a new array (a copy of data.M, data.g, data.tau, ...), never a view, so
+        # the wrappers below do not copy again (test_dynamics checks it); crba's B is symmetric
+        return pin.crba(self.pin_model, self.data, q)
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, q̇) with Ḃ - 2C skew-symmetric (Pinocchio's computeCoriolisMatrix)."""
-        return pin.computeCoriolisMatrix(self.pin_model, self.data, q, qd).copy()
+        return pin.computeCoriolisMatrix(self.pin_model, self.data, q, qd)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) = ∂U/∂q (eq 2.2)."""
-        return pin.computeGeneralizedGravity(self.pin_model, self.data, q).copy()
+        return pin.computeGeneralizedGravity(self.pin_model, self.data, q)
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """F_v q̇ + F_s sgn(q̇); sgn is tanh(q̇/v_s) when coulomb_smoothing v_s > 0."""
@@ -501,7 +503,7 @@ class RobotModel:
 
     def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """n(q, q̇) = C q̇ + g (friction not included)."""
-        return pin.nonLinearEffects(self.pin_model, self.data, q, qd).copy()
+        return pin.nonLinearEffects(self.pin_model, self.data, q, qd)
 
     def wrench_torque(self, q: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """Jᵀ(q) h_e: the joint torques that balance the end-effector wrench h_e (eq 2.3).
@@ -530,7 +532,7 @@ class RobotModel:
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                          wrench: np.ndarray | None = None) -> np.ndarray:
         """τ = B q̈ + C q̇ + F_v q̇ + F_s sgn(q̇) + g + Jᵀ h_e (eq 2.3), by Newton-Euler (RNEA)."""
-        tau = pin.rnea(self.pin_model, self.data, q, qd, qdd).copy()
+        tau = pin.rnea(self.pin_model, self.data, q, qd, qdd)
         if wrench is not None:
             tau += self.wrench_torque(q, wrench)
         if self._has_friction:
@@ -544,7 +546,7 @@ class RobotModel:
             tau = tau - self.friction(qd)
         if wrench is not None:
             tau = tau - self.wrench_torque(q, wrench)
-        return pin.aba(self.pin_model, self.data, q, qd, tau).copy()
+        return pin.aba(self.pin_model, self.data, q, qd, tau)
 
     def joint_stop_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The end stops: a unilateral spring-damper beyond each limit that has one (zero inside)."""

@@ -285,3 +285,29 @@ def test_wrench_as_generalised_force_equals_pinocchio_external_force() -> None:
         np.testing.assert_allclose(m.inverse_dynamics(q, qd, qdd, w), rnea, atol=1e-10)
         aba = pin.aba(m.pin_model, m.data, q, qd, tau, fext)
         np.testing.assert_allclose(m.forward_dynamics(q, qd, tau, w), aba, atol=1e-9)
+
+
+def test_every_dynamics_wrapper_returns_an_array_of_its_own(rpr_friction, rng):
+    """The wrappers return Pinocchio's result without copying it (pin 4 returns a new array, not a view of
+    data): a later call, or a write into a result, must not change an earlier result."""
+    m = rpr_friction
+    w = np.array([1.0, -2.0, 3.0, 0.1, -0.2, 0.3])
+    calls = {
+        "mass_matrix": lambda q, v: m.mass_matrix(q),
+        "coriolis_matrix": lambda q, v: m.coriolis_matrix(q, v),
+        "gravity": lambda q, v: m.gravity(q),
+        "nonlinear_effects": lambda q, v: m.nonlinear_effects(q, v),
+        "inverse_dynamics": lambda q, v: m.inverse_dynamics(q, v, 0.5 * v),
+        "inverse_dynamics(wrench)": lambda q, v: m.inverse_dynamics(q, v, 0.5 * v, w),
+        "forward_dynamics": lambda q, v: m.forward_dynamics(q, v, np.array([1.0, 2.0, 0.5])),
+        "forward_dynamics(wrench)": lambda q, v: m.forward_dynamics(q, v, np.array([1.0, 2.0, 0.5]), w),
+    }
+    (q1, v1, _), (q2, v2, _) = random_state(m, rng), random_state(m, rng)
+    for name, f in calls.items():
+        first = f(q1, v1)
+        kept = first.copy()
+        second = f(q2, v2)
+        assert not np.array_equal(second, kept), f"{name}: the two states give the same result"
+        np.testing.assert_array_equal(first, kept, err_msg=f"{name}: a later call changed an earlier result")
+        second[...] = 7.0  # a caller writing into its result does not reach the model's buffers
+        np.testing.assert_array_equal(f(q1, v1), kept, err_msg=f"{name}: a write into a result leaked")
