@@ -336,7 +336,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
               _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
               (f"steady rate (10-90% of the run, from /plant/diagnostics), placed as rpr-run places it "
-               f"(--placement auto: the control loop on one CPU under SCHED_BATCH, the recorder on the other); "
+               f"(--placement auto: plant and controller on one CPU under SCHED_BATCH, the recorder and the "
+               f"trajectory on the other); "
                f"ceiling: its fastest placement, {res['ceiling_placement']}; runs before/after by placement "
                + "; ".join(f"{p} {', '.join(_n(x) for x in xs)}" for p, xs in res["ceiling_by_placement"].items())
                + (f"; ceiling recorder LOST {lost}" if lost else "; ceiling recorder got every message")
@@ -356,7 +357,7 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
                   f"{across['round_trip_us']:.1f} us", f"{same['round_trip_us']:.1f} us",
                   _x(across["round_trip_us"] / same["round_trip_us"]), "(info)", "-",
                   f"the sender's CPU per round trip {across['parent_cpu_us']:.1f} vs {same['parent_cpu_us']:.1f} us; "
-                  "why --placement keeps the lockstep control loop on one CPU (python -m bench.wakeup)")
+                  "why --placement keeps the lockstep plant-controller chain on one CPU (python -m bench.wakeup)")
     off_rate = graph_off.get("steps_per_s")
     table.add("2", "(diagnostic) node graph with --placement off (the scheduler places the processes)",
               _n(rate), _n(off_rate), _x(rate / off_rate if rate and off_rate else None), "(info)", "-",

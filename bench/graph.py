@@ -360,8 +360,9 @@ def _free_domain() -> int:
 def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout: float = 120.0,
                 placement: str = "off") -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect.
-    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of): the plant and the responders
-    play the control loop, the recorder the recorder."""
+    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of), by role name: the plant and the
+    responders play the chain, the recorder the recorder; in the traffic variants the stand-in named
+    trajectory is placed as the trajectory node is."""
     from rpr_sim.domain import claim_domain
     from rpr_sim.runner import NodeSpec, child_env, place_process, placement_of, stop_process
 

@@ -2,7 +2,7 @@
 
     python -m bench.wakeup                 # 20,000 round trips each way
 
-This is why ``rpr-run --placement auto`` keeps the lockstep control loop on one CPU (README, Time):
+This is why ``rpr-run --placement auto`` keeps the lockstep plant-controller chain on one CPU (README, Time):
 on a VM, waking a process on another CPU can cost ten times more than waking one on the same CPU.
 """
 
