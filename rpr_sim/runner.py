@@ -175,8 +175,8 @@ GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
 #: --placement (Linux). Lockstep: "auto" pins the plant-controller chain to one CPU and runs it under
-#: SCHED_BATCH, "pin" only pins. Realtime without a recorder: "auto" runs the control loop under SCHED_FIFO. "off"
-#: leaves all to the scheduler.
+#: SCHED_BATCH, "pin" only pins. Realtime without a recorder: "auto" runs the control loop under
+#: SCHED_FIFO. "off" leaves all to the scheduler.
 PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 #: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
@@ -189,21 +189,17 @@ REALTIME_PRIORITY = {"plant": 50, "controller": 49, "environment": 48, "trajecto
 
 @dataclass(frozen=True)
 class Placement:
-    """Where one process runs: the CPUs it may use, and its scheduling policy (other, batch or fifo, with
-    a priority for fifo)."""
+    """Where one process runs: the CPUs it may use, and its scheduling policy ("other", "batch", or
+    "fifo" at ``priority``)."""
 
     cpus: tuple[int, ...]
-    batch: bool = False
-    fifo_priority: int = 0  # > 0: SCHED_FIFO at this priority
-
-    @property
-    def policy(self) -> str:
-        return "fifo" if self.fifo_priority else "batch" if self.batch else "other"
+    policy: str = "other"
+    priority: int = 0  # SCHED_FIFO only
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"cpus": list(self.cpus), "policy": self.policy}
-        if self.fifo_priority:
-            out["priority"] = self.fifo_priority
+        if self.policy == "fifo":
+            out["priority"] = self.priority
         return out
 
 
@@ -240,11 +236,10 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     if mode == "realtime":
         if policy != "auto" or not hasattr(os, "SCHED_FIFO") or any(role_of(n) == "recorder" for n in nodes):
             return {}
-        return {n.name: Placement(allowed, fifo_priority=REALTIME_PRIORITY[role_of(n)])
-                for n in nodes if role_of(n) != "recorder"}
+        return {n.name: Placement(allowed, "fifo", REALTIME_PRIORITY[role_of(n)]) for n in nodes}
     if mode != "lockstep" or len(allowed) < 2:
         return {}
-    chain = Placement((allowed[-1],), batch=policy == "auto" and hasattr(os, "SCHED_BATCH"))
+    chain = Placement((allowed[-1],), "batch" if policy == "auto" and hasattr(os, "SCHED_BATCH") else "other")
     beside = Placement(allowed[:-1])
     return {n.name: beside if role_of(n) in BESIDE_THE_CHAIN else chain for n in nodes}
 
@@ -259,9 +254,9 @@ def place_process(pid: int, placement: Placement) -> None:
     for i, tid in enumerate(tids):
         try:
             os.sched_setaffinity(tid, placement.cpus)
-            if placement.fifo_priority:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(placement.fifo_priority))
-            elif placement.batch:
+            if placement.policy == "fifo":
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(placement.priority))
+            elif placement.policy == "batch":
                 os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
         except OSError:
             if i == 0:  # the process itself: the caller says so; a thread may have ended meanwhile

@@ -17,8 +17,8 @@ NODES = [NodeSpec(name, exe, {}) for name, exe in (("trajectory", "trajectory"),
 def test_lockstep_puts_the_chain_on_the_last_cpu_and_the_recorder_and_trajectory_on_the_others(policy, batch, cpus,
                                                                                              chain, beside):
     where = placement_of(NODES, "lockstep", policy, cpus=cpus)
-    assert where == {"plant": Placement(chain, batch=batch), "force_control": Placement(chain, batch=batch),
-                     "environment": Placement(chain, batch=batch),
+    chained = Placement(chain, "batch" if batch else "other")
+    assert where == {"plant": chained, "force_control": chained, "environment": chained,
                      "recorder": Placement(beside), "trajectory": Placement(beside)}
     assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "batch" if batch else "other"}
 
@@ -40,7 +40,8 @@ def test_realtime_auto_without_a_recorder_runs_the_control_loop_under_sched_fifo
     where = placement_of(loop, "realtime", "auto", cpus=cpus)
     assert sorted(where) == ["environment", "force_control", "plant", "trajectory"]
     assert {p.cpus for p in where.values()} == {tuple(cpus)}  # not pinned: realtime needs every core
-    prio = {name: p.fifo_priority for name, p in where.items()}
+    assert {p.policy for p in where.values()} == {"fifo"}
+    prio = {name: p.priority for name, p in where.items()}
     assert prio == {"plant": REALTIME_PRIORITY["plant"], "force_control": REALTIME_PRIORITY["controller"],
                     "environment": REALTIME_PRIORITY["environment"], "trajectory": REALTIME_PRIORITY["trajectory"]}
     assert prio["plant"] > prio["force_control"] > max(prio["environment"], prio["trajectory"]) > 0
