@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rpr_sim.model import RobotModel
+from rpr_sim.model import RobotModel, within_limits
 
 
 @dataclass
@@ -182,12 +182,17 @@ class Saturation:
         self.limit = np.asarray(self.limit, dtype=float)
         self._limits = self.limit.tolist()
         self.events = np.zeros(self.limit.size, dtype=np.int64)
+        self._none = np.zeros(self.limit.size, dtype=bool)
+        self._none.flags.writeable = False  # the mask of every step within the limits (shared)
+        self.last = False  # whether the last call clamped anything
 
     def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if all(-lim <= x <= lim for x, lim in zip(tau.tolist(), self._limits, strict=True)):
-            return tau, np.zeros(tau.size, dtype=bool)  # the common case, without numpy masks
+        if within_limits(tau.tolist(), self._limits):
+            self.last = False
+            return tau, self._none  # the common case, without numpy masks
         mask = np.abs(tau) > self.limit
-        if mask.any():
+        self.last = bool(mask.any())
+        if self.last:
             self.events += mask
             tau = np.clip(tau, -self.limit, self.limit)
         return tau, mask

@@ -93,8 +93,10 @@ class JointInverseDynamics(ControlLaw):
         return tau
 
     def diagnostics(self) -> tuple[list[str], np.ndarray]:
-        names = self.model.joint_names
-        labels = [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names]
+        labels = self.__dict__.get("_labels")
+        if labels is None:  # the same every step: built once
+            names = self.model.joint_names
+            labels = self._labels = [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names]
         return labels, np.concatenate([self.error, self.error_rate])
 
 

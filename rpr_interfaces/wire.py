@@ -8,6 +8,7 @@ graph and the in-process run produce byte-identical messages.
 
 from __future__ import annotations
 
+import operator
 import re
 import struct
 from collections.abc import Sequence
@@ -329,10 +330,7 @@ class JointReferenceBytes:
 
 def _floats(v: Any, n: int) -> list[float]:
     """A vector as a list of exactly n floats (numpy's tolist is the fast way), or ValueError."""
-    try:
-        out = v.tolist()
-    except AttributeError:
-        out = list(v)
+    out = v.tolist() if isinstance(v, np.ndarray) else list(v)
     if len(out) != n:
         raise ValueError(f"expected {n} values, got {len(out)}")
     return out
@@ -459,3 +457,72 @@ def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[tuple[tuple
         return t, names, points
     except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
         raise ValueError(f"JointTrajectory CDR: malformed ({len(data)} bytes: {exc})") from None
+
+
+class FixedLayoutReader:
+    """The fast path of the readers above for the one layout a run's publisher sends.
+
+    Built from a fixed-layout encoder (its struct format and one message it encodes): a buffer of the
+    same size whose every field but the stamp and the doubles equals that message's (the CDR header,
+    frame, names, sequence lengths, trailing fields) is read with one unpack. Anything else (other
+    names or lengths, a truncated buffer) gives None: the caller parses it in full, with the full
+    checks. ``__call__`` gives (stamp ns, the runs of doubles in order, one tuple per non-empty sequence).
+    """
+
+    def __init__(self, fmt: str, message: bytes):
+        codes = _field_codes(fmt)
+        s = struct.Struct(fmt)
+        if s.size != len(message):
+            raise ValueError(f"the message ({len(message)} bytes) does not have the layout {fmt!r} ({s.size})")
+        if codes[:3] != ["s", "i", "I"]:
+            raise ValueError(f"expected a CDR header and a stamp first, got {fmt!r}")
+        self.size = s.size
+        self._unpack = s.unpack
+        fields = s.unpack(message)
+        self._fixed = operator.itemgetter(*(i for i, c in enumerate(codes) if c != "d" and i > 2))
+        self._expected = (fields[0], self._fixed(fields))
+        runs: list[list[int]] = []
+        for i, c in enumerate(codes):
+            if c == "d":
+                if runs and runs[-1][-1] == i - 1:
+                    runs[-1].append(i)
+                else:
+                    runs.append([i])
+        if not runs:
+            raise ValueError(f"the layout {fmt!r} has no doubles to read")
+        runs_of = operator.itemgetter(*(slice(r[0], r[-1] + 1) for r in runs))
+        self._runs = runs_of if len(runs) > 1 else (lambda f: (runs_of(f),))
+        self.hits = 0  # messages read by the fast path (the tests check that it is taken)
+
+    def __call__(self, data: bytes) -> tuple[int, tuple[tuple[float, ...], ...]] | None:
+        if len(data) != self.size:
+            return None
+        f = self._unpack(data)
+        if (f[0], self._fixed(f)) != self._expected:
+            return None
+        self.hits += 1
+        return f[1] * NS_PER_S + f[2], self._runs(f)
+
+
+def _field_codes(fmt: str) -> list[str]:
+    """One struct code per field of a '<' format ('Ns' is one field, 'x' none, 'Nd' N)."""
+    out: list[str] = []
+    for count, code in re.findall(r"(\d*)([a-zA-Z?])", fmt[1:]):
+        if code == "s":
+            out.append("s")
+        elif code != "x":
+            out.extend(code * (int(count) if count else 1))
+    return out
+
+
+def joint_state_reader(names: Sequence[str], position: int, velocity: int, effort: int) -> FixedLayoutReader:
+    """The fast reader of the JointState that JointStateBytes(names, position, velocity, effort) writes."""
+    enc = JointStateBytes(names, position, velocity, effort)
+    return FixedLayoutReader(enc._format, enc(0, *(np.zeros(n) for _, n in enc._slots)))
+
+
+def joint_reference_reader(names: Sequence[str]) -> FixedLayoutReader:
+    """The fast reader of the one-point JointTrajectory that JointReferenceBytes(names) writes."""
+    enc = JointReferenceBytes(names)
+    z = np.zeros(len(names))
+    return FixedLayoutReader(enc._format, enc(0, z, z, z))

@@ -314,6 +314,13 @@ def euler_zyz_rate_matrix(phi: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -sa, ca * sb], [0.0, ca, sa * sb], [1.0, 0.0, cb]])
 
 
+def within_limits(x: list[float], limit: list[float]) -> bool:
+    """|x_i| <= limit_i for every i (False for NaN), on Python floats; unrolled for three joints."""
+    if len(x) == 3 and len(limit) == 3:
+        return -limit[0] <= x[0] <= limit[0] and -limit[1] <= x[1] <= limit[1] and -limit[2] <= x[2] <= limit[2]
+    return len(x) == len(limit) and all(-lim <= v <= lim for v, lim in zip(x, limit, strict=True))
+
+
 class RobotModel:
     """Kinematics and dynamics of one arm. Every method is a thin layer over Pinocchio."""
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rpr_sim.integrate import DivergenceError, Integrator
-from rpr_sim.model import RobotModel
+from rpr_sim.model import RobotModel, within_limits
 
 
 @dataclass
@@ -58,21 +58,26 @@ class CommandError(ValueError):
 
 def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
     """(x, y, z, w) of a rotation matrix (Shepperd's method), w >= 0."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R)[:3, :3].tolist()  # floats: 4x faster
+    return np.array(_quaternion_floats(np.asarray(R)[:3, :3].tolist()))
+
+
+def _quaternion_floats(R: list[list[float]]) -> tuple[float, float, float, float]:
+    """quaternion_from_matrix on the rotation's rows as Python floats (4x faster than on numpy)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R[0][:3], R[1][:3], R[2][:3]
     tr = r00 + r11 + r22
     if tr > 0:
         s = math.sqrt(tr + 1.0) * 2
-        q = np.array([(r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, 0.25 * s])
+        q = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, 0.25 * s)
     elif r00 > r11 and r00 > r22:
         s = math.sqrt(1.0 + r00 - r11 - r22) * 2
-        q = np.array([0.25 * s, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s])
+        q = (0.25 * s, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
     elif r11 > r22:
         s = math.sqrt(1.0 + r11 - r00 - r22) * 2
-        q = np.array([(r01 + r10) / s, 0.25 * s, (r12 + r21) / s, (r02 - r20) / s])
+        q = ((r01 + r10) / s, 0.25 * s, (r12 + r21) / s, (r02 - r20) / s)
     else:
         s = math.sqrt(1.0 + r22 - r00 - r11) * 2
-        q = np.array([(r02 + r20) / s, (r12 + r21) / s, 0.25 * s, (r10 - r01) / s])
-    return q if q[3] >= 0 else -q
+        q = ((r02 + r20) / s, (r12 + r21) / s, 0.25 * s, (r10 - r01) / s)
+    return q if q[3] >= 0 else (-q[0], -q[1], -q[2], -q[3])
 
 
 def quaternions_from_matrices(R: np.ndarray) -> np.ndarray:
@@ -142,6 +147,13 @@ class PlantOutputs:
         if self._twist is None:
             self._twist = self._model.ee_velocity(self.q, self.qd)
         return self._twist
+
+    def ee_floats(self) -> tuple[list[float], tuple[float, float, float, float], list[float]]:
+        """(ee_position, ee_quaternion, ee_twist) as Python floats, from one kinematics pass (the same
+        bits as the three properties): what the plant node publishes every step."""
+        H, twist = self._model.ee_transform_and_twist(self.q, self.qd)
+        rows = H.tolist()
+        return [rows[0][3], rows[1][3], rows[2][3]], _quaternion_floats(rows), twist.tolist()
 
 
 class Plant:
@@ -224,7 +236,7 @@ class Plant:
         return np.clip(tau, -self.effort_limit, self.effort_limit)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
-        if all(-lim <= x <= lim for x, lim in zip(tau.tolist(), self._limits, strict=True)):
+        if within_limits(tau.tolist(), self._limits):
             return tau  # the common case, without numpy masks
         over = np.abs(tau) > self.effort_limit
         if over.any():

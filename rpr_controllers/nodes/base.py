@@ -12,12 +12,13 @@ from __future__ import annotations
 import math
 import sys
 import time
+from math import isfinite
 from typing import Any
 
 import numpy as np
 
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, make_node_class, run_node
+from rpr_sim.nodes.common import Param, make_node_class, raw_publisher, run_node
 
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
@@ -100,6 +101,11 @@ def build_node(scheme: str):
             self.force: dict[int, np.ndarray] = {}
             self.wrench: dict[int, np.ndarray] = {}
             self.latest: dict[str, Any] = {}
+            tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
+            self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
+            names = self.model.joint_names
+            self.read_state = W.joint_state_reader(names, len(names), len(names), len(names))
+            self.read_reference = W.joint_reference_reader(names)
             self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0, T.CONTROLLER_DIAGNOSTICS: 0}
             self.last_t = 0  # the newest state stamp seen (stamps a refusal of an unstamped input)
             self.markers = MK.has_markers(self.needs)  # /controller/markers every MK.MARKERS_EVERY answers
@@ -134,6 +140,7 @@ def build_node(scheme: str):
             self.cmd_bytes = W.JointStateBytes(self.model.joint_names, 0, 0, self.model.nq)
             self.state_bytes = W.LabelledValuesBytes()
             self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
+            self.publish_command, self.publish_state = raw_publisher(self.cmd_pub), raw_publisher(self.state_pub)
             # realtime: keep only the newest input, so a controller that fell behind answers the newest state
             # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
             q_in = q if self.lockstep else C.qos(QosSpec(depth=1))
@@ -189,15 +196,19 @@ def build_node(scheme: str):
                 self.try_compute(t)
 
         def on_state(self, data: bytes) -> None:
-            try:
-                t, _names, q, qd, _effort = W.read_joint_state(data)
-            except ValueError as exc:
-                self.refuse("joint state", str(exc))
-                return
-            n = self.model.nq
-            if len(q) != n or len(qd) != n or not all(map(math.isfinite, q + qd)):
-                self.refuse("joint state", f"expected {n} finite positions and velocities", t)
-                return
+            fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
+            if fast is not None and isfinite(sum(fast[1][0]) + sum(fast[1][1])):  # finite sum: all finite
+                t, (q, qd, _effort) = fast
+            else:
+                try:
+                    t, _names, q, qd, _effort = W.read_joint_state(data)
+                except ValueError as exc:
+                    self.refuse("joint state", str(exc))
+                    return
+                n = self.model.nq
+                if len(q) != n or len(qd) != n or not all(map(isfinite, q + qd)):
+                    self.refuse("joint state", f"expected {n} finite positions and velocities", t)
+                    return
             if t > self.last_t:
                 self.last_t = t
                 self.set_sim_time(t)
@@ -212,6 +223,12 @@ def build_node(scheme: str):
             self.try_compute(t)
 
         def on_joint(self, data: bytes) -> None:
+            fast = self.read_reference(data)  # the trajectory node's layout (one point, no effort)
+            if fast is not None:
+                t, (p, v, a) = fast
+                if isfinite(sum(p) + sum(v) + sum(a)):
+                    self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
+                    return
             try:
                 t, _names, points = W.read_joint_trajectory(data)
             except ValueError as exc:
@@ -226,7 +243,7 @@ def build_node(scheme: str):
             else:
                 p, v, a, _effort = points[0]
                 problem = ""
-                if len(p) != n or len(v) != n or len(a) != n or not all(map(math.isfinite, p + v + a)):
+                if len(p) != n or len(v) != n or len(a) != n or not all(map(isfinite, p + v + a)):
                     problem = (f"expected {n} finite positions, velocities and accelerations, got "
                                f"{[list(p), list(v), list(a)]}")
             if problem:
@@ -276,9 +293,9 @@ def build_node(scheme: str):
             if t not in self.states:
                 return
             if self.lockstep:
-                tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
-                if any(t not in tables[k] for k in self.needs):
-                    return
+                for table in self.needed:
+                    if t not in table:
+                        return
                 refs = References(joint=self.joint.pop(t, None), cartesian=self.cart.pop(t, None),
                                   force=self.force.pop(t, None))
                 wrench = self.wrench.pop(t, None)
@@ -294,9 +311,9 @@ def build_node(scheme: str):
             except FloatingPointError as exc:
                 self.refuse("command", str(exc))
                 return
-            self.cmd_pub.publish(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
+            self.publish_command(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
             labels, values = self.law.diagnostics()
-            self.state_pub.publish(self.state_bytes(t, labels, values))
+            self.publish_state(self.state_bytes(t, labels, values))
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
             if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
@@ -304,8 +321,8 @@ def build_node(scheme: str):
                     t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
                     labels=labels, values=values)))
                 self.published[T.CONTROLLER_MARKERS] += 1
-            newly = self.law.saturated & ~self.saturation_reported
-            if newly.any():
+            newly = self.law.saturated & ~self.saturation_reported if self.controller.saturation.last else None
+            if newly is not None and newly.any():
                 self.saturation_reported |= newly
                 joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
                 self.get_logger().warning(f"effort saturated on {joints} "
@@ -315,6 +332,8 @@ def build_node(scheme: str):
             self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
                                  "refused_by_input": dict(self.refused_by),
                                  "states_before_ready": self.states_before_ready,
+                                 "fixed_layout_reads": {T.JOINT_STATES: self.read_state.hits,
+                                                        T.JOINT_REFERENCE: self.read_reference.hits},
                                  "saturation_events": self.controller.saturation.events.tolist()})
 
     return ControllerNode()

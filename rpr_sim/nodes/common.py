@@ -276,6 +276,17 @@ def make_node_class():
     return RprNode
 
 
+def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
+    """``publisher.publish`` for serialised bytes, minus rclpy's per-call type dispatch and handle guard
+    (about 2 µs a message): for the hot topics of a single-threaded node, which destroys no publisher
+    while it spins. The handle's ``publish_raw`` is what ``Publisher.publish(bytes)`` calls."""
+    publish_raw = getattr(publisher.handle, "publish_raw", None)
+    if publish_raw is None:
+        raise RuntimeError("rclpy's publisher handle has no publish_raw: the rclpy version differs from the "
+                           "pinned one")
+    return publish_raw
+
+
 def process_placement() -> dict[str, Any] | None:
     """The CPUs that some thread of this process may run on, and the scheduling policies of its threads
     (Linux; None elsewhere): what rpr-run's --placement set, seen from inside."""
@@ -396,4 +407,4 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     return code
 
 
-__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "run_node"]
+__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "raw_publisher", "run_node"]

@@ -11,14 +11,16 @@ import math
 import sys
 import time
 from collections import deque
+from math import isfinite
 
 import numpy as np
 
 from rpr_interfaces import topics as T
 from rpr_sim.cli import EXIT_FAILED
-from rpr_sim.nodes.common import NodeExit, Param, make_node_class, run_node
+from rpr_sim.nodes.common import NodeExit, Param, make_node_class, raw_publisher, run_node
 
 PROG = "plant"
+STATE_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)  # one message each per step
 DESCRIPTION = __doc__
 TOPICS_HELP = """  publishes  /clock /joint_states /ee_pose /ee_twist /ee_wrench /plant/diagnostics /rpr/status
              /robot_description (the URDF, transient local, once)
@@ -114,7 +116,8 @@ def build_node():
             self.cmd: dict[int, np.ndarray] = {}
             self.contact: dict[int, np.ndarray] = {}
             self.last_progress = time.monotonic()
-            self.published = {t: 0 for t in (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)}
+            self.states_published = 0  # messages on each of STATE_TOPICS
+            self.diagnostics_every = v["diagnostics_every"]
             # realtime statistics
             self.latest_cmd: tuple[int, np.ndarray] | None = None
             self.latest_contact = np.zeros(6)
@@ -136,6 +139,7 @@ def build_node():
             q = C.qos()
             n = self.model.nq
             self.js_bytes = W.JointStateBytes(self.model.joint_names, n, n, n)
+            self.read_command = W.joint_state_reader(self.model.joint_names, 0, 0, n)
             self.pose_bytes, self.six_bytes = W.PoseBytes(), W.SixBytes()
             self.pub = {
                 T.CLOCK: self.create_publisher(Clock, T.CLOCK, q),
@@ -145,6 +149,9 @@ def build_node():
                 T.EE_WRENCH: self.create_publisher(WrenchStamped, T.EE_WRENCH, q),
                 T.PLANT_DIAGNOSTICS: self.create_publisher(DiagnosticArray, T.PLANT_DIAGNOSTICS, q),
             }
+            # the order of publish_state: the controller's and the environment's inputs first
+            self.state_publishers = tuple(raw_publisher(self.pub[topic]) for topic in
+                                          (T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.CLOCK))
             self.status_pub = self.latched_publisher(String, T.STATUS)
             from rpr_sim.urdf import urdf_from_model  # /robot_description, latched as robot_state_publisher does
 
@@ -204,15 +211,15 @@ def build_node():
             self.wall_published.pop(o.k - 10000, None)
             # serialised by the fixed-layout encoders (rpr_interfaces.wire): the same bytes core_loop records.
             # The controller's and the environment's inputs first: they are the lockstep's critical path.
-            pub = self.pub
-            pub[T.JOINT_STATES].publish(self.js_bytes(t, o.q, o.qd, o.effort))
-            pub[T.EE_POSE].publish(self.pose_bytes(t, o.ee_position, o.ee_quaternion))
-            pub[T.EE_TWIST].publish(self.six_bytes(t, o.ee_twist))
-            pub[T.EE_WRENCH].publish(self.six_bytes(t, o.ee_wrench))
-            pub[T.CLOCK].publish(W.clock_bytes(t))
-            for k in self.published:
-                self.published[k] += 1
-            if o.k % self.param("diagnostics_every") == 0:
+            publish_joint_states, publish_pose, publish_twist, publish_wrench, publish_clock = self.state_publishers
+            publish_joint_states(self.js_bytes(t, o.q, o.qd, o.effort))
+            position, quaternion, twist = o.ee_floats()
+            publish_pose(self.pose_bytes(t, position, quaternion))
+            publish_twist(self.six_bytes(t, twist))
+            publish_wrench(self.six_bytes(t, o.ee_wrench))
+            publish_clock(W.clock_bytes(t))
+            self.states_published += 1  # on each of STATE_TOPICS
+            if o.k % self.diagnostics_every == 0:
                 self.publish_diagnostics(t)
             if o.k >= self.end_step and not self.done:
                 self.done = True
@@ -262,18 +269,22 @@ def build_node():
             self.warn(f"command.{reason}", f"effort command rejected ({reason}) at step {self.plant.k}: {message}")
 
         def on_command(self, data: bytes) -> None:
-            try:
-                t_ns, names, _q, _qd, effort = W.read_joint_state(data)
-            except ValueError as exc:
-                self.reject("malformed", str(exc))
-                return
+            fast = self.read_command(data)  # the controllers' layout: the model's joint names, 3 efforts
+            if fast is not None and isfinite(sum(fast[1][0])):  # then check_command's checks all hold
+                t_ns, tau = fast[0], np.array(fast[1][0])
+            else:
+                try:
+                    t_ns, names, _q, _qd, effort = W.read_joint_state(data)
+                except ValueError as exc:
+                    self.reject("malformed", str(exc))
+                    return
+                try:
+                    tau = self.plant.check_command(np.array(effort), names)
+                except CommandError as exc:
+                    self.reject(exc.reason, str(exc))
+                    tau = None
             k, rest = divmod(t_ns, self.plant.period_ns)
             exact = rest == 0
-            try:
-                tau = self.plant.check_command(np.array(effort), names)
-            except CommandError as exc:
-                self.reject(exc.reason, str(exc))
-                tau = None
             now_k = self.plant.k
             if not exact or k > now_k:
                 self.reject("future_stamp" if exact else "bad_stamp",
@@ -397,10 +408,13 @@ def build_node():
             self.request_stop()
 
         def finish(self) -> None:
-            self.summary.update({"published": {**self.published,
+            self.summary.update({"published": {**{topic: self.states_published for topic in STATE_TOPICS},
                                                T.ROBOT_DESCRIPTION: getattr(self, "description_published", 0),
                                                T.PLANT_DIAGNOSTICS: getattr(self, "diagnostics_published", 0)},
                                  "counters": self.counters(window=False),
+                                 # commands read by the fixed-layout fast path (the rest: read in full)
+                                 "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits}
+                                 if hasattr(self, "read_command") else {},
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})
 

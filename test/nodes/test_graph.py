@@ -249,3 +249,7 @@ def test_no_message_lost_at_1khz_over_10_s(tmp_path, demo_yaml):
     for topic in (T.EFFORT_COMMAND, T.CONTROLLER_STATE):
         assert in_meta[topic] in (steps, steps + 1), topic  # the plant is done at step N; a last answer may follow
     assert summaries["plant"]["steps"] == steps
+    # every input of the lockstep loop came in its publisher's fixed layout, and was read by the fast path
+    assert summaries["plant"]["fixed_layout_reads"] == {T.EFFORT_COMMAND: in_meta[T.EFFORT_COMMAND]}
+    assert summaries["joint_pd_gravity"]["fixed_layout_reads"] == {
+        T.JOINT_STATES: in_meta[T.JOINT_STATES], T.JOINT_REFERENCE: in_meta[T.JOINT_REFERENCE]}

@@ -3,6 +3,8 @@ vector of the wrong length instead of writing a shifted message."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -164,6 +166,50 @@ def test_reading_a_truncated_or_foreign_buffer_raises_value_error():
     ref = W.JointReferenceBytes(NAMES)(5, [1.0] * 3, [2.0] * 3, [3.0] * 3)
     with pytest.raises(ValueError, match="JointTrajectory CDR"):
         W.read_joint_trajectory(ref[:-9])
+
+
+def test_the_fixed_layout_readers_give_what_the_full_readers_give_on_the_expected_layout():
+    rng = np.random.default_rng(3)
+    state, command, reference = (W.joint_state_reader(NAMES, 3, 3, 3), W.joint_state_reader(NAMES, 0, 0, 3),
+                                 W.joint_reference_reader(NAMES))
+    for t in (0, 1, 999_999_999, 12_345_678_901):
+        q, qd, e = rng.normal(size=(3, 3))
+        data = W.JointStateBytes(NAMES, 3, 3, 3)(t, q, qd, e)
+        assert state(data) == (t, W.read_joint_state(data)[2:]) == (t, (tuple(q), tuple(qd), tuple(e)))
+        data = W.JointStateBytes(NAMES, 0, 0, 3)(t, e)
+        assert command(data) == (t, (W.read_joint_state(data)[4],)) == (t, (tuple(e),))
+        data = W.JointReferenceBytes(NAMES)(t, q, qd, e)
+        assert reference(data) == (t, W.read_joint_trajectory(data)[2][0][:3])
+    # the stamp and the doubles are free, a NaN included (the caller checks the values)
+    nan = command(W.JointStateBytes(NAMES, 0, 0, 3)(5, [math.nan, 1.0, 2.0]))
+    assert nan[0] == 5 and math.isnan(nan[1][0][0])
+    assert (state.hits, command.hits, reference.hits) == (4, 5, 4)
+
+
+@pytest.mark.parametrize("other", [
+    W.JointStateBytes(["joint1", "joint2", "jointX"], 0, 0, 3)(5, [1.0, 2.0, 3.0]),  # other names, same size
+    W.JointStateBytes(NAMES, 3, 0, 0)(5, [1.0, 2.0, 3.0]),  # the values in another field
+    W.JointStateBytes(NAMES, 0, 0, 3, frame_id="x")(5, [1.0, 2.0, 3.0]),
+    W.JointStateBytes(NAMES, 0, 0, 4)(5, [1.0, 2.0, 3.0, 4.0]),
+    W.JointStateBytes(NAMES, 0, 0, 3)(5, [1.0, 2.0, 3.0])[:-1],
+    b"\x00\x00" + W.JointStateBytes(NAMES, 0, 0, 3)(5, [1.0, 2.0, 3.0])[2:],  # big-endian CDR
+    b"",
+])
+def test_a_fixed_layout_reader_leaves_every_other_layout_to_the_full_reader(other):
+    command = W.joint_state_reader(NAMES, 0, 0, 3)
+    assert command(other) is None and command.hits == 0
+
+
+def test_a_reference_with_another_time_from_start_or_two_points_is_not_read_by_the_fast_path():
+    reference = W.joint_reference_reader(NAMES)
+    msg = {"header": W.header(5, ""), "joint_names": NAMES,
+           "points": [{"positions": [1.0] * 3, "velocities": [2.0] * 3, "accelerations": [3.0] * 3,
+                       "time_from_start": {"sec": 0, "nanosec": 1}}]}
+    assert reference(generic("joint_reference", msg)) is None
+    msg["points"] = [msg["points"][0]] * 2
+    assert reference(generic("joint_reference", msg)) is None
+    msg["points"] = [{**msg["points"][0], "time_from_start": {"sec": 0, "nanosec": 0}}]
+    assert reference(generic("joint_reference", msg)) == (5, ((1.0,) * 3, (2.0,) * 3, (3.0,) * 3))
 
 
 def test_stamp_of_reads_the_header_stamp_or_says_none():
