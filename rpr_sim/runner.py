@@ -119,6 +119,7 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     if world.references:
         params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
                   "lookahead_period": sc.period if mode == "lockstep" else 0.0,
+                  "lookahead_steps": REFERENCE_LOOKAHEAD_STEPS,
                   "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
         for kind in world.references:
             params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()
@@ -181,6 +182,10 @@ PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 #: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
 BESIDE_THE_CHAIN = ("recorder", "trajectory")
+
+#: lockstep: the trajectory answers /clock t_k with the references of t_(k+2). Beside the busy recorder it
+#: was late for t_(k+1) on 23 % of the steps (the controller then waited for it); one period more of slack
+REFERENCE_LOOKAHEAD_STEPS = 2
 
 #: realtime --placement auto (no recorder): the SCHED_FIFO priority of each control-loop role. The plant's
 #: tick is the deadline, so it preempts the controller, which preempts the rest.

@@ -101,6 +101,7 @@ def build_node(scheme: str):
             self.force: dict[int, np.ndarray] = {}
             self.wrench: dict[int, np.ndarray] = {}
             self.latest: dict[str, Any] = {}
+            self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
             tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
             self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
             names = self.model.joint_names
@@ -193,7 +194,7 @@ def build_node(scheme: str):
             does not stall the loop (before any valid one, nothing is answered)."""
             if self.lockstep and kind in self.latest:
                 table[t] = self.latest[kind]
-                self.try_compute(t)
+                self.try_compute(t, kind)
 
         def on_state(self, data: bytes) -> None:
             fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
@@ -220,7 +221,7 @@ def build_node(scheme: str):
                 self.states[t] = State(q, qd)
             else:  # only the newest: no backlog while a reference is missing
                 self.states = {t: State(q, qd)}
-            self.try_compute(t)
+            self.try_compute(t, "state")
 
         def on_joint(self, data: bytes) -> None:
             fast = self.read_reference(data)  # the trajectory node's layout (one point, no effort)
@@ -287,9 +288,11 @@ def build_node(scheme: str):
             self.latest[kind] = value
             if self.lockstep:
                 table[t] = value
-                self.try_compute(t)
+                self.try_compute(t, kind)
 
-        def try_compute(self, t: int) -> None:
+        def try_compute(self, t: int, by: str) -> None:
+            """Answer state t once every input of step t is in (lockstep) or at once (realtime); ``by``: the
+            input that just arrived (counted when it completes a step: what the loop waited for)."""
             if t not in self.states:
                 return
             if self.lockstep:
@@ -306,6 +309,7 @@ def build_node(scheme: str):
                                   force=self.latest.get("force"))
                 wrench = self.latest.get("wrench")
             state = self.states.pop(t)
+            self.completed_by[by] = self.completed_by.get(by, 0) + 1
             try:
                 tau = self.controller.step(T.seconds(t), state, refs, wrench)
             except FloatingPointError as exc:
@@ -332,6 +336,7 @@ def build_node(scheme: str):
             self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
                                  "refused_by_input": dict(self.refused_by),
                                  "states_before_ready": self.states_before_ready,
+                                 "completed_by": dict(self.completed_by),
                                  "fixed_layout_reads": {T.JOINT_STATES: self.read_state.hits,
                                                         T.JOINT_REFERENCE: self.read_reference.hits},
                                  "saturation_events": self.controller.saturation.events.tolist()})

@@ -24,6 +24,9 @@ PARAMS = (
     Param("lookahead_period", 0.0, "lockstep speed-up: if > 0, publish the references for t = 0 once ready, and "
           "answer /clock t_k with those for t_k + this period (the next step; none past duration), so the "
           "trajectory hop is off the critical path. 0: answer /clock t_k with t_k", min=0.0, max=1.0),
+    Param("lookahead_steps", 1, "with lookahead_period: publish t = 0 .. (m - 1) x the period once ready and "
+          "answer /clock t_k with t_k + m x the period (m = this), so that a reference late by up to m - 1 "
+          "periods still does not hold the loop", min=1, max=1000),
 )
 KINDS = (("joint", "joint_reference", T.JOINT_REFERENCE), ("cartesian", "cartesian_reference",
          T.CARTESIAN_REFERENCE), ("force", "force_reference", T.FORCE_REFERENCE))
@@ -81,7 +84,8 @@ def build_node():
                 raise ConfigError("no reference configured (set joint_reference, cartesian_reference or "
                                   "force_reference)", file="node trajectory")
             self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
-            self.lookahead_ns = round(self.param("lookahead_period") * 1e9)
+            self.period_ns = round(self.param("lookahead_period") * 1e9)
+            self.lookahead_ns = self.period_ns * self.param("lookahead_steps")
             self.end_ns = round(self.param("duration") * 1e9)
             self.clocks_before_ready = 0
             self.malformed_clocks = 0
@@ -96,8 +100,9 @@ def build_node():
             self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
             self.get_logger().info(f"streaming {', '.join(self.refs)} references")
             self.announce_ready()
-            if self.lookahead_ns:
-                self.publish(0)
+            if self.lookahead_ns:  # the steps before the first answered /clock
+                for t_ns in range(0, min(self.lookahead_ns - 1, self.end_ns) + 1, self.period_ns):
+                    self.publish(t_ns)
 
         def on_clock(self, data: bytes) -> None:
             try:

@@ -253,3 +253,6 @@ def test_no_message_lost_at_1khz_over_10_s(tmp_path, demo_yaml):
     assert summaries["plant"]["fixed_layout_reads"] == {T.EFFORT_COMMAND: in_meta[T.EFFORT_COMMAND]}
     assert summaries["joint_pd_gravity"]["fixed_layout_reads"] == {
         T.JOINT_STATES: in_meta[T.JOINT_STATES], T.JOINT_REFERENCE: in_meta[T.JOINT_REFERENCE]}
+    # every answered step was completed by its state or by its reference (the lookahead makes the first usual)
+    completed = summaries["joint_pd_gravity"]["completed_by"]
+    assert set(completed) <= {"state", "joint"} and sum(completed.values()) == in_meta[T.EFFORT_COMMAND]

@@ -304,3 +304,43 @@ def test_controller_answers_each_state_with_an_effort_command_of_the_same_stamp(
     # use_sim_time: the clock reads the newest state's stamp (t_k, as /clock would), with no /clock subscription
     assert summary["sim_time"] == {"use_sim_time": True, "sim_time_source": T.JOINT_STATES,
                                    "clock_ns": max(expected)}
+
+
+@pytest.mark.ros
+def test_trajectory_with_a_lookahead_of_m_steps_publishes_the_first_m_then_answers_clock_k_with_k_plus_m(ros):
+    """What the runner's lockstep graph asks for (REFERENCE_LOOKAHEAD_STEPS): t_0 .. t_(m-1) once ready,
+    then /clock t_k -> t_(k+m), and nothing past the duration."""
+    from rosgraph_msgs.msg import Clock
+
+    from rpr_sim.runner import REFERENCE_LOOKAHEAD_STEPS
+
+    m = 3
+    assert REFERENCE_LOOKAHEAD_STEPS >= 2
+    spec = {"type": "setpoint", "value": [0.0, 0.1, 0.0]}
+    ros.subscribe(T.JOINT_REFERENCE)
+    clock = ros.publisher(T.CLOCK)
+    ros.launch("trajectory", {"robot": "rpr", "duration": 0.01, "use_sim_time": True, "lookahead_period": 0.001,
+                              "lookahead_steps": m, "expected_subscribers": [f"{T.JOINT_REFERENCE}=1"],
+                              "joint_reference": yaml.safe_dump(spec, default_flow_style=True).strip()},
+               ready=[ros.node_ready("trajectory"), ros.matched(clock)])
+    ros.wait_for([ros.got(T.JOINT_REFERENCE, m)])
+    for k in range(11):  # /clock t_0 .. t_10 (the duration): answers t_3 .. t_10, then nothing
+        msg = Clock()
+        msg.clock = C.stamp(k * 1_000_000)
+        clock.publish(msg)
+    ros.wait_for([ros.got(T.JOINT_REFERENCE, 11)])
+    ros.spin(0.2)
+    assert [C.stamp_ns(x.header.stamp) for x in ros.messages[T.JOINT_REFERENCE]] == [k * 1_000_000 for k in range(11)]
+    assert ros.stop_all() == {"trajectory": 0}, ros.tails()
+
+
+def test_raw_publisher_refuses_an_rclpy_whose_publisher_handle_has_no_publish_raw():
+    from types import SimpleNamespace
+
+    from rpr_sim.nodes.common import raw_publisher
+
+    with pytest.raises(RuntimeError, match="publish_raw"):
+        raw_publisher(SimpleNamespace(handle=object()))
+    calls = []
+    assert raw_publisher(SimpleNamespace(handle=SimpleNamespace(publish_raw=calls.append)))(b"x") is None
+    assert calls == [b"x"]

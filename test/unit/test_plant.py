@@ -77,3 +77,33 @@ def test_quaternions_from_matrices_give_the_bits_of_one_by_one():
     branches = {int(np.trace(R) > 0) * 4 + int(np.argmax(np.diag(R))) for R in rotations}
     assert len(branches) >= 4  # the trace branch and each diagonal branch were exercised
     assert quaternions_from_matrices(np.zeros((0, 3, 3))).shape == (0, 4)
+
+
+def test_ee_floats_are_the_outputs_properties_bit_for_bit():
+    """What the plant node publishes (one kinematics pass, Python floats) is what core_loop records."""
+    from rpr_sim.plant import PlantOutputs
+
+    m = load_robot("rpr")
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        q = rng.uniform(m.lower, m.upper)
+        qd = rng.normal(size=3)
+        position, quaternion, twist = PlantOutputs(m, 0, 0, q, qd, np.zeros(3), np.zeros(6)).ee_floats()
+        o = PlantOutputs(m, 0, 0, q, qd, np.zeros(3), np.zeros(6))
+        assert np.array(position).tobytes() == o.ee_position.tobytes()
+        assert np.array(quaternion).tobytes() == o.ee_quaternion.tobytes()
+        assert np.array(twist).tobytes() == o.ee_twist.tobytes()
+
+
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_within_limits_is_the_elementwise_check_including_nan(n):
+    from rpr_sim.model import within_limits
+
+    rng = np.random.default_rng(n)
+    limit = rng.uniform(0.5, 2.0, size=n)
+    for _ in range(300):
+        x = rng.uniform(-2.5, 2.5, size=n)
+        if rng.random() < 0.1:
+            x[rng.integers(n)] = rng.choice([np.nan, np.inf, -np.inf])
+        assert within_limits(x.tolist(), limit.tolist()) == bool(np.all(np.abs(x) <= limit))
+    assert within_limits(limit.tolist(), limit.tolist()) and within_limits((-limit).tolist(), limit.tolist())
