@@ -50,7 +50,7 @@ PARAMS = (
 
 
 def build_node():
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -158,7 +158,7 @@ def build_node():
             self.pub[T.ROBOT_DESCRIPTION] = self.latched_publisher(String, T.ROBOT_DESCRIPTION)
             self.pub[T.ROBOT_DESCRIPTION].publish(String(data=urdf_from_model(self.model)))
             self.description_published = 1
-            self.DiagnosticArray, self.DiagnosticStatus, self.KeyValue = DiagnosticArray, DiagnosticStatus, KeyValue
+            self.diagnostic_ok, self.diagnostic_warn = ord(DiagnosticStatus.OK), ord(DiagnosticStatus.WARN)
             subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q,
                                                                raw=True)}  # read by wire.read_joint_state
             if self.use_contact:
@@ -229,13 +229,12 @@ def build_node():
         def counters(self, window: bool = True) -> dict[str, float]:
             """Plant counters, plus realtime latency statistics (the last 1000 commands, or all)."""
             out: dict[str, float] = dict(self.plant.counters.values())
-            source = self.recent_latencies if window else self.latencies
-            lat = np.array(source) if source else np.zeros(1)
-            latency = {"latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
-                       "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
-                       "latency_max_ms": float(lat.max()) * 1e3}
             if not window or self.realtime:  # lockstep diagnostics stay deterministic: no wall-clock figures
-                out.update(latency)
+                source = self.recent_latencies if window else self.latencies
+                lat = np.array(source) if source else np.zeros(1)
+                out.update({"latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
+                            "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
+                            "latency_max_ms": float(lat.max()) * 1e3})
             if self.realtime:
                 out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
                             "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6,
@@ -243,15 +242,10 @@ def build_node():
             return out
 
         def publish_diagnostics(self, t_ns: int) -> None:
-            arr = self.DiagnosticArray()
-            arr.header.stamp = C.stamp(t_ns)
-            level = self.DiagnosticStatus.WARN if self.in_safe_hold else self.DiagnosticStatus.OK
-            st = self.DiagnosticStatus(name="plant", hardware_id=self.model.name, level=level,
-                                       message="safe hold" if self.in_safe_hold else self.status_text)
-            st.values = [self.KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v))
-                         for k, v in self.counters().items()]
-            arr.status = [st]
-            self.pub[T.PLANT_DIAGNOSTICS].publish(arr)
+            msg = W.diagnostics(t_ns, self.model.name, self.counters(),
+                                "safe hold" if self.in_safe_hold else self.status_text,
+                                level=self.diagnostic_warn if self.in_safe_hold else self.diagnostic_ok)
+            self.pub[T.PLANT_DIAGNOSTICS].publish(W.encode(T.TOPICS[T.PLANT_DIAGNOSTICS].type, msg))  # as core_loop
             self.diagnostics_published = getattr(self, "diagnostics_published", 0) + 1  # for the no-loss check
 
         # --- inputs ---------------------------------------------------------------------------
