@@ -467,15 +467,22 @@ def realtime_section(sc, work: Path, table: Table, duration: float) -> dict[str,
     from bench import realtime
 
     r = realtime.run(sc, work / "realtime", duration)
-    _realtime_rows(table, r, duration, "with recorder (nothing placed)")
+    _realtime_rows(table, r, duration, f"with recorder ({_placed_how(r, 'the chain under SCHED_FIFO on one CPU')})")
     bare = realtime.run(sc, work / "realtime_no_record", duration, record=False)
-    placed = (bare.get("placement") or {}).get("set") or {}
-    refused = (bare.get("placement") or {}).get("refused")
-    how = ("the control loop under SCHED_FIFO" if placed and all(p.get("policy") == "fifo" for p in placed.values())
-           else f"SCHED_FIFO refused ({next(iter(refused.values()))}), nothing placed" if refused
-           else "nothing placed")
+    how = _placed_how(bare, "the loop under SCHED_FIFO")
     _realtime_rows(table, bare, duration, f"no recorder (--no-record: {how})")
     return {**r, "no_record": bare}
+
+
+def _placed_how(r: dict[str, Any], fifo: str) -> str:
+    """How rpr-run placed a realtime run: as asked, on a fallback (SCHED_FIFO refused), or not at all."""
+    placed = (r.get("placement") or {}).get("set") or {}
+    refused = (r.get("placement") or {}).get("refused")
+    if refused:
+        return f"SCHED_FIFO refused: {next(iter(refused.values()))}"
+    if any(p.get("policy") == "fifo" for p in placed.values()):
+        return fifo
+    return "nothing placed"
 
 
 def _realtime_rows(table: Table, r: dict[str, Any], duration: float, what: str) -> None:

@@ -200,11 +200,14 @@ class Placement:
     cpus: tuple[int, ...]
     policy: str = "other"
     priority: int = 0  # SCHED_FIFO only
+    fallback: str = ""  # SCHED_FIFO only: the policy where it is refused ("": none, the scheduler decides)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"cpus": list(self.cpus), "policy": self.policy}
         if self.policy == "fifo":
             out["priority"] = self.priority
+        if self.fallback:
+            out["fallback"] = self.fallback
         return out
 
 
@@ -225,12 +228,14 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     message does not preempt the one that is finishing its step, so each step runs through without
     being cut off (fewer switches, warmer caches). make bench measures all three.
 
-    Realtime needs the CPU time of every core, so nothing is pinned. Without a recorder, "auto" runs the
-    control loop under SCHED_FIFO (REALTIME_PRIORITY), so that its processes wake on time. With a
-    recorder nothing is placed: at 1 kHz on two cores the recorder then starves, its reliable writers
-    spend ever more CPU on a reader that lags, and the bag loses what was not acknowledged by the end
-    (README, Benchmarks). SCHED_FIFO needs CAP_SYS_NICE or an RLIMIT_RTPRIO; rpr-run says when it is
-    refused and runs on unplaced. "pin" does nothing in realtime.
+    Realtime, "auto": the control loop runs under SCHED_FIFO (REALTIME_PRIORITY), so that its processes
+    wake on time. Without a recorder it may use every CPU. With one, the chain (plant, controller,
+    environment) runs on the last CPU and the recorder and the trajectory under the default policy on
+    the others: unpinned, SCHED_FIFO would starve the recorder, its reliable writers would then spend
+    ever more CPU on a reader that lags, and the bag loses messages (README, Benchmarks). SCHED_FIFO
+    needs CAP_SYS_NICE or an RLIMIT_RTPRIO; rpr-run says when it is refused, and then runs the pinned
+    chain under SCHED_BATCH (its fallback), or the unpinned loop where the scheduler puts it. "pin"
+    does nothing in realtime.
     """
     if policy not in PLACEMENT_CHOICES:
         raise ConfigError(f"--placement: expected one of {', '.join(PLACEMENT_CHOICES)}, got {policy!r}",
@@ -239,9 +244,15 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
         return {}
     allowed = tuple(sorted(os.sched_getaffinity(0) if cpus is None else cpus))
     if mode == "realtime":
-        if policy != "auto" or not hasattr(os, "SCHED_FIFO") or any(role_of(n) == "recorder" for n in nodes):
+        if policy != "auto" or not hasattr(os, "SCHED_FIFO"):
             return {}
-        return {n.name: Placement(allowed, "fifo", REALTIME_PRIORITY[role_of(n)]) for n in nodes}
+        if not any(role_of(n) == "recorder" for n in nodes):
+            return {n.name: Placement(allowed, "fifo", REALTIME_PRIORITY[role_of(n)]) for n in nodes}
+        if len(allowed) < 2:
+            return {}
+        fallback = "batch" if hasattr(os, "SCHED_BATCH") else ""
+        return {n.name: Placement(allowed[:-1]) if role_of(n) in BESIDE_THE_CHAIN else
+                Placement((allowed[-1],), "fifo", REALTIME_PRIORITY[role_of(n)], fallback) for n in nodes}
     if mode != "lockstep" or len(allowed) < 2:
         return {}
     chain = Placement((allowed[-1],), "batch" if policy == "auto" and hasattr(os, "SCHED_BATCH") else "other")
@@ -372,10 +383,19 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
             if n.name in where:
                 try:
                     place_process(n.process.pid, where[n.name])
-                except OSError as exc:  # not fatal: the run goes on where the scheduler puts it, and says so
-                    unplaced[n.name] = f"cannot place {n.name} ({where.pop(n.name).as_dict()}): {exc}"
-                    print(f"rpr-run: warning: {unplaced[n.name]}; it runs where the scheduler puts it",
-                          file=sys.stderr)
+                except OSError as exc:  # not fatal: the run goes on (on the fallback, or unplaced), and says so
+                    wanted = where.pop(n.name)
+                    unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}"
+                    then = "it runs where the scheduler puts it"
+                    if wanted.fallback:
+                        fallback = Placement(wanted.cpus, wanted.fallback)
+                        try:
+                            place_process(n.process.pid, fallback)
+                            where[n.name], then = fallback, f"it runs under SCHED_{wanted.fallback.upper()} instead"
+                        except OSError:
+                            pass
+                    unplaced[n.name] += f"; {then}"
+                    print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
         while True:
             ex.spin_once(timeout_sec=0.05)
@@ -500,9 +520,9 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
                    help="lockstep on 2+ CPUs. auto: the plant, the controller and the environment on one CPU "
                         "under SCHED_BATCH, the recorder and the trajectory on the others (the fastest: see README); "
-                        "pin: the same CPUs, default scheduling. realtime with --no-record: auto runs the control "
-                        "loop under SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused); realtime "
-                        "with a recorder, or pin: nothing is placed. "
+                        "pin: the same CPUs, default scheduling. realtime: auto runs the control loop under "
+                        "SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused), with a recorder on "
+                        "one CPU beside it (refused: under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
     a = p.parse_args(argv)
     from rpr_sim.scenario import list_scenarios

@@ -28,7 +28,7 @@ def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_pa
     assert info["mode"] == "realtime" and all(c == 0 for c in info["exit_codes"].values()), info["exit_codes"]
     plant = json.loads((out / "summaries" / "plant.json").read_text())
     assert plant["mode"] == "realtime" and plant["done"] and plant["failure"] is None
-    assert info["placement"] == {}  # realtime with a recorder: nothing placed (placement_of)
+    assert_recording_realtime_placement(info, out)
     steps = plant["steps"]
     assert steps == round(SECONDS / 0.001)
     c = plant["counters"]
@@ -113,6 +113,58 @@ def test_a_refused_sched_fifo_is_reported_for_each_process_and_the_run_goes_on_u
     err = capsys.readouterr().err
     assert err.count("rpr-run: warning: cannot place") == len(summaries), err
     assert json.loads((out / "run.json").read_text())["placement_refused"] == info["placement_refused"]
+
+
+def assert_recording_realtime_placement(info, out) -> None:
+    """Realtime with a recorder, --placement auto, two CPUs or more: the chain on the last CPU under
+    SCHED_FIFO (or, where that is refused, under its fallback SCHED_BATCH, and the refusal is named), the
+    recorder and the trajectory on the others under the default policy; each node reports it."""
+    import os
+
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        assert info["placement"] == {}, info
+        return
+    summaries = {p.stem: json.loads(p.read_text()) for p in (out / "summaries").glob("*.json")}
+    chain = sorted(n for n in summaries if n not in ("recorder", "trajectory"))
+    refused = info.get("placement_refused", {})
+    print("placement:", json.dumps(info["placement"]), json.dumps(refused))
+    for n in chain:
+        policy = "batch" if n in refused else "fifo"
+        if n in refused:
+            assert "Operation not permitted" in refused[n] and "runs under SCHED_BATCH instead" in refused[n], refused
+        assert info["placement"][n]["cpus"] == [cpus[-1]] and info["placement"][n]["policy"] == policy, info
+        assert summaries[n]["placement"] == {"cpus": [cpus[-1]], "policies": [policy]}, (n, summaries[n])
+    for n in ("recorder", "trajectory"):
+        assert summaries[n]["placement"] == {"cpus": cpus[:-1], "policies": ["other"]}, (n, summaries[n])
+
+
+@pytest.mark.ros
+def test_a_refused_sched_fifo_with_a_recorder_runs_the_chain_under_sched_batch_and_says_so(tmp_path, demo_yaml,
+                                                                                          monkeypatch, capsys):
+    import errno
+
+    import rpr_sim.runner as runner
+
+    real = runner.place_process
+
+    def refuse_fifo(pid, placement):
+        if placement.policy == "fifo":
+            raise PermissionError(errno.EPERM, "Operation not permitted")
+        real(pid, placement)
+
+    monkeypatch.setattr(runner, "place_process", refuse_fifo)  # what an unprivileged user gets
+    scenario = demo_yaml(tmp_path, 0.5, name="demo_rt_rec_refused")
+    out = tmp_path / "run"
+    info = run_scenario(str(scenario), out, "realtime", False, quiet=True, figures=False)
+    assert all(c == 0 for c in info["exit_codes"].values()), info["exit_codes"]
+    import os
+
+    if len(os.sched_getaffinity(0)) >= 2:
+        chain = sorted(n for n in info["exit_codes"] if n not in ("recorder", "trajectory"))
+        assert sorted(info["placement_refused"]) == chain, info
+        assert capsys.readouterr().err.count("runs under SCHED_BATCH instead") == len(chain)
+    assert_recording_realtime_placement(info, out)
 
 
 def plant_watchdog(out) -> float:

@@ -29,9 +29,17 @@ def test_nothing_is_placed_with_off_with_pin_in_realtime_or_in_lockstep_on_one_c
     assert placement_of(NODES, mode, policy, cpus=cpus) == {}
 
 
-def test_realtime_with_a_recorder_is_not_placed():
+@pytest.mark.parametrize("cpus, chain, beside", [([0, 1], (1,), (0,)), ([2, 5, 7, 9], (9,), (2, 5, 7))])
+def test_realtime_with_a_recorder_runs_the_chain_under_sched_fifo_on_the_last_cpu_beside_the_recorder(cpus, chain,
+                                                                                                   beside):
     assert any(n.exe == "recorder" for n in NODES)
-    assert placement_of(NODES, "realtime", "auto", cpus=[0, 1]) == {}
+    where = placement_of(NODES, "realtime", "auto", cpus=cpus)
+    fifo = {name: Placement(chain, "fifo", REALTIME_PRIORITY[role], "batch")
+            for name, role in (("plant", "plant"), ("force_control", "controller"), ("environment", "environment"))}
+    assert where == {**fifo, "recorder": Placement(beside), "trajectory": Placement(beside)}
+    assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "fifo", "priority": REALTIME_PRIORITY["plant"],
+                                        "fallback": "batch"}
+    assert placement_of(NODES, "realtime", "auto", cpus=[3]) == {}  # one CPU: nothing to keep apart
 
 
 @pytest.mark.parametrize("cpus", [[0, 1], [3]])
