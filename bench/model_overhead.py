@@ -175,6 +175,12 @@ def components(model) -> dict[str, float]:
 
 def run(model, repeats: int = 15) -> dict[str, Any]:
     wrappers, own = cases(model)
+    for _name, ours, *rest in (*wrappers, *own):  # warm every path first: the first one timed is not the cold one
+        raws = rest[0] if len(rest) == 1 else [(rest[0] or (lambda: None), rest[1])]
+        for _ in range(200):
+            ours()
+            for raw, _ in raws:
+                raw()
     rows = []
     for group, items in (("wrapper", wrappers), ("own math", own)):
         for name, ours, *rest in items:
