@@ -86,6 +86,22 @@ def machine_info() -> dict[str, Any]:
             "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"), "commit": commit, "loadavg_start": loadavg()}
 
 
+def bag_completeness(bag: Path, summaries: dict[str, Any]) -> tuple[dict[str, int], dict[str, int],
+                                                                     dict[str, tuple[int, int]]]:
+    """(messages per topic in the bag's metadata, messages per topic the nodes say they published,
+    topic -> (published, recorded) for every topic where they differ)."""
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+    published: dict[str, int] = {}
+    for s in summaries.values():
+        for topic, n in s.get("published", {}).items():
+            published[topic] = published.get(topic, 0) + n
+    missing = {t: (n, counts.get(t, 0)) for t, n in published.items() if counts.get(t, 0) != n}
+    return counts, published, missing
+
+
 def scenario_copy(sc, workdir: Path, suffix: str, **overrides):
     """The scenario ``sc`` with top-level keys overridden, as a YAML file in workdir, loaded again."""
     import yaml

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from bench import REPO, loadavg, machine_info, machine_line, scenario_copy
+from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
 SECTIONS = ("core", "graph", "realtime", "model", "scaling")
@@ -261,13 +261,6 @@ def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------ 2 graph
 
-def _bag_counts(bag: Path) -> dict[str, int]:
-    import yaml
-
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
-
-
 def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag: Path | None) -> dict[str, Any]:
     from bench.graph import run_ceiling, run_node_graph
     from rpr_sim.runner import graph_spec
@@ -368,12 +361,7 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     bag = work / "graph" / "bag"
     bag_ok, note = None, ""
     if (bag / "metadata.yaml").exists():
-        counts = _bag_counts(bag)
-        published: dict[str, int] = {}
-        for s in graph.get("summaries", {}).values():
-            for topic, n in s.get("published", {}).items():
-                published[topic] = published.get(topic, 0) + n
-        missing = {t: (published.get(t, 0), counts.get(t, 0)) for t in published if counts.get(t, 0) != published[t]}
+        counts, published, missing = bag_completeness(bag, graph.get("summaries", {}))
         per_step = ("/clock", "/joint_states", "/effort_command")  # one per step, k = 0..N, at least these
         short = {t: counts.get(t, 0) for t in per_step if counts.get(t, 0) != sc.steps + 1}
         bag_ok = graph.get("ok", False) and not missing and not short
@@ -499,6 +487,12 @@ def _realtime_rows(table: Table, r: dict[str, Any], duration: float, what: str) 
               f"{_n(p50, 2)} / {_n(p99, 2)} ms", "", "", "p99 < 2 ms",
               _verdict(None if p99 is None else p99 < TARGETS["latency_p99_ms"]),
               f"max {_n(r.get('latency_max_ms'), 2)} ms")
+    if r.get("record"):
+        missing, n = r.get("bag_missing"), r.get("bag_messages")
+        table.add("3", f"{what}: every message in the bag", "all" if missing == {} else "NOT all", "", "", "all",
+                  _verdict(None if missing is None else (missing == {} and ok_run)),
+                  f"{n:,} messages" if missing == {} else f"LOST (published, recorded) {missing}" if missing
+                  else "no bag")
     age, wd = r.get("max_command_age_ms"), r.get("watchdog_timeout_ms")
     trips = r.get("watchdog_trips")
     table.add("3", f"{what}: oldest command applied vs watchdog timeout", f"{_n(age, 1)} ms", f"{_n(wd, 0)} ms", "",

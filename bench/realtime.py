@@ -14,6 +14,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from bench import bag_completeness
+
 DURATION = 30.0
 
 
@@ -44,6 +46,10 @@ def run(sc, workdir: Path, duration: float = DURATION, record: bool = True) -> d
         "cpu_utilisation": res.get("cpu_utilisation"), "runner_wall_s": res.get("runner_wall_s"),
         "record": record, "placement": res.get("placement_applied"),
     }
+    bag = workdir / "run" / "bag"
+    if record and (bag / "metadata.yaml").exists():  # what the bench once saw lost with SCHED_FIFO unpinned
+        counts, _published, missing = bag_completeness(bag, res.get("summaries", {}))
+        out.update({"bag_messages": sum(counts.values()), "bag_missing": missing})
     if out["deadline_misses"] is not None and steps:
         out["deadline_miss_fraction"] = out["deadline_misses"] / steps
     return out
