@@ -263,7 +263,7 @@ def build_node():
             self.warn(f"command.{reason}", f"effort command rejected ({reason}) at step {self.plant.k}: {message}")
 
         def on_command(self, data: bytes) -> None:
-            fast = self.read_command(data)  # the controllers' layout: the model's joint names, 3 efforts
+            fast = self.read_command(data)  # the controllers' layout: the joint names, one effort each
             if fast is not None and isfinite(sum(fast[1][0])):  # then check_command's checks all hold
                 t_ns, tau = fast[0], np.array(fast[1][0])
             else:
