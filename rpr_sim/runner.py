@@ -521,8 +521,9 @@ def _main(argv: Sequence[str] | None) -> int:
                    help="lockstep on 2+ CPUs. auto: the plant, the controller and the environment on one CPU "
                         "under SCHED_BATCH, the recorder and the trajectory on the others (the fastest: see README); "
                         "pin: the same CPUs, default scheduling. realtime: auto runs the control loop under "
-                        "SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused), with a recorder on "
-                        "one CPU beside it (refused: under SCHED_BATCH); realtime with pin: nothing is placed. "
+                        "SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused); with a recorder, "
+                        "the chain on one CPU and the recorder and the trajectory on the others (refused: the "
+                        "chain under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
     a = p.parse_args(argv)
     from rpr_sim.scenario import list_scenarios
