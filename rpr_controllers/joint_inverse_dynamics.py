@@ -23,6 +23,7 @@ Pure numpy + the model: never imports rclpy.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -92,12 +93,13 @@ class JointInverseDynamics(ControlLaw):
         tau += p["friction_scale"] * m.friction(qd)
         return tau
 
+    @cached_property
+    def diagnostic_labels(self) -> list[str]:
+        names = self.model.joint_names
+        return [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names]
+
     def diagnostics(self) -> tuple[list[str], np.ndarray]:
-        labels = self.__dict__.get("_labels")
-        if labels is None:  # the same every step: built once
-            names = self.model.joint_names
-            labels = self._labels = [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names]
-        return labels, np.concatenate([self.error, self.error_rate])
+        return self.diagnostic_labels, np.concatenate([self.error, self.error_rate])
 
 
 def error_ode_solution(t: Any, e0: Any, ed0: Any, KP: Any, KD: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -176,8 +176,8 @@ GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
 #: --placement (Linux). Lockstep: "auto" pins the plant-controller chain to one CPU and runs it under
-#: SCHED_BATCH, "pin" only pins. Realtime without a recorder: "auto" runs the control loop under
-#: SCHED_FIFO. "off" leaves all to the scheduler.
+#: SCHED_BATCH, "pin" only pins. Realtime: "auto" runs the control loop under SCHED_FIFO (with a
+#: recorder, the chain pinned beside it). "off" leaves all to the scheduler.
 PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 #: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
@@ -187,7 +187,7 @@ BESIDE_THE_CHAIN = ("recorder", "trajectory")
 #: was late for t_(k+1) on 23 % of the steps (the controller then waited for it); one period more of slack
 REFERENCE_LOOKAHEAD_STEPS = 2
 
-#: realtime --placement auto (no recorder): the SCHED_FIFO priority of each control-loop role. The plant's
+#: realtime --placement auto: the SCHED_FIFO priority of each control-loop role. The plant's
 #: tick is the deadline, so it preempts the controller, which preempts the rest.
 REALTIME_PRIORITY = {"plant": 50, "controller": 49, "environment": 48, "trajectory": 47}
 
@@ -223,7 +223,7 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     Lockstep, two CPUs or more. "pin" puts the control loop's chain (plant, controller, environment) on
     the last CPU, and the recorder and the trajectory on the others. The chain runs one process at a
     time, and waking a process on another CPU costs more than waking one on the same CPU. The
-    trajectory is off that chain (it answers /clock t_k with the references of t_k+1), so its work runs
+    trajectory is off that chain (it answers /clock t_k with the references of t_(k+2)), so its work runs
     beside it, not in turn with it. "auto" also runs the chain under SCHED_BATCH: a process woken by a
     message does not preempt the one that is finishing its step, so each step runs through without
     being cut off (fewer switches, warmer caches). make bench measures all three.

@@ -325,12 +325,13 @@ def build_node(scheme: str):
                     t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
                     labels=labels, values=values)))
                 self.published[T.CONTROLLER_MARKERS] += 1
-            newly = self.law.saturated & ~self.saturation_reported if self.controller.saturation.last else None
-            if newly is not None and newly.any():
-                self.saturation_reported |= newly
-                joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
-                self.get_logger().warning(f"effort saturated on {joints} "
-                                          f"at t = {T.seconds(t):.3f} s (limits {self.model.effort_limit.tolist()})")
+            if self.controller.saturation.last:  # a joint clamped this step: warn once per joint
+                newly = self.law.saturated & ~self.saturation_reported
+                if newly.any():
+                    self.saturation_reported |= newly
+                    joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
+                    self.get_logger().warning(f"effort saturated on {joints} at t = {T.seconds(t):.3f} s "
+                                              f"(limits {self.model.effort_limit.tolist()})")
 
         def finish(self) -> None:
             self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,

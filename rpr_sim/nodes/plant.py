@@ -107,6 +107,7 @@ def build_node():
                 raise ConfigError(f"parameter 'initial_q': {self.model.joint_names[bad[0]]} = {q0[bad[0]]:g} is "
                                   f"outside its limits", file="node plant")
             self.realtime = v["mode"] == "realtime"
+            self.read_command = W.joint_state_reader(self.model.joint_names, 0, 0, n)  # the controllers' layout
             self.use_contact = v["use_contact"]
             self.end_step = math.inf if v["duration"] <= 0 else round(v["duration"] * 1e9 / self.plant.period_ns)
             self.peers = {p for p in v["peers"] if p}
@@ -139,7 +140,6 @@ def build_node():
             q = C.qos()
             n = self.model.nq
             self.js_bytes = W.JointStateBytes(self.model.joint_names, n, n, n)
-            self.read_command = W.joint_state_reader(self.model.joint_names, 0, 0, n)
             self.pose_bytes, self.six_bytes = W.PoseBytes(), W.SixBytes()
             self.pub = {
                 T.CLOCK: self.create_publisher(Clock, T.CLOCK, q),
@@ -407,8 +407,7 @@ def build_node():
                                                T.PLANT_DIAGNOSTICS: getattr(self, "diagnostics_published", 0)},
                                  "counters": self.counters(window=False),
                                  # commands read by the fixed-layout fast path (the rest: read in full)
-                                 "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits}
-                                 if hasattr(self, "read_command") else {},
+                                 "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits},
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})
 

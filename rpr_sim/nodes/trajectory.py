@@ -1,8 +1,9 @@
 """trajectory: streams the scenario's references with analytic derivatives (rpr_sim.trajectories).
 
 On each /clock tick t_k it publishes /joint_reference, /cartesian_reference and /force_reference
-(those configured) stamped t_k. References outside the joint limits or the workspace are refused at
-start, with the first failing time, never discovered mid-run."""
+(those configured) stamped t_k, or with lookahead_period t_k + lookahead_steps periods. References
+outside the joint limits or the workspace are refused at start, with the first failing time, never
+discovered mid-run."""
 
 from __future__ import annotations
 
@@ -21,9 +22,9 @@ PARAMS = (
     Param("cartesian_reference", "", "Cartesian position reference as a YAML mapping (type circle, quintic, ...)"),
     Param("force_reference", "", "force reference f_d (h_e convention) as a YAML mapping"),
     Param("duration", 10.0, "horizon in sim seconds over which the references are validated", min=0.0),
-    Param("lookahead_period", 0.0, "lockstep speed-up: if > 0, publish the references for t = 0 once ready, and "
-          "answer /clock t_k with those for t_k + this period (the next step; none past duration), so the "
-          "trajectory hop is off the critical path. 0: answer /clock t_k with t_k", min=0.0, max=1.0),
+    Param("lookahead_period", 0.0, "lockstep speed-up: if > 0 (the control period), answer /clock t_k with the "
+          "references lookahead_steps periods ahead (none past duration), so that the trajectory hop is off the "
+          "critical path. 0: answer /clock t_k with t_k", min=0.0, max=1.0),
     Param("lookahead_steps", 1, "with lookahead_period: publish t = 0 .. (m - 1) x the period once ready and "
           "answer /clock t_k with t_k + m x the period (m = this), so that a reference late by up to m - 1 "
           "periods still does not hold the loop", min=1, max=1000),
