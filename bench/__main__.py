@@ -289,6 +289,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     graph_off = run_node_graph(sc, work / "graph_off", full_run=False, placement="off")
     for v in variants:
         runs[v].append(ceiling_run(v))
+    # as many graph runs as the ceiling has, one in each half: the ratio compares mean with mean
+    graph_again = run_node_graph(sc, work / "graph_again", full_run=False)
 
     def rate_of(v: str) -> float | None:
         good = [c["steps_per_s"] for c in runs[v] if c.get("steps_per_s")]
@@ -321,14 +323,21 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res["profile_run"] = prof
     ceiling = rate_of(best)
     res["ceiling_steps_per_s"] = ceiling
-    rate, rtf = graph.get("steps_per_s"), graph.get("rtf")
+    graph_rates = [g["steps_per_s"] for g in (graph, graph_again) if g.get("steps_per_s")]
+    rate = float(np.mean(graph_rates)) if graph_rates else None
+    rtf = rate * sc.period if rate else None
+    res["graph_again"] = graph_again
+    res["graph_steps_per_s_runs"] = [g.get("steps_per_s") for g in (graph, graph_again)]
+    res["graph_steps_per_s"], res["graph_rtf"] = rate, rtf
     ratio = rate / ceiling if rate and ceiling else None
     res["ratio_vs_ceiling"] = ratio
     lost = {k: v for c in ceilings for k, v in c.get("lost", {}).items()}
     table.add("2", f"node graph lockstep steps/s vs minimal ping-pong ceiling ({procs} processes)", _n(rate),
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
               _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
-              (f"steady rate (10-90% of the run, from /plant/diagnostics), placed as rpr-run places it "
+              (f"steady rate (10-90% of the run, from /plant/diagnostics), the mean of "
+               f"{', '.join(_n(x) for x in res['graph_steps_per_s_runs'])} (a run in each half of the section), "
+               f"placed as rpr-run places it "
                f"(--placement auto: plant and controller on one CPU under SCHED_BATCH, the recorder and the "
                f"trajectory on the other); "
                f"ceiling: its fastest placement, {res['ceiling_placement']}; runs before/after by placement "

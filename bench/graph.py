@@ -2,7 +2,8 @@
 
 The ceiling is a minimal rclpy lockstep ping-pong between as many processes as the scenario's graph
 has (``graph_spec``): a plant stand-in, trivial responders, and a recorder stand-in, all with the
-nodes' executor (rclpy.experimental.EventsExecutor) and QoS (``rpr_interfaces.convert.qos()``):
+nodes' executor (rclpy.experimental.EventsExecutor), main loop (``rpr_sim.nodes.common.spin_loop``) and
+QoS (``rpr_interfaces.convert.qos()``):
 
 - ``minimal`` (the ceiling of the target): the plant stand-in publishes one 3-joint JointState per
   step; each responder answers it with one JointState stamped the same; the plant advances once every
@@ -163,8 +164,17 @@ def standin_main(argv: list[str] | None = None) -> int:
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     state: dict[str, Any] = {"stop": False, "counts": Counter(), "cpu0": None, "cpu1": None, "t0": None, "t1": None}
 
+    from rclpy.task import Future
+
+    from rpr_sim.nodes.common import spin_loop
+
+    stop_future = Future()
+    spin = spin_loop(ex, stop_future, events=True)  # the nodes' main loop (rpr_sim.nodes.common.run_node)
+
     def on_signal(_s, _f):
         state["stop"] = True
+        if not stop_future.done():
+            stop_future.set_result(True)
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -317,7 +327,7 @@ def standin_main(argv: list[str] | None = None) -> int:
             publish_step(0)
             last_k, last_change = 0, time.monotonic()
             while not state["stop"]:
-                ex.spin_once(timeout_sec=0.1)
+                spin()
                 if k_box["k"] != last_k:
                     last_k, last_change = k_box["k"], time.monotonic()
                 elif not state.get("done") and time.monotonic() - last_change > a.timeout:
@@ -328,7 +338,7 @@ def standin_main(argv: list[str] | None = None) -> int:
                     timed_publish(t, _stamped(templates[t][1], 0))
             ready_pub.publish(String(data=role))
             while not state["stop"]:
-                ex.spin_once(timeout_sec=0.1)
+                spin()
             if role == "recorder":  # drain what is still in flight, as the recorder does
                 state["last"] = state.get("last", time.monotonic())
                 end = time.monotonic() + 10.0

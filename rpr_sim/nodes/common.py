@@ -124,6 +124,9 @@ def make_node_class():
             super().__init__(name)
             self.values: dict[str, Any] = {}
             self.stop_requested = False
+            from rclpy.task import Future
+
+            self.stop_future = Future()  # completed by request_stop: run_node spins until it
             self.failure: str | None = None
             self.summary: dict[str, Any] = {"node": name}
             self.live = False  # set by announce_ready: a node answers no input before every peer is matched
@@ -186,6 +189,8 @@ def make_node_class():
 
         def request_stop(self) -> None:
             self.stop_requested = True
+            if not self.stop_future.done():
+                self.stop_future.set_result(True)
 
         def param(self, name: str) -> Any:
             return self.values[name]
@@ -312,6 +317,19 @@ def _jsonable(x: Any) -> Any:
         return str(x)
 
 
+#: how long one call of the spin loop runs before it returns to Python (signals are handled in between)
+SPIN_SLICE_S = 0.1
+
+
+def spin_loop(executor, stop_future, events: bool) -> Callable[[], None]:
+    """One slice of a node's main loop. The EventsExecutor (``events``) dispatches every event of the
+    slice in C++ until ``stop_future`` completes; its spin_once returns to Python, and checks the
+    context, after each event, which costs 15-20 % of a message's CPU in a ping-pong."""
+    if events:
+        return lambda: executor.spin_until_future_complete(stop_future, timeout_sec=SPIN_SLICE_S)
+    return lambda: executor.spin_once(timeout_sec=SPIN_SLICE_S)
+
+
 def run_node(factory: Callable[[], Any], prog: str, description: str, params: Sequence[Param], topics: str,
              argv: Sequence[str] | None = None) -> int:
     """Start one node: --help, rclpy.init without rclpy's signal handlers, spin until SIGINT/SIGTERM
@@ -370,8 +388,9 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
         node.start(executor)
+        spin = spin_loop(executor, node.stop_future, node.param("executor") == "events")
         while not node.stop_requested:
-            executor.spin_once(timeout_sec=0.1)
+            spin()
         if node.failure:
             code = EXIT_FAILED
             print(f"{prog}: error: {node.failure}", file=sys.stderr)
@@ -407,4 +426,5 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     return code
 
 
-__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "raw_publisher", "run_node"]
+__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "raw_publisher", "run_node",
+           "spin_loop"]
