@@ -31,6 +31,9 @@ from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, s
 
 SCENARIO = "bench_inverse_dynamics"
 SECTIONS = ("core", "graph", "realtime", "model", "scaling")
+#: graph vs ceiling: how many back-to-back pairs the ratio is the median of
+GRAPH_PAIRS = 3
+
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
            "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0}
 
@@ -289,15 +292,24 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     graph_off = run_node_graph(sc, work / "graph_off", full_run=False, placement="off")
     for v in variants:
         runs[v].append(ceiling_run(v))
-    # as many graph runs as the ceiling has, one in each half: the ratio compares mean with mean
-    graph_again = run_node_graph(sc, work / "graph_again", full_run=False)
 
     def rate_of(v: str) -> float | None:
         good = [c["steps_per_s"] for c in runs[v] if c.get("steps_per_s")]
         return float(np.mean(good)) if good else None
 
     best = max((f"minimal@{p}" for p in placements), key=lambda v: rate_of(v) or 0.0)
-    ceilings = runs[best]
+    # The target: graph and ceiling (at its fastest placement) in back-to-back pairs, in alternating order,
+    # and the median of the pairs' ratios. This machine's speed drifts by up to 2x within a minute;
+    # a pair shares its moment, and the median discards the pair a busy moment split.
+    pairs = []
+    for i in range(GRAPH_PAIRS):
+        first_ceiling = i % 2 == 0
+        c = ceiling_run(best) if first_ceiling else None
+        g = run_node_graph(sc, work / f"graph_pair{i}", full_run=False)
+        if c is None:
+            c = ceiling_run(best)
+        pairs.append({"graph": g, "ceiling": c, "order": "ceiling, graph" if first_ceiling else "graph, ceiling"})
+    ceilings = runs[best] + [pr["ceiling"] for pr in pairs]
     runs["traffic"], runs["traffic_prefetch"] = runs.get("traffic@auto", []), runs.get("traffic_prefetch@auto", [])
 
     def mean_of(v: str) -> dict[str, Any] | None:
@@ -321,22 +333,27 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res["graph"] = graph
     res["graph_off"] = graph_off
     res["profile_run"] = prof
-    ceiling = rate_of(best)
-    res["ceiling_steps_per_s"] = ceiling
-    graph_rates = [g["steps_per_s"] for g in (graph, graph_again) if g.get("steps_per_s")]
-    rate = float(np.mean(graph_rates)) if graph_rates else None
+    good = [pr for pr in pairs if pr["graph"].get("steps_per_s") and pr["ceiling"].get("steps_per_s")]
+    pair_ratios = [pr["graph"]["steps_per_s"] / pr["ceiling"]["steps_per_s"] for pr in good]
+    res["pairs"] = [{"order": pr["order"], "graph_steps_per_s": pr["graph"].get("steps_per_s"),
+                     "ceiling_steps_per_s": pr["ceiling"].get("steps_per_s"), "graph_ok": pr["graph"].get("ok"),
+                     "graph_cpu_us_per_step": pr["graph"].get("cpu_us_per_step")} for pr in pairs]
+    ratio = float(np.median(pair_ratios)) if len(good) == len(pairs) else None  # a failed run fails the row
+    rate = float(np.median([pr["graph"]["steps_per_s"] for pr in good])) if good else None
+    ceiling = float(np.median([pr["ceiling"]["steps_per_s"] for pr in good])) if good else None
     rtf = rate * sc.period if rate else None
-    res["graph_again"] = graph_again
-    res["graph_steps_per_s_runs"] = [g.get("steps_per_s") for g in (graph, graph_again)]
-    res["graph_steps_per_s"], res["graph_rtf"] = rate, rtf
-    ratio = rate / ceiling if rate and ceiling else None
+    res["ceiling_steps_per_s"], res["graph_steps_per_s"], res["graph_rtf"] = ceiling, rate, rtf
+    res["pair_ratios"] = pair_ratios
     res["ratio_vs_ceiling"] = ratio
     lost = {k: v for c in ceilings for k, v in c.get("lost", {}).items()}
     table.add("2", f"node graph lockstep steps/s vs minimal ping-pong ceiling ({procs} processes)", _n(rate),
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
               _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
-              (f"steady rate (10-90% of the run, from /plant/diagnostics), the mean of "
-               f"{', '.join(_n(x) for x in res['graph_steps_per_s_runs'])} (a run in each half of the section), "
+              (f"the median of {len(pairs)} back-to-back pairs (graph, ceiling at its fastest placement), "
+               f"ratios {', '.join(_x(x) for x in pair_ratios)}; graph "
+               f"{', '.join(_n(pr['graph'].get('steps_per_s')) for pr in pairs)}, ceiling "
+               f"{', '.join(_n(pr['ceiling'].get('steps_per_s')) for pr in pairs)} steps/s (medians shown); "
+               f"steady rate (10-90% of the run, from /plant/diagnostics), "
                f"placed as rpr-run places it "
                f"(--placement auto: plant and controller on one CPU under SCHED_BATCH, the recorder and the "
                f"trajectory on the other); "
@@ -348,7 +365,9 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
                   if graph.get("report_error") else "")))
     table.add("2", "node graph real-time factor at 1 kHz (steady stepping)", _n(rtf, 2), "", "",
               f">= {TARGETS['graph_rtf']:.1f}", _verdict(None if rtf is None else rtf >= TARGETS["graph_rtf"]),
-              f"end to end as rpr-run reports it (start-up and shutdown included): {_n(graph.get('runner_rtf'), 2)} "
+              f"the median graph run of the pairs; the full run (with its report step) {_n(graph.get('rtf'), 2)} "
+              f"steady, end to end as rpr-run reports it (start-up and shutdown included): "
+              f"{_n(graph.get('runner_rtf'), 2)} "
               f"in {_n(graph.get('runner_wall_s'), 1)} s")
     from bench import wakeup
 

@@ -149,14 +149,21 @@ def make_node_class():
             source._clock_sub = None
             self.sim_time_from_input = True
             from rclpy.clock_type import ClockType
-            from rclpy.time import Time
+            from rclpy.impl.implementation_singleton import rclpy_implementation
 
-            self._sim_clock, self._Time, self._ros_time = self.get_clock(), Time, ClockType.ROS_TIME
+            # what Clock.set_ros_time_override(Time(...)) calls, without its type checks and the Time object:
+            # 1.5 instead of 5.5 us, once a step (the clock lives as long as the node, on this one thread)
+            try:
+                self._set_override = self.get_clock().handle.set_ros_time_override
+                self._time_point = rclpy_implementation.rcl_time_point_t
+            except AttributeError as exc:
+                raise RuntimeError(f"rclpy's clock API differs from the pinned one ({exc})") from None
+            self._ros_time = ClockType.ROS_TIME
 
         def set_sim_time(self, t_ns: int) -> None:
             """The node's clock reads t_ns from now on (use_sim_time, with SIM_TIME_SOURCE)."""
             if self.sim_time_from_input:
-                self._sim_clock.set_ros_time_override(self._Time(nanoseconds=t_ns, clock_type=self._ros_time))
+                self._set_override(self._time_point(t_ns, self._ros_time))
 
         def sim_time_summary(self) -> dict[str, Any]:
             """What the node's clock reads, and where it comes from (for the summary)."""
