@@ -173,10 +173,15 @@ def components(model) -> dict[str, float]:
     return {name: round(_best_us(fn, _calibrate(fn), 15), 3) for name, fn in parts.items()}
 
 
+def _raw_calls(rest: list) -> list[tuple[Any, str]]:
+    """The raw calls of a case (see ``cases``) as [(call, what), ...]; no raw call times an empty one."""
+    return rest[0] if len(rest) == 1 else [(rest[0] or (lambda: None), rest[1])]
+
+
 def run(model, repeats: int = 15) -> dict[str, Any]:
     wrappers, own = cases(model)
     for _name, ours, *rest in (*wrappers, *own):  # warm every path first: the first one timed is not the cold one
-        raws = rest[0] if len(rest) == 1 else [(rest[0] or (lambda: None), rest[1])]
+        raws = _raw_calls(rest)
         for _ in range(200):
             ours()
             for raw, _ in raws:
@@ -184,11 +189,8 @@ def run(model, repeats: int = 15) -> dict[str, Any]:
     rows = []
     for group, items in (("wrapper", wrappers), ("own math", own)):
         for name, ours, *rest in items:
-            raws = rest[0] if len(rest) == 1 else [(rest[0] or (lambda: None), rest[1])]
+            raws = _raw_calls(rest)
             no_raw = len(rest) == 2 and rest[0] is None
-            ours()
-            for raw, _ in raws:
-                raw()
             n_o = _calibrate(ours)
             n_r = [_calibrate(raw) for raw, _ in raws]
             best_o = float("inf")

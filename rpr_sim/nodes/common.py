@@ -383,7 +383,8 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             except Exception:
                 pass
 
-        if node.param("executor") == "events":
+        events = node.param("executor") == "events"
+        if events:
             from rclpy.experimental import EventsExecutor
 
             executor = EventsExecutor()
@@ -395,7 +396,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         signal.signal(signal.SIGINT, on_signal)
         signal.signal(signal.SIGTERM, on_signal)
         node.start(executor)
-        spin = spin_loop(executor, node.stop_future, node.param("executor") == "events")
+        spin = spin_loop(executor, node.stop_future, events)
         while not node.stop_requested:
             spin()
         if node.failure:

@@ -118,6 +118,8 @@ def build_node():
             self.contact: dict[int, np.ndarray] = {}
             self.last_progress = time.monotonic()
             self.states_published = 0  # messages on each of STATE_TOPICS
+            self.description_published = 0  # for the no-loss check
+            self.diagnostics_published = 0
             self.diagnostics_every = v["diagnostics_every"]
             # realtime statistics
             self.latest_cmd: tuple[int, np.ndarray] | None = None
@@ -246,7 +248,7 @@ def build_node():
                                 "safe hold" if self.in_safe_hold else self.status_text,
                                 level=self.diagnostic_warn if self.in_safe_hold else self.diagnostic_ok)
             self.pub[T.PLANT_DIAGNOSTICS].publish(W.encode(T.TOPICS[T.PLANT_DIAGNOSTICS].type, msg))  # as core_loop
-            self.diagnostics_published = getattr(self, "diagnostics_published", 0) + 1  # for the no-loss check
+            self.diagnostics_published += 1
 
         # --- inputs ---------------------------------------------------------------------------
         def warn(self, kind: str, message: str) -> None:
@@ -403,8 +405,8 @@ def build_node():
 
         def finish(self) -> None:
             self.summary.update({"published": {**{topic: self.states_published for topic in STATE_TOPICS},
-                                               T.ROBOT_DESCRIPTION: getattr(self, "description_published", 0),
-                                               T.PLANT_DIAGNOSTICS: getattr(self, "diagnostics_published", 0)},
+                                               T.ROBOT_DESCRIPTION: self.description_published,
+                                               T.PLANT_DIAGNOSTICS: self.diagnostics_published},
                                  "counters": self.counters(window=False),
                                  # commands read by the fixed-layout fast path (the rest: read in full)
                                  "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits},
