@@ -32,6 +32,12 @@ from rpr_interfaces import topics as T
 from rpr_sim.domain import claim_domain
 from rpr_sim.runner import child_env, find_executable
 
+# The Ctrl-C tests send SIGINT to rpr-run as a terminal does to a foreground job. A shell script that
+# starts make or pytest in the background (`cmd &`) makes them ignore SIGINT, and an ignored signal stays
+# ignored across exec, so rpr-run would never see it. Give the processes the tests start the default.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 #: generous: a process start costs about 1 s of CPU (rclpy + Pinocchio), and other runs share the 2 cores
 READY_TIMEOUT = 45.0
 STOP_TIMEOUT = 20.0
