@@ -32,7 +32,7 @@ from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, s
 SCENARIO = "bench_inverse_dynamics"
 SECTIONS = ("core", "graph", "realtime", "model", "scaling")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
-#: on this VM; with five, one or two split by a busy moment do not move the median)
+#: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
 
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
