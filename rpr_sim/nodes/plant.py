@@ -132,6 +132,7 @@ def build_node():
             self.max_command_age_steps = 0
             self.latest_cmd_wall = 0.0  # time.monotonic() at the newest command's receipt
             self.watchdog_delay_ms = 0.0  # at the latest trip: wall time from the newest command to the hold
+            self.watchdog_command_step = -1  # at the latest trip: the newest command's step (-1: no trip yet)
             self.in_safe_hold = False
             self.status_text = "starting"
             self.warnings: dict[str, int] = {}  # warning kind -> how many
@@ -240,7 +241,8 @@ def build_node():
             if self.realtime:
                 out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
                             "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6,
-                            "watchdog_delay_ms": self.watchdog_delay_ms})
+                            "watchdog_delay_ms": self.watchdog_delay_ms,
+                            "watchdog_command_step": self.watchdog_command_step})
             return out
 
         def publish_diagnostics(self, t_ns: int) -> None:
@@ -384,6 +386,7 @@ def build_node():
                         self.plant.counters.watchdog_trips += 1
                         # the delay on this node's own wall clock (what an outside observer sees adds its lag)
                         self.watchdog_delay_ms = (now - self.latest_cmd_wall) * 1e3
+                        self.watchdog_command_step = self.latest_cmd[0]
                         self.get_logger().error(
                             f"watchdog: no command for {(k - self.latest_cmd[0]) * self.plant.period_ns / 1e6:.1f} "
                             f"ms (timeout {self.param('watchdog_timeout') * 1e3:g} ms): safe hold (g(q) - D qd)")

@@ -132,7 +132,12 @@ def test_controller_sigkill_in_realtime_watchdog_holds_the_arm_and_a_restart_res
     k_trip = k_last + int(np.argmax(is_safe[k_last:]))
     timeout_steps = round(WATCHDOG * 1e9 / RT_PERIOD)
     assert is_safe[k_trip], "the watchdog never applied the safe hold"
-    assert 0 < k_trip - k_last <= timeout_steps + 1, (k_last, k_trip)  # within the timeout, in sim time
+    # the newest command the plant held at the trip: the bag's last one, give or take one, since a writer
+    # SIGKILLed mid-publish can reach one reader and not the other (seen in CI: the safe hold 42 periods
+    # after the bag's last command, 41 after the plant's)
+    k_held = int(summary["counters"]["watchdog_command_step"])
+    assert abs(k_held - k_last) <= 1, (k_last, k_held)
+    assert k_trip - k_held == timeout_steps + 1, (k_held, k_trip)  # one period past the timeout, in sim time
     k_resume = k_trip + int(np.argmax(~is_safe[k_trip:]))
     assert k_resume > k_trip and k_resume >= k_new, (k_trip, k_resume, k_new)
     assert np.all(is_safe[k_trip:k_resume]), "the hold was interrupted before the restart"
@@ -158,8 +163,8 @@ def test_controller_sigkill_in_realtime_watchdog_holds_the_arm_and_a_restart_res
     assert not np.any(is_safe[k_resume:k_resume + 50])
     detect_ms = (t_detect - t_kill) * 1e3
     delay_ms = summary["counters"]["watchdog_delay_ms"]  # the plant's own wall clock: last command -> hold
-    print(f"\nwatchdog: killed after command step {k_last}, safe hold from step {k_trip} "
-          f"({(k_trip - k_last) * RT_PERIOD / 1e6:.0f} ms of sim time, timeout {WATCHDOG * 1e3:.0f} ms), "
+    print(f"\nwatchdog: killed after command step {k_last} (the plant held {k_held}), safe hold from step "
+          f"{k_trip} ({(k_trip - k_held) * RT_PERIOD / 1e6:.0f} ms of sim time, timeout {WATCHDOG * 1e3:.0f} ms), "
           f"{delay_ms:.0f} ms (wall) after the last command on the plant's clock; seen by the probe on "
           f"/plant/diagnostics {detect_ms:.0f} ms after the SIGKILL; drift in hold {drift}; "
           f"resumed at step {k_resume} (command of state {k_c}): jump {jump} <= bound {bound}")
