@@ -247,10 +247,15 @@ class _StampedFixed:
         e = frame_id.encode("utf-8")
         fid = struct.pack("<I", len(e) + 1) + e + b"\0"
         pad = (4 - (12 + len(fid))) & 7  # the doubles are 8-aligned, counted from after the CDR header
-        self._pack = struct.Struct(f"<4siI{len(fid) + pad}s{n}d").pack
+        self._format = f"<4siI{len(fid) + pad}s{n}d"
+        self._pack = struct.Struct(self._format).pack
         self._fid = fid + b"\0" * pad
         self.n = n
         self._offset = 12 + len(self._fid)  # of the doubles
+
+    def reader(self) -> FixedLayoutReader:
+        """The fast reader of what this encoder writes: (stamp ns, (the n doubles,))."""
+        return FixedLayoutReader(self._format, self._pack(_CDR_HEADER, 0, 0, self._fid, *([0.0] * self.n)))
 
     def block(self, t_ns: np.ndarray, values: Any) -> np.ndarray:
         """B messages at once (see "blocks" above): ``values`` is (B, n) (SixBytes: or (B, 3))."""

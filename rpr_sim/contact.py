@@ -42,6 +42,9 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 class ContactModel:
     """Base class: an environment that maps end-effector position and velocity to a wrench on it."""
 
+    #: the wrench is zero wherever the end effector is (no pose or twist needs to be read for it)
+    free_space = False
+
     def wrench_on_ee(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """[f; mu], shape (6,): what the environment applies on the end effector (base axes)."""
         raise NotImplementedError
@@ -60,6 +63,8 @@ class ContactModel:
 
 class NoContact(ContactModel):
     """Free space: no environment, the wrench is always zero."""
+
+    free_space = True
 
     def wrench_on_ee(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.zeros(6)

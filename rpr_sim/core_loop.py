@@ -48,7 +48,7 @@ class World:
 
     scenario: Scenario
     plant: Plant
-    contact: Any  # a ContactModel, or None for free space
+    contact: Any  # a ContactModel (NoContact: free space run as a node), or None for free space
     references: dict[str, Any]
     controller: Controller
 
@@ -62,10 +62,8 @@ def build_world(sc: Scenario) -> World:
     plant = Plant(model, sc.q0, sc.qd0, dt=sc.dt, substeps=sc.substeps, method=sc.integrator,
                   effort_limit=np.array(sc.plant["effort_limit"]), max_contact_force=sc.plant["max_contact_force"],
                   safe_damping=np.array(sc.plant["safe_damping"]))
-    env = sc.section("environment") if "environment" in sc.raw else None
-    contact = None
-    if env is not None and sc.environment.get("type", "none") != "none":
-        contact = contact_from_config(env)
+    # free space is no model, unless the environment runs as a node: then NoContact, as that node has
+    contact = contact_from_config(sc.contact_section()) if sc.environment_node else None
     refs = {}
     for kind, dim in (("joint", model.nq), ("cartesian", 3), ("force", 3)):
         if kind in sc.references:
@@ -114,6 +112,10 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
     plant, contact, refs, controller = world.plant, world.contact, world.references, world.controller
     model = plant.model
     needs_wrench = "wrench" in controller.law.NEEDS
+    free_wrench = None  # free space run as a node: its zero wrench, without reading the end effector
+    if contact is not None and contact.free_space:
+        free_wrench = np.zeros(6)
+        free_wrench.flags.writeable = False
     N = sc.steps
     writer = recorder = None
     topics = recorded_topics(world)
@@ -144,7 +146,8 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
             t_ns = o.t_ns
             t = T.seconds(t_ns)
             sampled = {kind: ref.sample(t) for kind, ref in refs.items()}
-            contact_w = contact.wrench_on_ee(o.ee_position, o.ee_twist[:3]) if contact is not None else None
+            contact_w = None if contact is None else free_wrench if free_wrench is not None else \
+                contact.wrench_on_ee(o.ee_position, o.ee_twist[:3])
             reference = References(joint=sampled.get("joint"), cartesian=sampled.get("cartesian"),
                                    force=sampled["force"][0] if "force" in sampled else None)
             tau = controller.step(t, State(o.q, o.qd), reference, o.ee_wrench if needs_wrench else None)

@@ -221,14 +221,16 @@ class Plant:
         """The contact wrench (on the end effector) to apply: non-finite is refused (zero applied),
         a force beyond max_contact_force is clamped to it (counted)."""
         w = np.asarray(wrench, dtype=float)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
-            self.counters.reject_wrench("non_finite" if w.shape == (6,) else "wrong_size")
-            raise CommandError("bad_wrench", f"contact wrench refused: {w.tolist()}")
-        f = float(np.linalg.norm(w[:3]))
-        if f > self.max_contact_force:
-            self.counters.clamped_wrenches += 1
-            w = w * (self.max_contact_force / f)
-        return w
+        if w.shape == (6,):
+            v = w.tolist()  # Python floats: the per-step check without numpy reductions
+            if math.isfinite(sum(v)) or all(map(math.isfinite, v)):  # (the sum of finite values can overflow)
+                f = math.hypot(v[0], v[1], v[2])
+                if f > self.max_contact_force:
+                    self.counters.clamped_wrenches += 1
+                    w = w * (self.max_contact_force / f)
+                return w
+        self.counters.reject_wrench("non_finite" if w.shape == (6,) else "wrong_size")
+        raise CommandError("bad_wrench", f"contact wrench refused: {w.tolist()}")
 
     def safe_torque(self) -> np.ndarray:
         """The safe hold: gravity compensation plus joint damping, τ = g(q) − D q̇, saturated."""
@@ -248,11 +250,10 @@ class Plant:
     def apply(self, tau: np.ndarray, contact_wrench: np.ndarray | None = None) -> None:
         """Hold τ (saturated) and the contact wrench for one period; advance k. Raises DivergenceError."""
         tau = self.saturate(tau)
-        if contact_wrench is None:
+        if contact_wrench is None or not any(contact_wrench.tolist()):  # free space, or a zero wrench (no -0.0)
             h_e, wrench = self._no_wrench, None
         else:
-            h_e = -contact_wrench  # h_e = −(environment on ee)
-            wrench = h_e if np.any(contact_wrench) else None
+            h_e = wrench = -contact_wrench  # h_e = −(environment on ee)
         try:
             q, qd = self.integrator.step(self.q, self.qd, tau, wrench)
         except DivergenceError as exc:

@@ -103,7 +103,8 @@ def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
         sub(T.CLOCK)
     if has_env:
         sub(T.EE_POSE)
-        sub(T.EE_TWIST)
+        if not world.contact.free_space:  # in free space the environment node reads no twist
+            sub(T.EE_TWIST)
         sub(T.CONTACT_WRENCH)
     if "wrench" in law_cls.NEEDS:
         sub(T.EE_WRENCH)
@@ -176,8 +177,9 @@ GRAPH_DISCOVERY_RANGE = "LOCALHOST"
 
 
 #: --placement (Linux). Lockstep: "auto" pins the plant-controller chain to one CPU and runs it under
-#: SCHED_BATCH, "pin" only pins. Realtime: "auto" runs the control loop under SCHED_FIFO (with a
-#: recorder, the chain pinned beside it). "off" leaves all to the scheduler.
+#: SCHED_BATCH, with the environment beside it under SCHED_FIFO; "pin" only pins. Realtime: "auto" runs
+#: the control loop under SCHED_FIFO (with a recorder, the chain pinned beside it). "off" leaves all to
+#: the scheduler.
 PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 #: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
@@ -201,6 +203,7 @@ class Placement:
     policy: str = "other"
     priority: int = 0  # SCHED_FIFO only
     fallback: str = ""  # SCHED_FIFO only: the policy where it is refused ("": none, the scheduler decides)
+    fallback_cpus: tuple[int, ...] = ()  # and the CPUs of that fallback (empty: the same CPUs)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"cpus": list(self.cpus), "policy": self.policy}
@@ -208,7 +211,12 @@ class Placement:
             out["priority"] = self.priority
         if self.fallback:
             out["fallback"] = self.fallback
+        if self.fallback_cpus:
+            out["fallback_cpus"] = list(self.fallback_cpus)
         return out
+
+    def fallback_placement(self) -> Placement | None:
+        return Placement(self.fallback_cpus or self.cpus, self.fallback) if self.fallback else None
 
 
 def role_of(node: NodeSpec) -> str:
@@ -226,7 +234,11 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     trajectory is off that chain (it answers /clock t_k with the references of t_(k+2)), so its work runs
     beside it, not in turn with it. "auto" also runs the chain under SCHED_BATCH: a process woken by a
     message does not preempt the one that is finishing its step, so each step runs through without
-    being cut off (fewer switches, warmer caches). make bench measures all three.
+    being cut off (fewer switches, warmer caches). And "auto" moves the environment off the chain, beside
+    it under SCHED_FIFO at its REALTIME_PRIORITY: its short answer then runs while the controller works,
+    and it is woken at once beside the busy recorder (under the default policy there it waited its turn:
+    README, Time). Where SCHED_FIFO is refused it runs on the chain
+    under SCHED_BATCH (its fallback). make bench measures all three.
 
     Realtime, "auto": the control loop runs under SCHED_FIFO (REALTIME_PRIORITY), so that its processes
     wake on time. Without a recorder it may use every CPU. With one, the chain (plant, controller,
@@ -257,7 +269,13 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
         return {}
     chain = Placement((allowed[-1],), "batch" if policy == "auto" and hasattr(os, "SCHED_BATCH") else "other")
     beside = Placement(allowed[:-1])
-    return {n.name: beside if role_of(n) in BESIDE_THE_CHAIN else chain for n in nodes}
+    where = {n.name: beside if role_of(n) in BESIDE_THE_CHAIN else chain for n in nodes}
+    if policy == "auto" and hasattr(os, "SCHED_FIFO"):
+        for n in nodes:
+            if role_of(n) == "environment":
+                where[n.name] = Placement(beside.cpus, "fifo", REALTIME_PRIORITY["environment"], chain.policy,
+                                          chain.cpus)
+    return where
 
 
 def place_process(pid: int, placement: Placement) -> None:
@@ -277,6 +295,20 @@ def place_process(pid: int, placement: Placement) -> None:
         except OSError:
             if i == 0:  # the process itself: the caller says so; a thread may have ended meanwhile
                 raise
+
+
+def place_fallback(pid: int, wanted: Placement) -> tuple[Placement | None, str]:
+    """After place_process(pid, wanted) was refused: its fallback, if it has one and that is allowed, and
+    where the process runs now (for the warning)."""
+    fallback = wanted.fallback_placement()
+    if fallback is not None:
+        try:
+            place_process(pid, fallback)
+            where = f" on CPU {', '.join(map(str, fallback.cpus))}" if fallback.cpus != wanted.cpus else ""
+            return fallback, f"it runs under SCHED_{fallback.policy.upper()}{where} instead"
+        except OSError:
+            pass
+    return None, "it runs where the scheduler puts it"
 
 
 def child_env(domain_id: int) -> dict[str, str]:
@@ -385,16 +417,10 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                     place_process(n.process.pid, where[n.name])
                 except OSError as exc:  # not fatal: the run goes on (on the fallback, or unplaced), and says so
                     wanted = where.pop(n.name)
-                    unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}"
-                    then = "it runs where the scheduler puts it"
-                    if wanted.fallback:
-                        fallback = Placement(wanted.cpus, wanted.fallback)
-                        try:
-                            place_process(n.process.pid, fallback)
-                            where[n.name], then = fallback, f"it runs under SCHED_{wanted.fallback.upper()} instead"
-                        except OSError:
-                            pass
-                    unplaced[n.name] += f"; {then}"
+                    fallback, then = place_fallback(n.process.pid, wanted)
+                    if fallback is not None:
+                        where[n.name] = fallback
+                    unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}; {then}"
                     print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
         while True:
@@ -518,9 +544,11 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
     p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
-                   help="lockstep on 2+ CPUs. auto: the plant, the controller and the environment on one CPU "
-                        "under SCHED_BATCH, the recorder and the trajectory on the others (the fastest: see README); "
-                        "pin: the same CPUs, default scheduling. realtime: auto runs the control loop under "
+                   help="lockstep on 2+ CPUs. auto: the plant and the controller on one CPU under SCHED_BATCH, "
+                        "the recorder, the trajectory and the environment (under SCHED_FIFO; refused: on the "
+                        "plant's CPU under SCHED_BATCH) on the others (the fastest: see README); pin: the plant, "
+                        "the controller and the environment on one CPU, the rest on the others, default "
+                        "scheduling. realtime: auto runs the control loop under "
                         "SCHED_FIFO (needs CAP_SYS_NICE; a warning says when it is refused); with a recorder, "
                         "the chain on one CPU and the recorder and the trajectory on the others (refused: the "
                         "chain under SCHED_BATCH); realtime with pin: nothing is placed. "

@@ -10,7 +10,7 @@
     initial: {q: [..], qd: [..]}   # or {position: [x, y, z], q_hint: [..]} solved by IK
     plant: {effort_limit: [..], watchdog_timeout: 0.05, max_contact_force: 1e4, safe_damping: [..]}
     reference: {joint: {...}, cartesian: {...}, force: {...}}   # rpr_sim.trajectories types
-    environment: {type: none}      # rpr_sim.contact types
+    environment: {type: none}      # rpr_sim.contact types; node: true runs the environment node for none too
     controller: {scheme: joint_pd_gravity, robot: <optional controller-side robot>, params: {...}}
     metrics: {settle_tolerance: 0.01, steady_state_window: 1.0}
 """
@@ -50,6 +50,7 @@ class Scenario:
     figure: str = ""
     figure_note: str = ""
     raw: dict[str, Any] = field(default_factory=dict)
+    environment_node: bool = False  # the environment runs as a node (for type none: answering zero wrenches)
 
     @property
     def period(self) -> float:
@@ -61,6 +62,14 @@ class Scenario:
 
     def section(self, key: str) -> Section:
         return Section(self.raw[key], file=self.file, path=key)
+
+    @property
+    def free_space(self) -> bool:
+        return self.environment.get("type", "none") == "none"
+
+    def contact_section(self) -> Section:
+        """The contact model's mapping (environment without ``node``), for rpr_sim.contact.contact_from_config."""
+        return Section(self.environment, file=self.file, path="environment")
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
@@ -129,8 +138,17 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             references[kind] = dict(rs.data[kind])
     rs.done()
     es = s.section("environment", {"type": "none"})
+    node = es.raw("node", None)
     contact_from_config(es)
-    environment = dict(es.data)
+    free_space = es.data.get("type") == "none"
+    if node is None:
+        node = not free_space
+    elif not isinstance(node, bool):
+        raise es.error("node", f"expected true or false, got {node!r}")
+    elif not node and not free_space:
+        raise es.error("node", f"a contact model ({es.data['type']}) runs in the environment node: "
+                               "node: false needs type: none")
+    environment = {k: v for k, v in es.data.items() if k != "node"}
     cs = s.section("controller")
     scheme = cs.string("scheme")
     controller_robot = cs.string("robot", robot_name)
@@ -163,8 +181,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
                     mode=mode, dt=dt, substeps=substeps, integrator=integrator, q0=q0, qd0=qd0, plant=plant,
                     references=references, environment=environment, scheme=scheme,
                     controller_robot=controller_robot, controller_params=params, metrics=metrics, figure=figure,
-                    figure_note=figure_note,
-                    raw=data)
+                    figure_note=figure_note, raw=data, environment_node=node)
 
 
 def list_scenarios() -> list[tuple[str, str]]:

@@ -90,9 +90,7 @@ def environment(sc):
     """The scenario's contact model, or None in free space."""
     from rpr_sim.contact import contact_from_config
 
-    if "environment" not in sc.raw or sc.environment.get("type", "none") == "none":
-        return None
-    return contact_from_config(sc.section("environment"))
+    return None if sc.free_space else contact_from_config(sc.contact_section())
 
 
 def window_of(sc, options: dict[str, Any]) -> float:

@@ -1,7 +1,8 @@
 """environment: the contact model of the scenario (rpr_sim.contact), from /ee_pose and /ee_twist to
 /contact_wrench, the wrench the environment applies on the end effector, stamped with the state's step.
-At start it publishes /environment/markers once (transient local): the contact plane and its spring axis
-(rpr_interfaces.markers)."""
+In free space (contact type none) the wrench is zero wherever the end effector is: the node then answers
+each /ee_pose at once and does not subscribe to /ee_twist. At start it publishes /environment/markers
+once (transient local): the contact plane and its spring axis (rpr_interfaces.markers)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from rpr_sim.nodes.common import Param, make_node_class, run_node
 PROG = "environment"
 DESCRIPTION = __doc__
 TOPICS_HELP = """  publishes  /contact_wrench /environment/markers (transient local, once)
-  subscribes /ee_pose /ee_twist"""
+  subscribes /ee_pose /ee_twist (not in free space: type none)"""
 PARAMS = (
     Param("contact", "{type: none}", "the contact model as a YAML mapping, e.g. "
           "'{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000}' (see rpr_sim.contact)"),
@@ -39,6 +40,7 @@ def parse_contact(text: str):
 
 def build_node():
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from rclpy.serialization import deserialize_message
     from visualization_msgs.msg import MarkerArray
 
     from rpr_interfaces import convert as C
@@ -58,13 +60,17 @@ def build_node():
             self.pose: dict[int, np.ndarray] = {}
             self.twist: dict[int, np.ndarray] = {}
             self.published = 0
+            self.malformed_inputs = 0
 
         def start(self, executor) -> None:
             q = C.qos()
             self.pub = self.create_publisher(WrenchStamped, T.CONTACT_WRENCH, q)
             self.wrench_bytes = W.SixBytes()
-            subs = {T.EE_POSE: self.create_subscription(PoseStamped, T.EE_POSE, self.on_pose, q),
-                    T.EE_TWIST: self.create_subscription(TwistStamped, T.EE_TWIST, self.on_twist, q)}
+            # the plant's layouts, read by one unpack (wire.FixedLayoutReader); any other is read in full
+            self.read_pose, self.read_twist = W.PoseBytes().reader(), W.SixBytes().reader()
+            subs = {T.EE_POSE: self.create_subscription(PoseStamped, T.EE_POSE, self.on_pose, q, raw=True)}
+            if not self.model.free_space:  # free space: the wrench needs no twist
+                subs[T.EE_TWIST] = self.create_subscription(TwistStamped, T.EE_TWIST, self.on_twist, q, raw=True)
             self.markers_pub = self.latched_publisher(MarkerArray, T.ENVIRONMENT_MARKERS)
             self.markers_pub.publish(MK.encode(MK.environment_markers(self.model.describe())))  # CDR bytes
             self.wait_until_matched(executor, {T.CONTACT_WRENCH: self.pub, T.ENVIRONMENT_MARKERS: self.markers_pub},
@@ -72,29 +78,60 @@ def build_node():
             self.get_logger().info(f"contact model: {self.model.describe()}")
             self.announce_ready()
 
-        def on_pose(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
+        def read_full(self, data: bytes, msg_type, topic: str):
+            """A message in another layout than the plant's, or None (refused, counted, logged)."""
+            try:
+                return deserialize_message(data, msg_type)
+            except Exception as exc:  # rclpy raises its RMWError on a buffer that is not msg_type
+                self.malformed_inputs += 1
+                self.get_logger().warning(f"{topic} message refused: {str(exc).split(', at ')[0]} "
+                                          f"({self.malformed_inputs} so far)", throttle_duration_sec=1.0)
+                return None
+
+        def on_pose(self, data: bytes) -> None:
+            fast = self.read_pose(data)
+            if fast is not None:
+                t, p = fast[0], np.array(fast[1][0][:3])
+            else:
+                if (msg := self.read_full(data, PoseStamped, T.EE_POSE)) is None:
+                    return
+                t, p = C.stamp_ns(msg.header.stamp), C.point_array(msg.pose.position)
             self.set_sim_time(t)
-            self.pose[t] = C.point_array(msg.pose.position)
+            if self.model.free_space:  # the wrench is zero wherever the end effector is: no twist to wait for
+                self.answer(t, p, np.zeros(3))
+                return
+            self.pose[t] = p
             self.respond(t)
 
-        def on_twist(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            self.twist[t] = C.point_array(msg.twist.linear)
+        def on_twist(self, data: bytes) -> None:
+            fast = self.read_twist(data)
+            if fast is not None:
+                t, v = fast[0], np.array(fast[1][0][:3])
+            else:
+                if (msg := self.read_full(data, TwistStamped, T.EE_TWIST)) is None:
+                    return
+                t, v = C.stamp_ns(msg.header.stamp), C.point_array(msg.twist.linear)
+            self.twist[t] = v
             self.respond(t)
 
         def respond(self, t: int) -> None:
-            if not self.live:  # restarted in realtime: nothing before the recorder is matched too
+            if t in self.pose and t in self.twist:
+                self.answer(t, self.pose.pop(t), self.twist.pop(t))
+            elif not self.live:
                 self.pose.pop(t, None)
                 self.twist.pop(t, None)
+
+        def answer(self, t: int, p: np.ndarray, v: np.ndarray) -> None:
+            if not self.live:  # restarted in realtime: nothing before the recorder is matched too
                 return
-            if t in self.pose and t in self.twist:
-                w = self.model.wrench_on_ee(self.pose.pop(t), self.twist.pop(t))
-                self.pub.publish(self.wrench_bytes(t, w))  # serialised bytes (wire.py), as core_loop records
-                self.published += 1
+            w = self.model.wrench_on_ee(p, v)
+            self.pub.publish(self.wrench_bytes(t, w))  # serialised bytes (wire.py), as core_loop records
+            self.published += 1
 
         def finish(self) -> None:
             self.summary["published"] = {T.CONTACT_WRENCH: self.published, T.ENVIRONMENT_MARKERS: 1}
+            self.summary["fixed_layout_reads"] = {T.EE_POSE: self.read_pose.hits, T.EE_TWIST: self.read_twist.hits}
+            self.summary["malformed_inputs"] = self.malformed_inputs
 
     return EnvironmentNode()
 

@@ -52,6 +52,7 @@ PARAMS = (
 def build_node():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -165,8 +166,9 @@ def build_node():
             subs = {T.EFFORT_COMMAND: self.create_subscription(JointState, T.EFFORT_COMMAND, self.on_command, q,
                                                                raw=True)}  # read by wire.read_joint_state
             if self.use_contact:
+                self.read_contact = W.SixBytes().reader()  # the environment node's layout
                 subs[T.CONTACT_WRENCH] = self.create_subscription(WrenchStamped, T.CONTACT_WRENCH,
-                                                                  self.on_contact, q)
+                                                                  self.on_contact, q, raw=True)
             from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
             self.create_subscription(String, T.READY, self.on_ready,
@@ -309,17 +311,28 @@ def build_node():
                 self.plant.counters.safe_hold_steps += 1
             self.try_step()
 
-        def on_contact(self, msg) -> None:
-            k = C.stamp_ns(msg.header.stamp) // self.plant.period_ns
-            w = C.wrench_array(msg)
+        def on_contact(self, data: bytes) -> None:
+            fast = self.read_contact(data)  # one unpack for the environment node's layout
+            if fast is not None:
+                t_ns, given = fast[0], np.array(fast[1][0])
+            else:
+                try:
+                    msg = deserialize_message(data, WrenchStamped)
+                except Exception as exc:  # rclpy's RMWError: not a WrenchStamped
+                    self.plant.counters.reject_wrench("malformed")
+                    self.warn("contact.malformed", f"contact wrench refused (malformed) at step {self.plant.k}: "
+                              f"{str(exc).split(', at ')[0]}")
+                    return
+                t_ns, given = C.stamp_ns(msg.header.stamp), C.wrench_array(msg)
+            k = t_ns // self.plant.period_ns
             clamped = self.plant.counters.clamped_wrenches
             try:
-                w = self.plant.check_contact(w)
+                w = self.plant.check_contact(given)
             except CommandError as exc:
                 self.warn("contact.refused", f"{exc} at step {self.plant.k}: zero wrench applied")
                 w = np.zeros(6)
             if self.plant.counters.clamped_wrenches > clamped:
-                self.warn("contact.clamped", f"contact force {np.linalg.norm(C.wrench_array(msg)[:3]):.6g} N "
+                self.warn("contact.clamped", f"contact force {np.linalg.norm(given[:3]):.6g} N "
                           f"clamped to max_contact_force {self.plant.max_contact_force:g} N at step {self.plant.k}")
             if self.realtime:
                 self.latest_contact = w
@@ -412,7 +425,9 @@ def build_node():
                                                T.PLANT_DIAGNOSTICS: self.diagnostics_published},
                                  "counters": self.counters(window=False),
                                  # commands read by the fixed-layout fast path (the rest: read in full)
-                                 "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits},
+                                 "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits,
+                                                        **({T.CONTACT_WRENCH: self.read_contact.hits}
+                                                           if self.use_contact else {})},
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})
 

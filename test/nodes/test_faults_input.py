@@ -211,7 +211,12 @@ def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_abs
             return
         if k == 40:  # stamped with the previous step: refused, then the right one arrives
             contact_pub.publish(C.wrench_stamped(t - PERIOD, normal))
-        contact_pub.publish(C.wrench_stamped(t, faults.get(k, normal)))
+        if k == 50:  # serialised bytes that are no WrenchStamped: refused, then the right one arrives
+            contact_pub.publish(b"\x00\x01\x00\x00\x07\x00")
+        wrench = C.wrench_stamped(t, faults.get(k, normal))
+        if k % 2:  # another frame than the environment node's: not its layout, read in full
+            wrench.header.frame_id = "world"
+        contact_pub.publish(wrench)
         cmd_pub.publish(C.joint_state(t, names, None, None, model.gravity(np.array(msg.position))))
 
     plant, _ = start_plant_as_controller(
@@ -220,14 +225,19 @@ def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_abs
     ros.wait_for([ros.got(T.EE_WRENCH, steps + 1), ros.status_is("done")], timeout=120)
     assert ros.stop_all() == {"plant": 0}, ros.tails()
 
-    c = plant.summary()["counters"]
+    summary = plant.summary()
+    c = summary["counters"]
     assert c["rejected_wrenches.non_finite"] == 2 and c["rejected_wrenches.wrong_stamp"] == 1, c
-    assert c["rejected_wrenches"] == 3 and c["clamped_wrenches"] == 1, c
+    assert c["rejected_wrenches.malformed"] == 1, c
+    assert c["rejected_wrenches"] == 4 and c["clamped_wrenches"] == 1, c
+    # the even steps and the misstamped one (k = 40) came in the environment node's layout
+    assert summary["fixed_layout_reads"][T.CONTACT_WRENCH] == steps // 2 + 1
     log = plant.output()
     assert "contact wrench refused: [nan, 0.0, 0.0, 0.0, 0.0, 0.0] at step 10: zero wrench applied" in log, log
     assert "contact wrench refused: [0.0, 0.0, 0.0, 0.0, inf, 0.0] at step 20" in log, log
     assert "contact force 1e+09 N clamped to max_contact_force 50 N at step 30" in log, log
     assert "contact wrench stamped step 39 refused at step 40" in log, log
+    assert "contact wrench refused (malformed) at step 50: failed to deserialize ROS message" in log, log
     # the F/T sensor of state k+1 shows h_e = -(what was applied over step k)
     sensed = {C.stamp_ns(m.header.stamp) // PERIOD: C.wrench_array(m) for m in ros.messages[T.EE_WRENCH]}
     for k in range(steps):
@@ -331,6 +341,10 @@ SCENARIO_CASES = [
     ("out_of_range", lambda s: s.replace("dt: 0.001", "dt: 5.0"), ["key 'physics.dt'", "expected a number <= 0.1"]),
     ("wrong_length", lambda s: s.replace("initial: {q: [0.0, 0.0, 0.0]}", "initial: {q: [0.0, 0.0]}"),
      ["key 'initial.q'", "expected 3 numbers, got 2"]),
+    ("environment_node_not_a_bool", lambda s: s + "environment: {type: none, node: 1}\n",
+     ["key 'environment.node'", "expected true or false, got 1"]),
+    ("environment_node_off_with_contact", lambda s: s + "environment: {type: spring_plane, axis: z, side: -1, "
+     "position: 0.5, stiffness: 1000, node: false}\n", ["key 'environment.node'", "node: false needs type: none"]),
 ]
 
 

@@ -133,6 +133,68 @@ def test_placement_auto_puts_plant_and_controller_on_one_cpu_under_sched_batch_r
     assert info_b["placement"] == {} and reported[b] == dict.fromkeys(reported[b], unplaced)
 
 
+def fifo_permitted() -> bool:
+    import subprocess
+    import sys
+
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("fifo", ["as_permitted", "refused"])
+def test_placement_auto_runs_the_environment_beside_the_chain_under_sched_fifo_or_on_the_chain_where_refused(
+        tmp_path, demo_yaml, monkeypatch, capsys, fifo):
+    """Lockstep --placement auto with an environment node (free space run as a node): the environment on
+    the other CPUs under SCHED_FIFO; where SCHED_FIFO is refused, on the chain under SCHED_BATCH, named in
+    a warning. Either way the bag is core_loop's, message for message."""
+    import errno
+
+    import rpr_sim.runner as runner
+
+    cpus = sorted(os.sched_getaffinity(0))
+    permitted = fifo_permitted() and fifo == "as_permitted"
+    if fifo == "refused":
+        real = runner.place_process
+
+        def refuse_fifo(pid, placement):
+            if placement.policy == "fifo":
+                raise PermissionError(errno.EPERM, "Operation not permitted")
+            real(pid, placement)
+
+        monkeypatch.setattr(runner, "place_process", refuse_fifo)  # what an unprivileged user gets
+    scenario = demo_yaml(tmp_path, 0.5, name="demo_env_node", environment={"type": "none", "node": True})
+    info = run_scenario(str(scenario), tmp_path / "graph", None, False, quiet=True, figures=False)
+    reported = {p.stem: json.loads(p.read_text())["placement"]
+                for p in (tmp_path / "graph" / "summaries").glob("*.json")}
+    assert sorted(reported) == ["environment", "joint_pd_gravity", "plant", "recorder", "trajectory"]
+    refused = info.get("placement_refused", {})
+    if len(cpus) < 2:
+        assert info["placement"] == {} and not refused
+    elif permitted:
+        assert reported["environment"] == {"cpus": cpus[:-1], "policies": ["fifo"]}, reported
+        assert info["placement"]["environment"] == {"cpus": cpus[:-1], "policy": "fifo",
+                                                    "priority": runner.REALTIME_PRIORITY["environment"],
+                                                    "fallback": "batch", "fallback_cpus": cpus[-1:]}
+        assert not refused
+    else:
+        assert reported["environment"] == {"cpus": cpus[-1:], "policies": ["batch"]}, reported
+        assert sorted(refused) == ["environment"], refused
+        assert f"runs under SCHED_BATCH on CPU {cpus[-1]} instead" in refused["environment"], refused
+        assert "rpr-run: warning: cannot place environment" in capsys.readouterr().err
+    if len(cpus) >= 2:
+        for n in ("plant", "joint_pd_gravity"):
+            assert reported[n] == {"cpus": cpus[-1:], "policies": ["batch"]}, reported
+    inproc = run_scenario(str(scenario), tmp_path / "in_process", None, True, quiet=True, figures=False)
+    assert inproc["mode"] == "in-process"
+    counts = metadata_counts(tmp_path / "graph" / "bag")
+    assert counts == metadata_counts(tmp_path / "in_process" / "bag")
+    assert counts[T.CONTACT_WRENCH] == counts[T.JOINT_STATES] == 501
+    graph, core = raw_messages(tmp_path / "graph" / "bag"), raw_messages(tmp_path / "in_process" / "bag")
+    for topic in (T.JOINT_STATES, T.CONTACT_WRENCH, T.EE_WRENCH, T.EFFORT_COMMAND):
+        assert [m[2] for m in graph[topic]] == [m[2] for m in core[topic]], topic
+
+
 @pytest.mark.ros
 def test_node_graph_matches_core_loop_on_every_joint_and_step(demo_runs):
     (graph, _), (inproc, info) = demo_runs["graph_a"], demo_runs["in_process"]

@@ -229,6 +229,10 @@ def test_environment_answers_pose_and_twist_with_the_contact_wrench_of_the_same_
     for i, (t, p, v) in enumerate(cases):  # pose first, then twist first: the node pairs them by stamp
         pose = C.pose_stamped(t, p, np.array([0.0, 0.0, 0.0, 1.0]))
         twist = C.twist_stamped(t, np.r_[v, 0.0, 0.0, 0.0])
+        if i % 3 == 0:  # another frame than the plant's: not its layout, so read in full
+            pose.header.frame_id = twist.header.frame_id = "tool0"
+        if i == 7:
+            pose_pub.publish(b"\x00\x01\x00\x00\x07\x00")  # serialised bytes: a PoseStamped cut short
         for msg, pub in ((pose, pose_pub), (twist, twist_pub))[:: 1 if i % 2 else -1]:
             pub.publish(msg)
     ros.wait_for(ros.got(T.CONTACT_WRENCH, len(cases)))
@@ -244,6 +248,13 @@ def test_environment_answers_pose_and_twist_with_the_contact_wrench_of_the_same_
         in_contact += bool(np.any(expected))
     assert 0 < in_contact < len(cases), "the cases should cover free space and contact"
     assert ros.stop_all() == {"environment": 0}, ros.tails()
+    summary = ros.procs[0].summary()
+    fast = len([i for i in range(len(cases)) if i % 3])  # the plant's layout: one unpack (wire.FixedLayoutReader)
+    assert summary["fixed_layout_reads"] == {T.EE_POSE: fast, T.EE_TWIST: fast}
+    assert summary["malformed_inputs"] == 1
+    log = ros.procs[0].output()
+    assert "/ee_pose message refused: failed to deserialize ROS message" in log and "(1 so far)" in log, log
+    assert "Traceback" not in log
 
 
 @pytest.mark.ros

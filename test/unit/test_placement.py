@@ -18,9 +18,17 @@ def test_lockstep_puts_the_chain_on_the_last_cpu_and_the_recorder_and_trajectory
                                                                                              chain, beside):
     where = placement_of(NODES, "lockstep", policy, cpus=cpus)
     chained = Placement(chain, "batch" if batch else "other")
-    assert where == {"plant": chained, "force_control": chained, "environment": chained,
+    # auto: the environment beside the chain under SCHED_FIFO, falling back to the chain under SCHED_BATCH
+    environment = Placement(beside, "fifo", REALTIME_PRIORITY["environment"], "batch", chain) if batch else chained
+    assert where == {"plant": chained, "force_control": chained, "environment": environment,
                      "recorder": Placement(beside), "trajectory": Placement(beside)}
     assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "batch" if batch else "other"}
+    if batch:
+        assert where["environment"].as_dict() == {"cpus": list(beside), "policy": "fifo", "fallback": "batch",
+                                                  "priority": REALTIME_PRIORITY["environment"],
+                                                  "fallback_cpus": list(chain)}
+        assert where["environment"].fallback_placement() == chained
+    assert where["plant"].fallback_placement() is None
 
 
 @pytest.mark.parametrize("mode, policy, cpus", [("realtime", "pin", [0, 1]), ("realtime", "off", [0, 1]),
@@ -39,6 +47,7 @@ def test_realtime_with_a_recorder_runs_the_chain_under_sched_fifo_on_the_last_cp
     assert where == {**fifo, "recorder": Placement(beside), "trajectory": Placement(beside)}
     assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "fifo", "priority": REALTIME_PRIORITY["plant"],
                                         "fallback": "batch"}
+    assert where["plant"].fallback_placement() == Placement(chain, "batch")  # on the same CPU
     assert placement_of(NODES, "realtime", "auto", cpus=[3]) == {}  # one CPU: nothing to keep apart
 
 

@@ -38,9 +38,19 @@ def test_contact_wrench_checks() -> None:
     p = Plant(load_robot("rpr"), np.zeros(3), np.zeros(3), dt=0.001, max_contact_force=100.0)
     with pytest.raises(CommandError):
         p.check_contact(np.array([np.nan, 0, 0, 0, 0, 0]))
+    with pytest.raises(CommandError):
+        p.check_contact(np.array([0, 0, 0, 0, 0, -np.inf]))
+    with pytest.raises(CommandError):
+        p.check_contact(np.zeros(3))
+    assert p.counters.rejected_wrenches == {"non_finite": 2, "wrong_size": 1}
     w = p.check_contact(np.array([300.0, 400.0, 0, 0, 0, 0]))
     assert np.linalg.norm(w[:3]) == pytest.approx(100.0)
     assert p.counters.clamped_wrenches == 1
+    w = p.check_contact(np.array([1e308, 1e308, 0, 0, 0, 1e308]))  # finite, though the sum overflows
+    assert np.linalg.norm(w[:3]) == pytest.approx(100.0) and w[0] == w[1] and w[5] == pytest.approx(100 / 2**0.5)
+    assert p.counters.clamped_wrenches == 2 and sum(p.counters.rejected_wrenches.values()) == 3
+    small = np.array([3.0, -4.0, 0.0, 0.1, 0.2, 0.3])
+    assert p.check_contact(small) is small  # within the bound: as given, no copy
     with pytest.raises(CommandError, match="joint names"):
         p.check_command(np.zeros(3), ["a", "b", "c"])
 
