@@ -272,8 +272,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     nodes = graph_spec(sc, work / "spec", "lockstep", record=True)
     procs = len(nodes)
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
-    mirrored = procs == 4 and [n.name for n in nodes if n.name not in ("plant", "recorder")] == ["trajectory",
-                                                                                                 sc.scheme]
+    chain = sorted(n.name for n in nodes if n.name not in ("plant", "recorder"))
+    mirrored = chain in (sorted(["trajectory", sc.scheme]), sorted(["trajectory", "environment", sc.scheme]))
     # The ceiling under every --placement (auto: the control-loop stand-ins on one CPU under SCHED_BATCH;
     # pin: the same CPUs; off: the scheduler's), and the fastest of them is the ceiling. The traffic
     # diagnostics are placed as the graph is (auto).
@@ -283,9 +283,13 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
         variants += ["traffic@auto", "traffic_prefetch@auto"]
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
 
+    # the minimal ceiling's responders are placed as the graph's nodes they stand in for
+    placed_as = [n.exe for n in nodes if n.name not in ("plant", "recorder")]
+
     def ceiling_run(v: str) -> dict[str, Any]:
         variant, _, placement = v.partition("@")
-        return run_ceiling(variant, procs, sc.steps, work / "ceiling" / placement, placement=placement)
+        return run_ceiling(variant, procs, sc.steps, work / "ceiling" / placement, placement=placement,
+                           placed_as=placed_as)
 
     for v in variants:  # before the graph run, and again after it: a busy moment shows as a spread
         runs[v].append(ceiling_run(v))
@@ -355,9 +359,9 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
                f"{', '.join(_n(pr['graph'].get('steps_per_s')) for pr in pairs)}, ceiling "
                f"{', '.join(_n(pr['ceiling'].get('steps_per_s')) for pr in pairs)} steps/s (medians shown); "
                f"steady rate (10-90% of the run, from /plant/diagnostics), "
-               f"placed as rpr-run places it "
-               f"(--placement auto: plant and controller on one CPU under SCHED_BATCH, the recorder and the "
-               f"trajectory on the other); "
+               f"placed as rpr-run places it (--placement auto: plant and controller on one CPU under "
+               f"SCHED_BATCH; the recorder, the trajectory and, under SCHED_FIFO, the environment on the other); "
+               f"the ceiling's stand-ins placed as the nodes they stand in for; "
                f"ceiling: its fastest placement, {res['ceiling_placement']}; runs before/after by placement "
                + "; ".join(f"{p} {', '.join(_n(x) for x in xs)}" for p, xs in res["ceiling_by_placement"].items())
                + (f"; ceiling recorder LOST {lost}" if lost else "; ceiling recorder got every message")
@@ -417,7 +421,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     if traffic and traffic.get("steps_per_s"):
         t = traffic["steps_per_s"]
         pub = {topic: us for role in traffic.get("publish_us", {}).values() for topic, us in role.items()}
-        table.add("2", "(diagnostic) same-traffic stand-ins: the graph's 9 core topics, types, dependencies; no work",
+        table.add("2", f"(diagnostic) same-traffic stand-ins: the graph's {len(traffic.get('published', {}))} core "
+                  "topics, types, dependencies; no work",
                   _n(rate), _n(t), _x(rate / t if rate else None), "(info)", "-",
                   f"ceiling {_n(ceiling)} -> same traffic {_n(t)} (runs "
                   f"{', '.join(_n(x) for x in traffic['steps_per_s_runs'])}) -> real graph {_n(rate)} steps/s; "

@@ -7,12 +7,15 @@ QoS (``rpr_interfaces.convert.qos()``):
 
 - ``minimal`` (the ceiling of the target): the plant stand-in publishes one 3-joint JointState per
   step; each responder answers it with one JointState stamped the same; the plant advances once every
-  answer of step k is in. The recorder stand-in subscribes (raw) to every topic and counts.
+  answer of step k is in. The recorder stand-in subscribes (raw) to every topic and counts. Each
+  responder is placed (``--placement``) as the graph's node it stands in for (``placed_as``).
 - ``traffic`` (a diagnostic, not a target): the same processes with the real graph's topics, types,
   message sizes and dependencies: the plant stand-in publishes /clock, /joint_states, /ee_pose,
   /ee_twist, /ee_wrench each step (/plant/diagnostics every 100), a trajectory stand-in answers /clock
   with /joint_reference, a controller stand-in answers once /joint_states and /joint_reference of step
-  k are in with /effort_command and /controller/state. Pre-encoded messages, stamps patched in place,
+  k are in with /effort_command and /controller/state, and (when the graph has an environment node) an
+  environment stand-in answers /ee_pose and /ee_twist with /contact_wrench, which the plant stand-in
+  waits for as well. Pre-encoded messages, stamps patched in place,
   raw subscriptions: no physics, no law, no conversion. ``minimal`` → ``traffic`` is what the message
   pattern costs; ``traffic`` → the real graph is the Python work inside the nodes.
 - ``traffic_prefetch`` (a diagnostic): ``traffic`` with the trajectory hop off the critical path: the
@@ -74,6 +77,8 @@ def _templates() -> dict[str, tuple[str, bytes]]:
                      {"header": hdr(), "pose": {"position": v3, "orientation": (0.1, 0.2, 0.3, 0.9)}}),
         "/ee_twist": ("geometry_msgs/msg/TwistStamped", {"header": hdr(), "twist": {"linear": v3, "angular": v3}}),
         "/ee_wrench": ("geometry_msgs/msg/WrenchStamped", {"header": hdr(), "wrench": {"force": v3, "torque": v3}}),
+        "/contact_wrench": ("geometry_msgs/msg/WrenchStamped",
+                            {"header": hdr(), "wrench": {"force": v3, "torque": v3}}),
         "/plant/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", {"header": hdr(""), "status": [{
             "level": 0, "name": "plant", "message": "running", "hardware_id": "rpr", "values": diag_values}]}),
         "/joint_reference": ("trajectory_msgs/msg/JointTrajectory", {
@@ -124,12 +129,19 @@ def _topology(variant: str, responders: int) -> dict[str, Any]:
                 "responders": [{"name": f"responder{i}", "waits": ["/bench/tick"], "pub": [answers[i]]}
                                for i in range(responders)]}
     if variant in ("traffic", "traffic_prefetch"):
-        if responders != 2:
-            raise ValueError("the traffic variant mirrors the bench graph: a trajectory and a controller")
-        return {"plant_pub": list(TRAFFIC_PLANT), "plant_waits": ["/effort_command"], "all": list(TRAFFIC_ALL),
-                "responders": [{"name": "trajectory", "waits": ["/clock"], "pub": ["/joint_reference"]},
-                               {"name": "controller", "waits": ["/joint_states", "/joint_reference"],
-                                "pub": ["/effort_command", "/controller/state"]}]}
+        if responders not in (2, 3):
+            raise ValueError("the traffic variant mirrors the bench graph: a trajectory, a controller and "
+                             f"optionally an environment (2 or 3 responders, not {responders})")
+        chain = [{"name": "trajectory", "waits": ["/clock"], "pub": ["/joint_reference"]},
+                 {"name": "controller", "waits": ["/joint_states", "/joint_reference"],
+                  "pub": ["/effort_command", "/controller/state"]}]
+        plant_waits, everything = ["/effort_command"], list(TRAFFIC_ALL)
+        if responders == 3:  # the environment node: /ee_pose and /ee_twist of step k -> /contact_wrench k
+            chain.append({"name": "environment", "waits": ["/ee_pose", "/ee_twist"], "pub": ["/contact_wrench"]})
+            plant_waits.append("/contact_wrench")
+            everything.append("/contact_wrench")
+        return {"plant_pub": list(TRAFFIC_PLANT), "plant_waits": plant_waits, "all": everything,
+                "responders": chain}
     raise ValueError(f"unknown variant {variant}")
 
 
@@ -368,20 +380,26 @@ def _free_domain() -> int:
 
 
 def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout: float = 120.0,
-                placement: str = "off") -> dict[str, Any]:
+                placement: str = "off", placed_as: list[str] | None = None) -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect.
-    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of), by role name: the plant and the
-    responders play the chain, the recorder the recorder; in the traffic variants the stand-in named
-    trajectory is placed as the trajectory node is."""
+    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of), by role: the plant stand-in as
+    the plant, the recorder's as the recorder. The minimal variant's responders are placed as the
+    executables in ``placed_as`` (the graph's nodes besides the plant and the recorder, in order; without
+    it, as controllers, on the chain); the traffic variants' stand-ins as the roles they are named after."""
     from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import NodeSpec, child_env, place_process, placement_of, stop_process
+    from rpr_sim.runner import NodeSpec, child_env, place_fallback, place_process, placement_of, stop_process
 
     responders = processes - 2
     if responders < 1:
         raise ValueError("a ceiling needs at least 3 processes (plant, a responder, the recorder)")
     topo = _topology(variant, responders)
     roles = ["recorder", *(r["name"] for r in topo["responders"]), "plant"]
-    where = placement_of([NodeSpec(r, r, {}) for r in roles], "lockstep", placement)
+    exe = {r: r for r in roles}
+    if variant == "minimal" and placed_as is not None:
+        if len(placed_as) != responders:
+            raise ValueError(f"placed_as names {len(placed_as)} executables for {responders} responders")
+        exe.update({r["name"]: e for r, e in zip(topo["responders"], placed_as, strict=True)})
+    where = placement_of([NodeSpec(r, exe[r], {}) for r in roles], "lockstep", placement)
     workdir.mkdir(parents=True, exist_ok=True)
     claim = claim_domain()
     env = child_env(claim.domain_id)
@@ -399,7 +417,14 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
                  str(responders), "--steps", str(steps), "--summary", str(workdir / f"{variant}_{role}.json")],
                 cwd=REPO, env=env, stdout=logs[role], stderr=subprocess.STDOUT, start_new_session=True)
             if role in where:
-                place_process(procs[role].pid, where[role])
+                try:
+                    place_process(procs[role].pid, where[role])
+                except OSError:  # SCHED_FIFO refused: its fallback, as rpr-run does
+                    fallback, _ = place_fallback(procs[role].pid, where[role])
+                    if fallback is None:
+                        del where[role]
+                    else:
+                        where[role] = fallback
         plant_summary = workdir / f"{variant}_plant.json"
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and procs["plant"].poll() is None and not plant_summary.exists():
