@@ -78,24 +78,26 @@ def build_node():
             self.get_logger().info(f"contact model: {self.model.describe()}")
             self.announce_ready()
 
-        def read_full(self, data: bytes, msg_type, topic: str):
-            """A message in another layout than the plant's, or None (refused, counted, logged)."""
+        def read_input(self, data: bytes, reader, msg_type, topic: str, vector) -> tuple[int, np.ndarray] | None:
+            """(stamp ns, the 3-vector) of /ee_pose or /ee_twist: one unpack for the plant's layout, any other
+            read in full; None for a buffer that is no msg_type (refused, counted, logged)."""
+            fast = reader(data)
+            if fast is not None:
+                return fast[0], np.array(fast[1][0][:3])
             try:
-                return deserialize_message(data, msg_type)
+                msg = deserialize_message(data, msg_type)
             except Exception as exc:  # rclpy raises its RMWError on a buffer that is not msg_type
                 self.malformed_inputs += 1
                 self.get_logger().warning(f"{topic} message refused: {str(exc).split(', at ')[0]} "
                                           f"({self.malformed_inputs} so far)", throttle_duration_sec=1.0)
                 return None
+            return C.stamp_ns(msg.header.stamp), C.point_array(vector(msg))
 
         def on_pose(self, data: bytes) -> None:
-            fast = self.read_pose(data)
-            if fast is not None:
-                t, p = fast[0], np.array(fast[1][0][:3])
-            else:
-                if (msg := self.read_full(data, PoseStamped, T.EE_POSE)) is None:
-                    return
-                t, p = C.stamp_ns(msg.header.stamp), C.point_array(msg.pose.position)
+            got = self.read_input(data, self.read_pose, PoseStamped, T.EE_POSE, lambda m: m.pose.position)
+            if got is None:
+                return
+            t, p = got
             self.set_sim_time(t)
             if self.model.free_space:  # the wrench is zero wherever the end effector is: no twist to wait for
                 self.answer(t, p, np.zeros(3))
@@ -104,13 +106,10 @@ def build_node():
             self.respond(t)
 
         def on_twist(self, data: bytes) -> None:
-            fast = self.read_twist(data)
-            if fast is not None:
-                t, v = fast[0], np.array(fast[1][0][:3])
-            else:
-                if (msg := self.read_full(data, TwistStamped, T.EE_TWIST)) is None:
-                    return
-                t, v = C.stamp_ns(msg.header.stamp), C.point_array(msg.twist.linear)
+            got = self.read_input(data, self.read_twist, TwistStamped, T.EE_TWIST, lambda m: m.twist.linear)
+            if got is None:
+                return
+            t, v = got
             self.twist[t] = v
             self.respond(t)
 

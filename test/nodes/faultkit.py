@@ -225,3 +225,26 @@ def launch_graph(ros, scenario: Path, mode: str, *, overrides: dict[str, dict[st
             continue
         procs[n.name] = ros.launch(n.exe, {**n.params, **(overrides or {}).get(n.name, {})}, name=n.name)
     return sc, procs
+
+
+# --- scheduling -----------------------------------------------------------------------------------------
+def fifo_permitted() -> bool:
+    """Whether a process started here may run under SCHED_FIFO (root, CAP_SYS_NICE or an RLIMIT_RTPRIO)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+def refuse_sched_fifo(monkeypatch) -> None:
+    """rpr-run's placement as an unprivileged user gets it: SCHED_FIFO refused (EPERM), the rest applied."""
+    import errno
+
+    import rpr_sim.runner as runner
+
+    real = runner.place_process
+
+    def refuse_fifo(pid, placement):
+        if placement.policy == "fifo":
+            raise PermissionError(errno.EPERM, "Operation not permitted")
+        real(pid, placement)
+
+    monkeypatch.setattr(runner, "place_process", refuse_fifo)

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from faultkit import fifo_permitted, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
 from rpr_sim.report import load_run
@@ -133,14 +134,6 @@ def test_placement_auto_puts_plant_and_controller_on_one_cpu_under_sched_batch_r
     assert info_b["placement"] == {} and reported[b] == dict.fromkeys(reported[b], unplaced)
 
 
-def fifo_permitted() -> bool:
-    import subprocess
-    import sys
-
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
-
-
 @pytest.mark.ros
 @pytest.mark.parametrize("fifo", ["as_permitted", "refused"])
 def test_placement_auto_runs_the_environment_beside_the_chain_under_sched_fifo_or_on_the_chain_where_refused(
@@ -148,21 +141,12 @@ def test_placement_auto_runs_the_environment_beside_the_chain_under_sched_fifo_o
     """Lockstep --placement auto with an environment node (free space run as a node): the environment on
     the other CPUs under SCHED_FIFO; where SCHED_FIFO is refused, on the chain under SCHED_BATCH, named in
     a warning. Either way the bag is core_loop's, message for message."""
-    import errno
-
     import rpr_sim.runner as runner
 
     cpus = sorted(os.sched_getaffinity(0))
     permitted = fifo_permitted() and fifo == "as_permitted"
     if fifo == "refused":
-        real = runner.place_process
-
-        def refuse_fifo(pid, placement):
-            if placement.policy == "fifo":
-                raise PermissionError(errno.EPERM, "Operation not permitted")
-            real(pid, placement)
-
-        monkeypatch.setattr(runner, "place_process", refuse_fifo)  # what an unprivileged user gets
+        refuse_sched_fifo(monkeypatch)
     scenario = demo_yaml(tmp_path, 0.5, name="demo_env_node", environment={"type": "none", "node": True})
     info = run_scenario(str(scenario), tmp_path / "graph", None, False, quiet=True, figures=False)
     reported = {p.stem: json.loads(p.read_text())["placement"]

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from faultkit import fifo_permitted, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
 from rpr_sim.runner import run_scenario
@@ -52,15 +53,6 @@ def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_pa
     assert {"latency_p50_ms", "latency_p99_ms", "deadline_misses", "stale_commands"} <= keys, keys
     # the controller kept the arm on track most of the time: commands did arrive
     assert c["safe_hold_steps"] < 0.5 * steps
-
-
-def fifo_permitted() -> bool:
-    """Whether a process started here may run under SCHED_FIFO (root, CAP_SYS_NICE or an RLIMIT_RTPRIO)."""
-    import subprocess
-    import sys
-
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
 @pytest.mark.ros
@@ -142,18 +134,7 @@ def assert_recording_realtime_placement(info, out) -> None:
 @pytest.mark.ros
 def test_a_refused_sched_fifo_with_a_recorder_runs_the_chain_under_sched_batch_and_says_so(tmp_path, demo_yaml,
                                                                                           monkeypatch, capsys):
-    import errno
-
-    import rpr_sim.runner as runner
-
-    real = runner.place_process
-
-    def refuse_fifo(pid, placement):
-        if placement.policy == "fifo":
-            raise PermissionError(errno.EPERM, "Operation not permitted")
-        real(pid, placement)
-
-    monkeypatch.setattr(runner, "place_process", refuse_fifo)  # what an unprivileged user gets
+    refuse_sched_fifo(monkeypatch)  # what an unprivileged user gets
     scenario = demo_yaml(tmp_path, 0.5, name="demo_rt_rec_refused")
     out = tmp_path / "run"
     info = run_scenario(str(scenario), out, "realtime", False, quiet=True, figures=False)
