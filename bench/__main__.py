@@ -272,8 +272,10 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     nodes = graph_spec(sc, work / "spec", "lockstep", record=True)
     procs = len(nodes)
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
-    chain = sorted(n.name for n in nodes if n.name not in ("plant", "recorder"))
-    mirrored = chain in (sorted(["trajectory", sc.scheme]), sorted(["trajectory", "environment", sc.scheme]))
+    # the responders: the graph's nodes besides the plant and the recorder (the ceiling places each as its node)
+    placed_as = [n.exe for n in nodes if n.name not in ("plant", "recorder")]
+    mirrored = sorted(placed_as) in (sorted(["trajectory", sc.scheme]),
+                                     sorted(["trajectory", "environment", sc.scheme]))
     # The ceiling under every --placement (auto: the control-loop stand-ins on one CPU under SCHED_BATCH;
     # pin: the same CPUs; off: the scheduler's), and the fastest of them is the ceiling. The traffic
     # diagnostics are placed as the graph is (auto).
@@ -283,13 +285,10 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
         variants += ["traffic@auto", "traffic_prefetch@auto"]
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in variants}
 
-    # the minimal ceiling's responders are placed as the graph's nodes they stand in for
-    placed_as = [n.exe for n in nodes if n.name not in ("plant", "recorder")]
-
     def ceiling_run(v: str) -> dict[str, Any]:
         variant, _, placement = v.partition("@")
         return run_ceiling(variant, procs, sc.steps, work / "ceiling" / placement, placement=placement,
-                           placed_as=placed_as)
+                           placed_as=placed_as, free_space=sc.free_space)
 
     for v in variants:  # before the graph run, and again after it: a busy moment shows as a spread
         runs[v].append(ceiling_run(v))

@@ -14,8 +14,8 @@ QoS (``rpr_interfaces.convert.qos()``):
   /ee_twist, /ee_wrench each step (/plant/diagnostics every 100), a trajectory stand-in answers /clock
   with /joint_reference, a controller stand-in answers once /joint_states and /joint_reference of step
   k are in with /effort_command and /controller/state, and (when the graph has an environment node) an
-  environment stand-in answers /ee_pose and /ee_twist with /contact_wrench, which the plant stand-in
-  waits for as well. Pre-encoded messages, stamps patched in place,
+  environment stand-in answers /ee_pose and /ee_twist (in free space /ee_pose alone, as the node does)
+  with /contact_wrench, which the plant stand-in waits for as well. Pre-encoded messages, stamps patched in place,
   raw subscriptions: no physics, no law, no conversion. ``minimal`` → ``traffic`` is what the message
   pattern costs; ``traffic`` → the real graph is the Python work inside the nodes.
 - ``traffic_prefetch`` (a diagnostic): ``traffic`` with the trajectory hop off the critical path: the
@@ -121,7 +121,7 @@ TRAFFIC_PLANT = ("/clock", "/joint_states", "/ee_pose", "/ee_twist", "/ee_wrench
 TRAFFIC_ALL = (*TRAFFIC_PLANT, "/plant/diagnostics", "/joint_reference", "/effort_command", "/controller/state")
 
 
-def _topology(variant: str, responders: int) -> dict[str, Any]:
+def _topology(variant: str, responders: int, free_space: bool = False) -> dict[str, Any]:
     """Who publishes what and who waits for what, per role."""
     if variant == "minimal":
         answers = [f"/bench/answer{i}" for i in range(responders)]
@@ -137,7 +137,8 @@ def _topology(variant: str, responders: int) -> dict[str, Any]:
                   "pub": ["/effort_command", "/controller/state"]}]
         plant_waits, everything = ["/effort_command"], list(TRAFFIC_ALL)
         if responders == 3:  # the environment node: /ee_pose and /ee_twist of step k -> /contact_wrench k
-            chain.append({"name": "environment", "waits": ["/ee_pose", "/ee_twist"], "pub": ["/contact_wrench"]})
+            waits = ["/ee_pose"] if free_space else ["/ee_pose", "/ee_twist"]
+            chain.append({"name": "environment", "waits": waits, "pub": ["/contact_wrench"]})
             plant_waits.append("/contact_wrench")
             everything.append("/contact_wrench")
         return {"plant_pub": list(TRAFFIC_PLANT), "plant_waits": plant_waits, "all": everything,
@@ -150,6 +151,7 @@ def standin_main(argv: list[str] | None = None) -> int:
     p.add_argument("--role", required=True)  # plant | recorder | responder<i> | trajectory | controller
     p.add_argument("--variant", default="minimal", choices=VARIANTS)
     p.add_argument("--responders", type=int, default=2)
+    p.add_argument("--free-space", action="store_true", help="traffic: the environment reads /ee_pose alone")
     p.add_argument("--steps", type=int, default=10000)
     p.add_argument("--summary", required=True)
     p.add_argument("--timeout", type=float, default=30.0)
@@ -163,7 +165,7 @@ def standin_main(argv: list[str] | None = None) -> int:
 
     from rpr_interfaces.convert import qos
 
-    topo = _topology(a.variant, a.responders)
+    topo = _topology(a.variant, a.responders, a.free_space)
     templates = _templates()
     for i in range(a.responders):
         templates[f"/bench/answer{i}"] = templates["/bench/tick"]
@@ -380,19 +382,21 @@ def _free_domain() -> int:
 
 
 def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout: float = 120.0,
-                placement: str = "off", placed_as: list[str] | None = None) -> dict[str, Any]:
+                placement: str = "off", placed_as: list[str] | None = None,
+                free_space: bool = False) -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect.
     ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of), by role: the plant stand-in as
     the plant, the recorder's as the recorder. The minimal variant's responders are placed as the
     executables in ``placed_as`` (the graph's nodes besides the plant and the recorder, in order; without
-    it, as controllers, on the chain); the traffic variants' stand-ins as the roles they are named after."""
+    it, as controllers, on the chain); the traffic variants' stand-ins as the roles they are named after.
+    ``free_space``: the traffic variants' environment stand-in reads /ee_pose alone, as the node does."""
     from rpr_sim.domain import claim_domain
     from rpr_sim.runner import NodeSpec, child_env, place_fallback, place_process, placement_of, stop_process
 
     responders = processes - 2
     if responders < 1:
         raise ValueError("a ceiling needs at least 3 processes (plant, a responder, the recorder)")
-    topo = _topology(variant, responders)
+    topo = _topology(variant, responders, free_space)
     roles = ["recorder", *(r["name"] for r in topo["responders"]), "plant"]
     exe = {r: r for r in roles}
     if variant == "minimal" and placed_as is not None:
@@ -414,7 +418,8 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
             logs[role] = open(workdir / f"{variant}_{role}.log", "w")
             procs[role] = subprocess.Popen(
                 [sys.executable, "-m", "bench.graph", "--role", role, "--variant", variant, "--responders",
-                 str(responders), "--steps", str(steps), "--summary", str(workdir / f"{variant}_{role}.json")],
+                 str(responders), "--steps", str(steps), "--summary", str(workdir / f"{variant}_{role}.json"),
+                 *(["--free-space"] if free_space else [])],
                 cwd=REPO, env=env, stdout=logs[role], stderr=subprocess.STDOUT, start_new_session=True)
             if role in where:
                 try:

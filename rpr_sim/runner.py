@@ -237,8 +237,8 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     being cut off (fewer switches, warmer caches). And "auto" moves the environment off the chain, beside
     it under SCHED_FIFO at its REALTIME_PRIORITY: its short answer then runs while the controller works,
     and it is woken at once beside the busy recorder (under the default policy there it waited its turn:
-    README, Time). Where SCHED_FIFO is refused it runs on the chain
-    under SCHED_BATCH (its fallback). make bench measures all three.
+    README, Time). Where SCHED_FIFO is refused it runs on the chain under SCHED_BATCH (its fallback).
+    make bench measures all three.
 
     Realtime, "auto": the control loop runs under SCHED_FIFO (REALTIME_PRIORITY), so that its processes
     wake on time. Without a recorder it may use every CPU. With one, the chain (plant, controller,
@@ -269,13 +269,11 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
         return {}
     chain = Placement((allowed[-1],), "batch" if policy == "auto" and hasattr(os, "SCHED_BATCH") else "other")
     beside = Placement(allowed[:-1])
-    where = {n.name: beside if role_of(n) in BESIDE_THE_CHAIN else chain for n in nodes}
+    environment = chain  # auto: beside the chain under SCHED_FIFO, falling back to the chain's placement
     if policy == "auto" and hasattr(os, "SCHED_FIFO"):
-        for n in nodes:
-            if role_of(n) == "environment":
-                where[n.name] = Placement(beside.cpus, "fifo", REALTIME_PRIORITY["environment"], chain.policy,
-                                          chain.cpus)
-    return where
+        environment = Placement(beside.cpus, "fifo", REALTIME_PRIORITY["environment"], chain.policy, chain.cpus)
+    return {n.name: environment if role_of(n) == "environment" else beside if role_of(n) in BESIDE_THE_CHAIN
+            else chain for n in nodes}
 
 
 def place_process(pid: int, placement: Placement) -> None:

@@ -138,14 +138,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             references[kind] = dict(rs.data[kind])
     rs.done()
     es = s.section("environment", {"type": "none"})
-    node = es.raw("node", None)
+    node = es.boolean("node", es.data.get("type") != "none")  # a contact model always runs as a node
     contact_from_config(es)
-    free_space = es.data.get("type") == "none"
-    if node is None:
-        node = not free_space
-    elif not isinstance(node, bool):
-        raise es.error("node", f"expected true or false, got {node!r}")
-    elif not node and not free_space:
+    if not node and es.data["type"] != "none":
         raise es.error("node", f"a contact model ({es.data['type']}) runs in the environment node: "
                                "node: false needs type: none")
     environment = {k: v for k, v in es.data.items() if k != "node"}

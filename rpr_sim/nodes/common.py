@@ -299,6 +299,24 @@ def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
     return publish_raw
 
 
+def read_stamped(data: bytes, reader: Callable[[bytes], Any], msg_type: Any,
+                 values: Callable[[Any], Any]) -> tuple[int, Any]:
+    """(stamp ns, values) of a raw lockstep input: one unpack where the buffer has its publisher's layout
+    (``reader``, a wire.FixedLayoutReader: its first run of doubles), else deserialised in full
+    (``values(msg)``). ValueError names why a buffer that is no ``msg_type`` is refused."""
+    fast = reader(data)
+    if fast is not None:
+        return fast[0], fast[1][0]
+    from rclpy.serialization import deserialize_message
+
+    try:
+        msg = deserialize_message(data, msg_type)
+    except Exception as exc:  # rclpy raises its RMWError on a buffer that is not msg_type
+        raise ValueError(str(exc).split(", at ")[0]) from None
+    stamp = msg.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec, values(msg)
+
+
 def process_placement() -> dict[str, Any] | None:
     """The CPUs that some thread of this process may run on, and the scheduling policies of its threads
     (Linux; None elsewhere): what rpr-run's --placement set, seen from inside."""

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, make_node_class, run_node
+from rpr_sim.nodes.common import Param, make_node_class, read_stamped, run_node
 
 PROG = "environment"
 DESCRIPTION = __doc__
@@ -40,7 +40,6 @@ def parse_contact(text: str):
 
 def build_node():
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-    from rclpy.serialization import deserialize_message
     from visualization_msgs.msg import MarkerArray
 
     from rpr_interfaces import convert as C
@@ -61,6 +60,7 @@ def build_node():
             self.twist: dict[int, np.ndarray] = {}
             self.published = 0
             self.malformed_inputs = 0
+            self.no_twist = np.zeros(3)  # free space: the twist is not read
 
         def start(self, executor) -> None:
             q = C.qos()
@@ -79,19 +79,16 @@ def build_node():
             self.announce_ready()
 
         def read_input(self, data: bytes, reader, msg_type, topic: str, vector) -> tuple[int, np.ndarray] | None:
-            """(stamp ns, the 3-vector) of /ee_pose or /ee_twist: one unpack for the plant's layout, any other
-            read in full; None for a buffer that is no msg_type (refused, counted, logged)."""
-            fast = reader(data)
-            if fast is not None:
-                return fast[0], np.array(fast[1][0][:3])
+            """(stamp ns, the 3-vector) of /ee_pose or /ee_twist; None for a buffer that is no msg_type
+            (refused, counted, logged)."""
             try:
-                msg = deserialize_message(data, msg_type)
-            except Exception as exc:  # rclpy raises its RMWError on a buffer that is not msg_type
+                t, values = read_stamped(data, reader, msg_type, lambda m: C.point_array(vector(m)))
+            except ValueError as exc:
                 self.malformed_inputs += 1
-                self.get_logger().warning(f"{topic} message refused: {str(exc).split(', at ')[0]} "
-                                          f"({self.malformed_inputs} so far)", throttle_duration_sec=1.0)
+                self.get_logger().warning(f"{topic} message refused: {exc} ({self.malformed_inputs} so far)",
+                                          throttle_duration_sec=1.0)
                 return None
-            return C.stamp_ns(msg.header.stamp), C.point_array(vector(msg))
+            return t, np.array(values[:3])
 
         def on_pose(self, data: bytes) -> None:
             got = self.read_input(data, self.read_pose, PoseStamped, T.EE_POSE, lambda m: m.pose.position)
@@ -100,7 +97,7 @@ def build_node():
             t, p = got
             self.set_sim_time(t)
             if self.model.free_space:  # the wrench is zero wherever the end effector is: no twist to wait for
-                self.answer(t, p, np.zeros(3))
+                self.answer(t, p, self.no_twist)
                 return
             self.pose[t] = p
             self.respond(t)

@@ -17,7 +17,7 @@ import numpy as np
 
 from rpr_interfaces import topics as T
 from rpr_sim.cli import EXIT_FAILED
-from rpr_sim.nodes.common import NodeExit, Param, make_node_class, raw_publisher, run_node
+from rpr_sim.nodes.common import NodeExit, Param, make_node_class, raw_publisher, read_stamped, run_node
 
 PROG = "plant"
 STATE_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)  # one message each per step
@@ -52,7 +52,6 @@ PARAMS = (
 def build_node():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-    from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -312,18 +311,13 @@ def build_node():
             self.try_step()
 
         def on_contact(self, data: bytes) -> None:
-            fast = self.read_contact(data)  # one unpack for the environment node's layout
-            if fast is not None:
-                t_ns, given = fast[0], np.array(fast[1][0])
-            else:
-                try:
-                    msg = deserialize_message(data, WrenchStamped)
-                except Exception as exc:  # rclpy's RMWError: not a WrenchStamped
-                    self.plant.counters.reject_wrench("malformed")
-                    self.warn("contact.malformed", f"contact wrench refused (malformed) at step {self.plant.k}: "
-                              f"{str(exc).split(', at ')[0]}")
-                    return
-                t_ns, given = C.stamp_ns(msg.header.stamp), C.wrench_array(msg)
+            try:  # one unpack for the environment node's layout
+                t_ns, values = read_stamped(data, self.read_contact, WrenchStamped, C.wrench_array)
+            except ValueError as exc:
+                self.plant.counters.reject_wrench("malformed")
+                self.warn("contact.malformed", f"contact wrench refused (malformed) at step {self.plant.k}: {exc}")
+                return
+            given = np.array(values)
             k = t_ns // self.plant.period_ns
             clamped = self.plant.counters.clamped_wrenches
             try:
