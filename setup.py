@@ -30,11 +30,11 @@ SCHEMES = ["joint_pd_gravity", "joint_inverse_dynamics", "adaptive", "op_pd_grav
 NODES.update({s: f"rpr_controllers.nodes.{s}:main" for s in SCHEMES})  # one entry point per scheme
 
 TOOLS = {
-    "rpr-model": "rpr_sim.model_cli:main",
-    "rpr-run": "rpr_sim.runner:main",
-    "rpr-report": "rpr_sim.report:main",
-    "rpr-bag-recover": "rpr_sim.bag_recover:main",
-    "rpr-urdf": "rpr_sim.urdf:main",
+    "rpr-model": "rpr_sim.tools.model_cli:main",
+    "rpr-run": "rpr_sim.tools.runner:main",
+    "rpr-report": "rpr_sim.tools.report:main",
+    "rpr-bag-recover": "rpr_sim.tools.bag_recover:main",
+    "rpr-urdf": "rpr_sim.tools.urdf_cli:main",
 }
 
 setup(

@@ -106,7 +106,7 @@ def scenario_copy(sc, workdir: Path, suffix: str, **overrides):
     """The scenario ``sc`` with top-level keys overridden, as a YAML file in workdir, loaded again."""
     import yaml
 
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools.scenario import load_scenario
 
     data = yaml.safe_load(Path(sc.file).read_text())
     data.update(overrides)

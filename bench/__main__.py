@@ -107,8 +107,8 @@ def _profile_core_child(mode: str, seconds: float) -> int:
     """--profile-core: run core_loop over and over for ``seconds`` (py-spy attaches from outside)."""
     import tempfile
 
-    from rpr_sim import core_loop
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools import core_loop
+    from rpr_sim.tools.scenario import load_scenario
 
     sc = load_scenario(SCENARIO)
     core_loop.run(sc, None, record=False)  # warm
@@ -139,9 +139,9 @@ def profile_core(mode: str, work: Path, seconds: float = 4.0) -> dict[str, Any]:
 
 def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     from bench.peers import PEERS, TITLES, TOLERANCE, BenchSpec, load_peer, tracking_error, validate
-    from rpr_sim import core_loop
-    from rpr_sim.bag import read_arrays
+    from rpr_interfaces.bag import read_arrays
     from rpr_sim.model import load_robot
+    from rpr_sim.tools import core_loop
 
     model = load_robot(sc.robot)
     spec = BenchSpec.from_scenario(sc)
@@ -267,7 +267,7 @@ def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
 
 def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag: Path | None) -> dict[str, Any]:
     from bench.graph import run_ceiling, run_node_graph
-    from rpr_sim.runner import graph_spec
+    from rpr_sim.tools.runner import graph_spec
 
     nodes = graph_spec(sc, work / "spec", "lockstep", record=True)
     procs = len(nodes)
@@ -404,7 +404,7 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
         if short:
             note += f"; expected {sc.steps + 1} on {short}"
         if core_bag is not None and (core_bag / "metadata.yaml").exists():
-            from rpr_sim.bag import read_arrays
+            from rpr_interfaces.bag import read_arrays
 
             a = read_arrays(bag, "/joint_states")
             b = read_arrays(core_bag, "/joint_states")
@@ -605,7 +605,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         p.error(f"unknown section '{bad[0]}' (known: {', '.join(SECTIONS)})")
 
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools.scenario import load_scenario
 
     t_start = time.monotonic()
     info = machine_info()

@@ -57,7 +57,7 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 def _templates() -> dict[str, tuple[str, bytes]]:
     """topic -> (type, CDR bytes) with the sizes the real graph publishes (3 joints, real names)."""
-    from rpr_sim.bag import encode_cdr
+    from rpr_interfaces.bag import encode_cdr
 
     names = ["joint1", "joint2", "joint3"]
     q = [0.1234567, 0.1500001, -0.2345678]
@@ -373,7 +373,7 @@ def standin_main(argv: list[str] | None = None) -> int:
 
 
 def _free_domain() -> int:
-    from rpr_sim.domain import claim_domain
+    from rpr_sim.tools.domain import claim_domain
 
     claim = claim_domain()
     domain = claim.domain_id
@@ -385,13 +385,13 @@ def run_ceiling(variant: str, processes: int, steps: int, workdir: Path, timeout
                 placement: str = "off", placed_as: list[str] | None = None,
                 free_space: bool = False) -> dict[str, Any]:
     """Start the stand-ins (a plant, processes - 2 responders, a recorder), step, stop, collect.
-    ``placement`` as rpr-run's --placement (rpr_sim.runner.placement_of), by role: the plant stand-in as
+    ``placement`` as rpr-run's --placement (rpr_sim.tools.runner.placement_of), by role: the plant stand-in as
     the plant, the recorder's as the recorder. The minimal variant's responders are placed as the
     executables in ``placed_as`` (the graph's nodes besides the plant and the recorder, in order; without
     it, as controllers, on the chain); the traffic variants' stand-ins as the roles they are named after.
     ``free_space``: the traffic variants' environment stand-in reads /ee_pose alone, as the node does."""
-    from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import NodeSpec, child_env, place_fallback, place_process, placement_of, stop_process
+    from rpr_sim.tools.domain import claim_domain
+    from rpr_sim.tools.runner import NodeSpec, child_env, place_fallback, place_process, placement_of, stop_process
 
     responders = processes - 2
     if responders < 1:
@@ -678,13 +678,13 @@ def run_node_graph(sc, out: Path, *, mode: str = "lockstep", profile_seconds: fl
     """Run the scenario's node graph (with the recorder unless ``record`` is False) and measure it from
     the outside.
 
-    ``full_run``: through ``rpr_sim.runner.run_scenario`` (as ``rpr-run`` does, figures off), else
+    ``full_run``: through ``rpr_sim.tools.runner.run_scenario`` (as ``rpr-run`` does, figures off), else
     through ``run_graph`` alone (no report step). ``profile_seconds`` > 0: py-spy records every node
     for that long once the run is 10% through, with native frames when ``native`` (this perturbs the
     run: time another one).
     """
-    from rpr_sim.cli import RunFailed
-    from rpr_sim.runner import run_graph, run_scenario
+    from rpr_sim.tools.cli import RunFailed
+    from rpr_sim.tools.runner import run_graph, run_scenario
 
     domain = _free_domain()
     listener = DiagnosticsListener(domain)

@@ -29,7 +29,7 @@ SUBSET = 2
 
 def substeps(sc, values=SUBSTEPS, duration: float | None = None, repeats: int = 3) -> dict[str, Any]:
     """Control steps/s for each sub-step count (median of ``repeats`` interleaved runs)."""
-    from rpr_sim import core_loop
+    from rpr_sim.tools import core_loop
 
     period = sc.dt * sc.substeps
     walls: dict[int, list[float]] = {S: [] for S in values}
@@ -57,7 +57,7 @@ def substeps(sc, values=SUBSTEPS, duration: float | None = None, repeats: int = 
 
 
 def _figure_scenarios(config: Path) -> list[tuple[float, str]]:
-    from rpr_sim.config import load_yaml
+    from rpr_sim.model.config import load_yaml
 
     out = []
     for p in sorted((config / "scenarios").glob("*.yaml")):
@@ -72,7 +72,7 @@ def _figure_scenarios(config: Path) -> list[tuple[float, str]]:
 
 def run_all(workdir: Path, subset: int = SUBSET, jobs=(1, 2), timeout: float = 600.0) -> dict[str, Any]:
     """Time ``rpr-run --all --jobs J`` on the ``subset`` shortest figure scenarios."""
-    from rpr_sim.config import config_dir
+    from rpr_sim.model.config import config_dir
 
     config = config_dir()
     figures = _figure_scenarios(config)

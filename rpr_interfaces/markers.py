@@ -12,7 +12,7 @@ Two topics (both in ``base_link``):
   and the measured force h_e (/ee_wrench: what the end effector exerts on the environment) as an ARROW
   from the end effector, :data:`FORCE_SCALE` m per N; below 1e-6 N the arrow is deleted.
 
-Messages are plain dicts in :mod:`rpr_sim.bag`'s representation (``BagWriter.write_message`` and
+Messages are plain dicts in :mod:`rpr_interfaces.bag`'s representation (``BagWriter.write_message`` and
 ``encode_cdr`` take them); :func:`encode` serialises the builders' output to CDR in about 5 µs a
 marker, byte for byte what the dynamic encoder gives in about 150 (plus the wire's padding to 4 bytes;
 test_visualization). Nodes publish those bytes (``Publisher.publish`` takes them) and core_loop writes
@@ -28,12 +28,10 @@ from typing import Any
 import numpy as np
 
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
-from rpr_sim.plant import quaternion_from_matrix as _plant_quaternion
 
 __all__ = [
-    "FORCE_SCALE", "MARKERS_EVERY", "MARKER_ARRAY_TYPE", "compliant_frame", "controller_markers",
-    "controller_markers_for", "desired_frame", "encode", "environment_markers", "marker",
-    "quaternion_from_matrix", "quaternion_z_to",
+    "FORCE_SCALE", "MARKERS_EVERY", "MARKER_ARRAY_TYPE", "controller_markers", "encode",
+    "environment_markers", "has_markers", "marker", "quaternion_z_to",
 ]
 
 MARKER_ARRAY_TYPE = "visualization_msgs/msg/MarkerArray"
@@ -61,11 +59,6 @@ COLORS = {
 
 
 # --- geometry ------------------------------------------------------------------------------------
-
-def quaternion_from_matrix(R) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix, w >= 0 (rpr_sim.plant.quaternion_from_matrix, as a tuple)."""
-    return tuple(float(x) for x in _plant_quaternion(np.asarray(R, dtype=float)))
-
 
 def quaternion_z_to(n) -> tuple[float, float, float, float]:
     """The smallest rotation taking the z axis onto the direction n, as (x, y, z, w)."""
@@ -102,7 +95,7 @@ def marker(ns: str, id: int, type: int, t_ns: int = 0, *, position=(0.0, 0.0, 0.
 
 
 def environment_markers(description: dict[str, Any], t_ns: int = 0) -> dict[str, Any]:
-    """/environment/markers from a contact model's ``describe()`` (rpr_sim.contact): empty for free
+    """/environment/markers from a contact model's ``describe()`` (rpr_sim.world.contact): empty for free
     space; for a plane, the plane (CUBE), its spring axis (ARROW) and a label (TEXT_VIEW_FACING)."""
     if "normal" not in description:
         return {"markers": []}
@@ -148,48 +141,13 @@ def controller_markers(t_ns: int, *, desired=None, compliant=None, ee=None, forc
     return {"markers": out}
 
 
-def desired_frame(reference, model, R_d=None):
-    """T_d as (position, quaternion): x_d (with R_d, or parallel to the base) for a Cartesian reference,
-    fk(q_d) for a joint reference, None without either. ``model`` needs ``fk`` (a RobotModel; give one
-    the law does not use, fk moves its Pinocchio data)."""
-    if reference.cartesian is not None:
-        quat = (0.0, 0.0, 0.0, 1.0) if R_d is None else quaternion_from_matrix(R_d)
-        return np.asarray(reference.cartesian[0], dtype=float), quat
-    if reference.joint is not None:
-        T = model.fk(np.asarray(reference.joint[0], dtype=float))
-        return T[:3, 3].copy(), quaternion_from_matrix(T[:3, :3])
-    return None
-
-
-def compliant_frame(labels, values):
-    """x_t from a law's diagnostics (labels x_t_x, x_t_y, x_t_z), or None."""
-    try:
-        i = list(labels).index("x_t_x")
-    except ValueError:
-        return None
-    if list(labels)[i:i + 3] != ["x_t_x", "x_t_y", "x_t_z"]:
-        return None
-    return np.asarray(values[i:i + 3], dtype=float)
-
-
 def has_markers(needs) -> bool:
     """Whether a law with these NEEDS publishes /controller/markers (a reference to draw, or a force)."""
     return bool(set(needs) & {"joint", "cartesian", "wrench"})
 
 
-def controller_markers_for(t_ns: int, *, law, model, q, reference, wrench, labels, values) -> dict[str, Any]:
-    """/controller/markers after ``law`` answered state (t_ns, q) with ``reference`` and ``wrench``
-    (None unless the law needs it); ``labels, values`` = law.diagnostics(); ``model`` a RobotModel of
-    the controller's robot that the law does not use (for fk). What the controller node and core_loop
-    both call, so that they publish the same bytes."""
-    desired = desired_frame(reference, model, getattr(law, "R_d", None))
-    ee = model.fk(np.asarray(q, dtype=float))[:3, 3].copy() if wrench is not None else None
-    return controller_markers(t_ns, desired=desired, compliant=compliant_frame(labels, values), ee=ee,
-                              force=None if wrench is None else wrench[:3])
-
-
 # --- CDR -------------------------------------------------------------------------------------------
-# Plain little-endian CDR as rpr_sim.bag writes it: alignment counts from the end of the 4-byte
+# Plain little-endian CDR as rpr_interfaces.bag writes it: alignment counts from the end of the 4-byte
 # encapsulation header, so a position p is 4-aligned when p % 4 == 0 and 8-aligned when (p - 4) % 8 == 0.
 
 _HDR = b"\x00\x01\x00\x00"
@@ -260,7 +218,7 @@ def encode(msg: dict[str, Any]) -> bytes:
     """CDR bytes of a MarkerArray dict made by these builders (every Marker field they set; the others
     at their defaults), for Publisher.publish and BagWriter.write. Zero-padded to a multiple of 4 bytes,
     as rmw_fastrtps sends (and the recorder records) it: the graph's bag and core_loop's then hold the
-    same bytes; without the padding they equal rpr_sim.bag.encode_cdr's."""
+    same bytes; without the padding they equal rpr_interfaces.bag.encode_cdr's."""
     b = bytearray(_HDR)
     markers = msg["markers"]
     b += _u32(len(markers))

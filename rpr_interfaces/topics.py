@@ -2,7 +2,7 @@
 
 Wrench sign conventions (written once, here):
 - ``/contact_wrench``: the wrench the ENVIRONMENT APPLIES ON THE END EFFECTOR, [f; μ] in base axes at
-  the end-effector point (what rpr_sim.contact's ``wrench_on_ee`` returns).
+  the end-effector point (what rpr_sim.world.contact's ``wrench_on_ee`` returns).
 - ``/ee_wrench``: the force/torque sensor, h_e = −contact wrench: the wrench the END EFFECTOR EXERTS ON
   THE ENVIRONMENT, base axes. This is the h_e of eq 2.3 (B q̈ + … = τ − Jᵀ h_e), the f_e of section 5,
   and the convention of ``/force_reference`` (f_d). The sensor at step k reports the wrench that was
@@ -51,14 +51,14 @@ TOPICS: dict[str, Topic] = {t.name: t for t in [
     Topic("/controller/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "controller",
           "refused inputs by kind (wrong size, non-finite, empty), published when one is refused"),
     Topic("/robot_description", "std_msgs/msg/String", "plant",
-          "the URDF of the simulated robot (rpr_sim.urdf), transient local, once"),
+          "the URDF of the simulated robot (rpr_sim.model.urdf), transient local, once"),
     Topic("/environment/markers", "visualization_msgs/msg/MarkerArray", "environment",
           "the contact plane and its spring axis (rpr_interfaces.markers), transient local, once"),
     Topic("/controller/markers", "visualization_msgs/msg/MarkerArray", "controller",
           "T_d (cube), the compliant frame x_t, the measured force arrow; every 20th step"),
     # "bag": not on the graph (tf2_msgs is not among the PyPI wheels); the recorder and core_loop write them
     Topic("/tf", "tf2_msgs/msg/TFMessage", "bag",
-          "the arm's link transforms, one per /joint_states message, at its stamp (rpr_sim.tf)"),
+          "the arm's link transforms, one per /joint_states message, at its stamp (rpr_sim.nodes.tf)"),
     Topic("/tf_static", "tf2_msgs/msg/TFMessage", "bag",
           "the fixed transforms (link3 -> ee), once"),
 ]}

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from rpr_interfaces.bag import encode_cdr, f64_sequences_format, header_and_names_bytes
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
-from rpr_sim.bag import encode_cdr, f64_sequences_format, header_and_names_bytes
 
 _ZERO3 = {"x": 0.0, "y": 0.0, "z": 0.0}
 

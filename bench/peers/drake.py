@@ -1,7 +1,7 @@
 """Drake: a discrete MultibodyPlant (time step = the control period) under Drake's own
 InverseDynamicsController, the reference from Drake's Sine system, everything in one Diagram.
 
-The plant is parsed from the arm's URDF when ``rpr_sim.urdf`` provides one (see ``URDF_FUNCTIONS``),
+The plant is parsed from the arm's URDF when ``rpr_sim.model.urdf`` provides one (see ``URDF_FUNCTIONS``),
 otherwise built programmatically from RobotModel's Pinocchio model: each joint's placement in its
 parent body, its axis, and each body's mass, COM and central inertia. Either way it is validated
 against RobotModel first (B, g, RNEA). The controller gets its own continuous copy of the plant
@@ -35,11 +35,11 @@ def available() -> tuple[bool, str]:
 
 
 def urdf_text(model) -> tuple[str | None, str]:
-    """The arm's URDF from rpr_sim.urdf (another module, maybe not there yet), or (None, why not)."""
+    """The arm's URDF from rpr_sim.model.urdf (another module, maybe not there yet), or (None, why not)."""
     try:
-        from rpr_sim import urdf
+        from rpr_sim.model import urdf
     except ImportError:
-        return None, "rpr_sim/urdf.py does not exist"
+        return None, "rpr_sim/model/urdf.py does not exist"
     for name in URDF_FUNCTIONS:
         fn = getattr(urdf, name, None)
         if not callable(fn):
@@ -50,8 +50,8 @@ def urdf_text(model) -> tuple[str | None, str]:
             except Exception:
                 continue
             if isinstance(text, str) and "<robot" in text:
-                return text, f"rpr_sim.urdf.{name}"
-    return None, f"rpr_sim/urdf.py has none of {', '.join(URDF_FUNCTIONS)} returning URDF text"
+                return text, f"rpr_sim.model.urdf.{name}"
+    return None, f"rpr_sim/model/urdf.py has none of {', '.join(URDF_FUNCTIONS)} returning URDF text"
 
 
 def _plant_from_urdf(model, text: str, time_step: float):

@@ -1,5 +1,5 @@
 # The report's 3-DOF Revolute-Prismatic-Revolute arm (sections 1 and 2).
-# Numbers may be written as expressions: 3/20, -pi/2, l1/2 (see rpr_sim.config.evaluate).
+# Numbers may be written as expressions: 3/20, -pi/2, l1/2 (see rpr_sim.model.config.evaluate).
 name: rpr
 description: Revolute-Prismatic-Revolute arm of the report (DH table 1, eq 1.1)
 gravity: [0, 0, -9.81]          # m/s^2, along -z of the base

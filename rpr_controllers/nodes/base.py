@@ -65,12 +65,13 @@ def build_node(scheme: str):
     from visualization_msgs.msg import MarkerArray
 
     from rpr_controllers.base import Controller, ParameterError, References, State, load_law
+    from rpr_controllers.nodes import markers as CM
     from rpr_interfaces import convert as C
     from rpr_interfaces import markers as MK
     from rpr_interfaces import wire as W
     from rpr_interfaces.topics import QosSpec
-    from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
+    from rpr_sim.model.config import ConfigError
 
     DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 
@@ -321,7 +322,7 @@ def build_node(scheme: str):
             self.published[T.EFFORT_COMMAND] += 1
             self.published[T.CONTROLLER_STATE] += 1
             if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
-                self.markers_pub.publish(MK.encode(MK.controller_markers_for(
+                self.markers_pub.publish(MK.encode(CM.controller_markers_for(
                     t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
                     labels=labels, values=values)))
                 self.published[T.CONTROLLER_MARKERS] += 1

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from rpr_interfaces.topics import READY, STATUS
-from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from rpr_sim.config import ConfigError, load_yaml
+from rpr_sim.model.config import ConfigError, load_yaml
 
 
 @dataclass(frozen=True)

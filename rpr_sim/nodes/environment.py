@@ -1,4 +1,4 @@
-"""environment: the contact model of the scenario (rpr_sim.contact), from /ee_pose and /ee_twist to
+"""environment: the contact model of the scenario (rpr_sim.world.contact), from /ee_pose and /ee_twist to
 /contact_wrench, the wrench the environment applies on the end effector, stamped with the state's step.
 In free space (contact type none) the wrench is zero wherever the end effector is: the node then answers
 each /ee_pose at once and does not subscribe to /ee_twist. At start it publishes /environment/markers
@@ -19,7 +19,7 @@ TOPICS_HELP = """  publishes  /contact_wrench /environment/markers (transient lo
   subscribes /ee_pose /ee_twist (not in free space: type none)"""
 PARAMS = (
     Param("contact", "{type: none}", "the contact model as a YAML mapping, e.g. "
-          "'{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000}' (see rpr_sim.contact)"),
+          "'{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000}' (see rpr_sim.world.contact)"),
 )
 
 
@@ -27,8 +27,8 @@ def parse_contact(text: str):
     """A contact model from the YAML text of the 'contact' parameter; ConfigError names the key."""
     import yaml
 
-    from rpr_sim.config import ConfigError, Section
-    from rpr_sim.contact import contact_from_config
+    from rpr_sim.model.config import ConfigError, Section
+    from rpr_sim.world.contact import contact_from_config
 
     try:
         data = yaml.safe_load(text)

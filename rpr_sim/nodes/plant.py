@@ -16,7 +16,7 @@ from math import isfinite
 import numpy as np
 
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_FAILED
+from rpr_interfaces.process import EXIT_FAILED
 from rpr_sim.nodes.common import NodeExit, Param, make_node_class, raw_publisher, read_stamped, run_node
 
 PROG = "plant"
@@ -58,10 +58,10 @@ def build_node():
 
     from rpr_interfaces import convert as C
     from rpr_interfaces import wire as W
-    from rpr_sim.config import ConfigError
-    from rpr_sim.integrate import DivergenceError
     from rpr_sim.model import load_robot
-    from rpr_sim.plant import CommandError, Plant
+    from rpr_sim.model.config import ConfigError
+    from rpr_sim.world.integrate import DivergenceError
+    from rpr_sim.world.plant import CommandError, Plant
 
     RprNode = make_node_class()
 
@@ -156,7 +156,7 @@ def build_node():
             self.state_publishers = tuple(raw_publisher(self.pub[topic]) for topic in
                                           (T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.CLOCK))
             self.status_pub = self.latched_publisher(String, T.STATUS)
-            from rpr_sim.urdf import urdf_from_model  # /robot_description, latched as robot_state_publisher does
+            from rpr_sim.model.urdf import urdf_from_model  # /robot_description, latched as robot_state_publisher does
 
             self.pub[T.ROBOT_DESCRIPTION] = self.latched_publisher(String, T.ROBOT_DESCRIPTION)
             self.pub[T.ROBOT_DESCRIPTION].publish(String(data=urdf_from_model(self.model)))

@@ -8,8 +8,8 @@ flushed every ``flush_period`` s, so a SIGKILL loses at most that much (see rpr-
 
 With ``robot`` set it also writes /tf (tf2_msgs/msg/TFMessage: the arm's link transforms, computed from
 the positions of each /joint_states message, at its stamp) and /tf_static (the fixed end-effector
-transform, once), so that Foxglove's 3D panel shows the arm from the bag alone (rpr_sim.tf). tf2_msgs is
-not among the PyPI wheels: the messages are encoded here, from the built-in definition in rpr_sim.bag."""
+transform, once), so that Foxglove's 3D panel shows the arm from the bag alone (rpr_sim.nodes.tf). tf2_msgs is
+not among the PyPI wheels: the messages are encoded here, from the built-in definition in rpr_interfaces.bag."""
 
 from __future__ import annotations
 
@@ -56,8 +56,8 @@ def _import_type(type_name: str):
 def build_node():
 
     from rpr_interfaces import convert as C
-    from rpr_sim.bag import BagWriter
-    from rpr_sim.config import ConfigError
+    from rpr_interfaces.bag import BagWriter
+    from rpr_sim.model.config import ConfigError
 
     RprNode = make_node_class()
 
@@ -92,7 +92,7 @@ def build_node():
             self.tf = None
             if self.param("robot"):
                 from rpr_sim.model import load_robot
-                from rpr_sim.tf import TfTree
+                from rpr_sim.nodes.tf import TfTree
 
                 try:
                     self.tf = TfTree(load_robot(self.param("robot")))

@@ -1,4 +1,4 @@
-"""trajectory: streams the scenario's references with analytic derivatives (rpr_sim.trajectories).
+"""trajectory: streams the scenario's references with analytic derivatives (rpr_sim.world.trajectories).
 
 On each /clock tick t_k it publishes /joint_reference, /cartesian_reference and /force_reference
 (those configured) stamped t_k, or with lookahead_period t_k + lookahead_steps periods. References
@@ -36,8 +36,8 @@ KINDS = (("joint", "joint_reference", T.JOINT_REFERENCE), ("cartesian", "cartesi
 def parse_reference(text: str, kind: str, dim: int, model, duration: float):
     import yaml
 
-    from rpr_sim.config import ConfigError, Section
-    from rpr_sim.trajectories import reference_from_config, validate_reference
+    from rpr_sim.model.config import ConfigError, Section
+    from rpr_sim.world.trajectories import reference_from_config, validate_reference
 
     where = f"node trajectory parameter '{kind}_reference'"
     try:
@@ -59,8 +59,8 @@ def build_node():
 
     from rpr_interfaces import convert as C
     from rpr_interfaces import wire as W
-    from rpr_sim.config import ConfigError
     from rpr_sim.model import load_robot
+    from rpr_sim.model.config import ConfigError
 
     RprNode = make_node_class()
     types = {"joint": JointTrajectory, "cartesian": MultiDOFJointTrajectory, "force": WrenchStamped}

@@ -1,11 +1,11 @@
 """Node tier fixtures, launch_testing style without `launch` (it is not on PyPI).
 
-Each test gets its own ROS_DOMAIN_ID (rpr_sim.domain.claim_domain) and a `ros` object holding:
+Each test gets its own ROS_DOMAIN_ID (rpr_sim.tools.domain.claim_domain) and a `ros` object holding:
 
 - a probe: an rclpy node in the test process, in that domain (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST),
   that subscribes, publishes and asks the graph what is matched;
 - `launch(exe, params, ready=...)`: starts an entry point (.venv/bin/<exe>) as its own process with a
-  params file of the structure rpr_sim.runner.graph_spec produces ({node: {ros__parameters: {...}}}),
+  params file of the structure rpr_sim.tools.runner.graph_spec produces ({node: {ros__parameters: {...}}}),
   its stdout and stderr in <tmp>/logs/<node>.log, then waits for a ready condition by MATCHING (a
   publisher or subscription seen, a topic's first message, /rpr/ready or /rpr/status == "running"),
   never by sleeping, with a timeout. A node that dies while the test waits fails it at once, with its log.
@@ -29,8 +29,8 @@ import pytest
 import yaml
 
 from rpr_interfaces import topics as T
-from rpr_sim.domain import claim_domain
-from rpr_sim.runner import child_env, find_executable
+from rpr_sim.tools.domain import claim_domain
+from rpr_sim.tools.runner import child_env, find_executable
 
 # The Ctrl-C tests send SIGINT to rpr-run as a terminal does to a foreground job. A shell script that
 # starts make or pytest in the background (`cmd &`) makes them ignore SIGINT, and an ignored signal stays
@@ -371,7 +371,7 @@ def launch(ros):
 
 def demo_copy(directory: Path, duration: float, name: str = "demo_short", **overrides: Any) -> Path:
     """A copy of config/scenarios/demo.yaml in ``directory`` with another duration (and keys)."""
-    from rpr_sim.config import config_dir
+    from rpr_sim.model.config import config_dir
 
     data = yaml.safe_load((config_dir() / "scenarios" / "demo.yaml").read_text())
     data["duration"] = duration

@@ -1,6 +1,6 @@
 """Helpers of the fault-injection tests (test_faults_*.py, test_limits.py, test_across_hosts.py), on top of
 the `ros` fixture of conftest.py: ready conditions of our own, bags read back with `rosbags` (a reader
-independent of rpr_sim.bag), the process tree from /proc (no psutil), and the plant's documented safe hold.
+independent of rpr_interfaces.bag), the process tree from /proc (no psutil), and the plant's documented safe hold.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rpr_sim.runner import child_env, find_executable
+from rpr_sim.tools.runner import child_env, find_executable
 
 NS = 1_000_000_000
 
@@ -95,7 +95,7 @@ def diagnostic_values(msg: Any) -> dict[str, str]:
 
 # --- the plant's documented safe command ----------------------------------------------------------
 def safe_torque(model, q: np.ndarray, qd: np.ndarray, damping: np.ndarray, limit: np.ndarray) -> np.ndarray:
-    """rpr_sim.plant.Plant.safe_torque, written out: tau = g(q) - D qd, saturated."""
+    """rpr_sim.world.plant.Plant.safe_torque, written out: tau = g(q) - D qd, saturated."""
     return np.clip(model.gravity(np.asarray(q, float)) - damping * np.asarray(qd, float), -limit, limit)
 
 
@@ -212,10 +212,10 @@ def write_yaml(path: Path, data: dict[str, Any]) -> Path:
 # --- a scenario's graph, launched through the conftest `ros` fixture ------------------------------
 def launch_graph(ros, scenario: Path, mode: str, *, overrides: dict[str, dict[str, Any]] | None = None,
                  skip: Iterable[str] = (), out: Path | None = None) -> tuple[Any, dict[str, Any]]:
-    """Start the nodes rpr_sim.runner.graph_spec gives for ``scenario`` (same parameters as rpr-run, plus
+    """Start the nodes rpr_sim.tools.runner.graph_spec gives for ``scenario`` (same parameters as rpr-run, plus
     ``overrides`` per node name), except those in ``skip``. Returns (scenario, {name: NodeProcess})."""
-    from rpr_sim.runner import graph_spec
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools.runner import graph_spec
+    from rpr_sim.tools.scenario import load_scenario
 
     sc = load_scenario(scenario)
     out = out or ros.dir / "run"
@@ -238,7 +238,7 @@ def refuse_sched_fifo(monkeypatch) -> None:
     """rpr-run's placement as an unprivileged user gets it: SCHED_FIFO refused (EPERM), the rest applied."""
     import errno
 
-    import rpr_sim.runner as runner
+    import rpr_sim.tools.runner as runner
 
     real = runner.place_process
 

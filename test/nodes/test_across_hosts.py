@@ -44,9 +44,9 @@ import yaml
 from faultkit import joint_arrays, metadata_counts, read_bag, run_tool, wait_until, write_yaml
 
 from rpr_interfaces import topics as T
-from rpr_sim.config import config_dir
-from rpr_sim.runner import child_env, find_executable, graph_spec, verify_no_loss
-from rpr_sim.scenario import load_scenario
+from rpr_sim.model.config import config_dir
+from rpr_sim.tools.runner import child_env, find_executable, graph_spec, verify_no_loss
+from rpr_sim.tools.scenario import load_scenario
 
 ADDR = {"a": "10.231.0.1/30", "b": "10.231.0.2/30"}
 HOST_A = ("plant", "recorder")  # the rest (controller, trajectory, environment) on host b

@@ -73,7 +73,7 @@ def test_ros2_run_resolves_and_runs_help(colcon_install: Path, exe: str, tmp_pat
 @pytest.mark.slow
 def test_installed_package_finds_its_config_through_the_ament_index(colcon_install: Path, tmp_path: Path) -> None:
     env = ros2_run_env(colcon_install)
-    code = ("import rpr_sim, rpr_sim.config as c; from rpr_sim.model import load_robot; "
+    code = ("import rpr_sim, rpr_sim.model.config as c; from rpr_sim.model import load_robot; "
             "print(rpr_sim.__file__); print(c.config_dir()); print(load_robot('rpr').nq)")
     proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
                           timeout=60)
@@ -98,7 +98,7 @@ def test_pip_installed_package_finds_its_config(tmp_path: Path) -> None:
     site = next(prefix.glob("lib/python3*/site-packages"))
     env = {k: v for k, v in os.environ.items() if not k.startswith("AMENT_")}
     env["PYTHONPATH"] = str(site)
-    code = "import rpr_sim, rpr_sim.config as c; print(rpr_sim.__file__); print(c.config_dir())"
+    code = "import rpr_sim, rpr_sim.model.config as c; print(rpr_sim.__file__); print(c.config_dir())"
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stderr

@@ -25,9 +25,9 @@ from faultkit import diagnostic_values, joint_arrays, metadata_counts, read_bag,
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
-from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED
-from rpr_sim.config import config_dir
 from rpr_sim.model import load_robot
+from rpr_sim.model.config import config_dir
+from rpr_sim.tools.cli import EXIT_BAD_INPUT, EXIT_FAILED
 
 PERIOD = 1_000_000  # ns: dt 1 ms, one substep
 DAMPING = np.full(3, 5.0)  # the plant's default safe_damping

@@ -49,9 +49,9 @@ from faultkit import (
 )
 
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_FAILED, EXIT_INTERRUPTED
 from rpr_sim.model import load_robot
-from rpr_sim.runner import verify_no_loss
+from rpr_sim.tools.cli import EXIT_FAILED, EXIT_INTERRUPTED
+from rpr_sim.tools.runner import verify_no_loss
 
 PERIOD = 1_000_000
 STEP_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)
@@ -275,8 +275,8 @@ def recorder_killed_graph(ros, demo_yaml, duration: float, *, kill_when, settle=
     """A lockstep demo whose recorder is SIGKILLed when ``kill_when(states, arrivals)`` holds (and, with
     ``settle``, once ``settle(procs)`` returns); returns the probe's joint states (all of them: the plant
     waits for the probe too) with their arrival times, the time of the kill and the node processes."""
-    from rpr_sim.runner import graph_spec
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools.runner import graph_spec
+    from rpr_sim.tools.scenario import load_scenario
 
     path = demo_yaml(ros.dir, duration)
     arrivals: list[float] = []

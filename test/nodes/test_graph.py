@@ -1,4 +1,4 @@
-"""The whole graph through rpr-run's machinery (rpr_sim.runner.run_scenario): lockstep determinism,
+"""The whole graph through rpr-run's machinery (rpr_sim.tools.runner.run_scenario): lockstep determinism,
 the node graph against core_loop, the bag read back by rosbags and by mcap's ROS 2 decoder, and no
 message lost at 1 kHz over 10 s of sim time."""
 
@@ -16,8 +16,8 @@ import yaml
 from faultkit import fifo_permitted, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
-from rpr_sim.report import load_run
-from rpr_sim.runner import run_scenario
+from rpr_sim.tools.report import load_run
+from rpr_sim.tools.runner import run_scenario
 
 DEMO_SECONDS = 2.0  # 2000 lockstep steps: about 5 s of wall time per graph run on this machine
 
@@ -69,7 +69,7 @@ def plain(obj: Any) -> Any:
 
 
 def decoded(bag: Path) -> dict[str, list[Any]]:
-    from rpr_sim.bag import read_bag
+    from rpr_interfaces.bag import read_bag
 
     return {topic: [(t, plain(m)) for t, m in msgs] for topic, msgs in read_bag(bag).items()}
 
@@ -141,7 +141,7 @@ def test_placement_auto_runs_the_environment_beside_the_chain_under_sched_fifo_o
     """Lockstep --placement auto with an environment node (free space run as a node): the environment on
     the other CPUs under SCHED_FIFO; where SCHED_FIFO is refused, on the chain under SCHED_BATCH, named in
     a warning. Either way the bag is core_loop's, message for message."""
-    import rpr_sim.runner as runner
+    import rpr_sim.tools.runner as runner
 
     cpus = sorted(os.sched_getaffinity(0))
     permitted = fifo_permitted() and fifo == "as_permitted"

@@ -30,8 +30,8 @@ from faultkit import (
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
 from rpr_sim.model import load_robot
-from rpr_sim.plant import Plant
-from rpr_sim.runner import verify_no_loss
+from rpr_sim.tools.runner import verify_no_loss
+from rpr_sim.world.plant import Plant
 
 PERIOD = 1_000_000
 RSS_GROWTH_MB = 30.0

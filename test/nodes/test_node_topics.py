@@ -11,7 +11,7 @@ import yaml
 
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
-from rpr_sim.config import Section
+from rpr_sim.model.config import Section
 
 PLANT_OUT = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)
 STATUS_TYPE = "std_msgs/msg/String"
@@ -43,7 +43,7 @@ def assert_node_topics(ros, name: str, publishes: dict[str, list[str]], subscrib
 
 
 def assert_transport_is_shared_memory_and_udp(pid: int) -> None:
-    """What README and rpr_sim.runner say of the graph's transport: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+    """What README and rpr_sim.tools.runner say of the graph's transport: with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
     rmw_fastrtps sets up shared memory and UDP itself, whatever FASTDDS_BUILTIN_TRANSPORTS says. Fast DDS
     names its receive threads after their transport (dds.shm.<port>, dds.udp.<port>)."""
     tasks = Path(f"/proc/{pid}/task")
@@ -62,7 +62,7 @@ def assert_transport_is_shared_memory_and_udp(pid: int) -> None:
 @pytest.mark.ros
 def test_plant_topics_types_and_lockstep_stepping(ros):
     from rpr_sim.model import load_robot
-    from rpr_sim.plant import Plant
+    from rpr_sim.world.plant import Plant
 
     model = load_robot("rpr")
     q0 = np.array([0.3, 0.05, -0.4])
@@ -145,7 +145,7 @@ def test_plant_topics_types_and_lockstep_stepping(ros):
 @pytest.mark.ros
 def test_trajectory_answers_each_clock_with_its_references(ros):
     from rpr_sim.model import load_robot
-    from rpr_sim.trajectories import reference_from_config
+    from rpr_sim.world.trajectories import reference_from_config
 
     model = load_robot("rpr")
     centre = model.fk(np.array([0.2, 0.0, 0.3]))[:3, 3]
@@ -207,7 +207,7 @@ def test_trajectory_answers_each_clock_with_its_references(ros):
 
 @pytest.mark.ros
 def test_environment_answers_pose_and_twist_with_the_contact_wrench_of_the_same_stamp(ros):
-    from rpr_sim.contact import contact_from_config
+    from rpr_sim.world.contact import contact_from_config
 
     spec = {"type": "spring_damper", "axis": "z", "side": 1, "position": 0.5, "stiffness": 1000.0,
             "damping": [10.0, 20.0, 30.0]}
@@ -261,7 +261,7 @@ def test_environment_answers_pose_and_twist_with_the_contact_wrench_of_the_same_
 def test_controller_answers_each_state_with_an_effort_command_of_the_same_stamp(ros):
     from rpr_controllers.base import Controller, References, State, load_law
     from rpr_sim.model import load_robot
-    from rpr_sim.trajectories import reference_from_config
+    from rpr_sim.world.trajectories import reference_from_config
 
     gains = {"KP": [400.0, 2000.0, 40.0], "KD": [40.0, 120.0, 4.0], "gravity_compensation": True,
              "velocity_feedback": "error_rate"}
@@ -323,7 +323,7 @@ def test_trajectory_with_a_lookahead_of_m_steps_publishes_the_first_m_then_answe
     then /clock t_k -> t_(k+m), and nothing past the duration."""
     from rosgraph_msgs.msg import Clock
 
-    from rpr_sim.runner import REFERENCE_LOOKAHEAD_STEPS
+    from rpr_sim.tools.runner import REFERENCE_LOOKAHEAD_STEPS
 
     m = 3
     assert REFERENCE_LOOKAHEAD_STEPS >= 2

@@ -13,8 +13,8 @@ import yaml
 
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
-from rpr_sim.runner import find_executable
+from rpr_sim.tools.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from rpr_sim.tools.runner import find_executable
 
 ENTRY_POINTS = sorted(e.name for e in distribution("rpr_arm").entry_points if e.group == "console_scripts")
 NODES = [e for e in ENTRY_POINTS if not e.startswith("rpr-")]
@@ -61,8 +61,8 @@ OUTSIDE = "{type: setpoint_sequence, times: [0.0, 5.0], values: [[0, 0, 0], [0, 
 def bad_runs(tmp_path_factory, entry_points_run):
     """Every bad-parameter case at once (four processes at a time), in one claimed domain; none of
     them gets as far as a publisher."""
-    from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import child_env
+    from rpr_sim.tools.domain import claim_domain
+    from rpr_sim.tools.runner import child_env
 
     base = tmp_path_factory.mktemp("bad_params")
     jobs = {key: {"exe": exe, "params": {"ready_timeout": 5.0, **params}, "summary": False}
@@ -186,8 +186,8 @@ def unmatched_runs(tmp_path_factory, entry_points_run):
     """Each UNMATCHED node alone in its own claimed domain, all at once."""
     from contextlib import ExitStack
 
-    from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import child_env
+    from rpr_sim.tools.domain import claim_domain
+    from rpr_sim.tools.runner import child_env
 
     base = tmp_path_factory.mktemp("unmatched")
     with ExitStack() as stack:

@@ -14,7 +14,7 @@ import pytest
 from faultkit import fifo_permitted, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
-from rpr_sim.runner import run_scenario
+from rpr_sim.tools.runner import run_scenario
 
 SECONDS = 3.0
 STAT_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "deadline_misses", "stale_commands",
@@ -45,7 +45,7 @@ def test_realtime_demo_reports_latency_deadline_misses_and_stale_commands(tmp_pa
     assert c["stale_commands"] <= steps
     assert c["max_command_age_ms"] <= 1000 * plant_watchdog(out) + 1.0  # beyond the timeout: safe hold
     # the same statistics on /plant/diagnostics, in the bag
-    from rpr_sim.bag import read_bag
+    from rpr_interfaces.bag import read_bag
 
     diags = read_bag(out / "bag", [T.PLANT_DIAGNOSTICS])[T.PLANT_DIAGNOSTICS]
     assert len(diags) == steps // 100 + 1
@@ -87,7 +87,7 @@ def test_a_refused_sched_fifo_is_reported_for_each_process_and_the_run_goes_on_u
                                                                                        monkeypatch, capsys):
     import errno
 
-    import rpr_sim.runner as runner
+    import rpr_sim.tools.runner as runner
 
     def refuse(pid, placement):
         raise PermissionError(errno.EPERM, "Operation not permitted")

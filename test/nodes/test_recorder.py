@@ -11,9 +11,9 @@ import pytest
 import yaml
 
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_OK
-from rpr_sim.runner import graph_spec
-from rpr_sim.scenario import load_scenario
+from rpr_sim.tools.cli import EXIT_OK
+from rpr_sim.tools.runner import graph_spec
+from rpr_sim.tools.scenario import load_scenario
 
 ROLE_OF = {"plant": "plant", "environment": "environment", "trajectory": "trajectory", "recorder": "recorder"}
 OWN = {T.READY, T.STATUS}

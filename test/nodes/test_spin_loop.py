@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from rpr_sim.domain import claim_domain
+from rpr_sim.tools.domain import claim_domain
 
 
 @pytest.fixture

@@ -17,14 +17,15 @@ import pytest
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
+from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
-from rpr_sim.bag import encode_cdr, read_bag
-from rpr_sim.config import config_dir
-from rpr_sim.contact import PlaneContact
+from rpr_interfaces.bag import encode_cdr, read_bag
 from rpr_sim.model import load_robot
-from rpr_sim.tf import TF_TYPE, JointStateReader, joint_positions
-from rpr_sim.urdf import urdf_from_robot
+from rpr_sim.model.config import config_dir
+from rpr_sim.model.urdf import urdf_from_robot
+from rpr_sim.nodes.tf import TF_TYPE, JointStateReader, joint_positions
+from rpr_sim.world.contact import PlaneContact
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 LAYOUTS = config_dir() / "layouts"
@@ -186,7 +187,7 @@ def test_controller_markers_from_the_laws():
     joint = load_law("joint_pd_gravity")(model, {})
     ref = References(joint=(q_d, np.zeros(3), np.zeros(3)))
     labels, values = joint.diagnostics()
-    msg = MK.controller_markers_for(5, law=joint, model=kin, q=q, reference=ref, wrench=None, labels=labels,
+    msg = CM.controller_markers_for(5, law=joint, model=kin, q=q, reference=ref, wrench=None, labels=labels,
                                     values=values)
     (cube,) = msg["markers"]
     assert cube["ns"] == "controller/desired" and cube["type"] == MK.CUBE
@@ -199,7 +200,7 @@ def test_controller_markers_from_the_laws():
     compliance = load_law("compliance")(model, {"frame_zyz": zyz})
     x_d = np.array([0.45, 0.0, 0.42])
     h_e = np.array([1.0, -2.0, 30.0, 0.0, 0.0, 0.0])
-    msg = MK.controller_markers_for(5, law=compliance, model=kin, q=q,
+    msg = CM.controller_markers_for(5, law=compliance, model=kin, q=q,
                                     reference=References(cartesian=(x_d, np.zeros(3), np.zeros(3))), wrench=h_e,
                                     labels=[], values=[])
     by_ns = {m["ns"]: m for m in msg["markers"]}
@@ -213,16 +214,16 @@ def test_controller_markers_from_the_laws():
     a, b = (np.array([p[k] for k in "xyz"]) for p in arrow["points"])
     np.testing.assert_allclose(a, model.fk(q)[:3, 3], atol=TOL)
     np.testing.assert_allclose(b - a, MK.FORCE_SCALE * h_e[:3], atol=TOL)
-    msg = MK.controller_markers_for(5, law=compliance, model=kin, q=q,
+    msg = CM.controller_markers_for(5, law=compliance, model=kin, q=q,
                                     reference=References(cartesian=(x_d, np.zeros(3), np.zeros(3))),
                                     wrench=np.zeros(6), labels=[], values=[])
     assert {m["ns"]: m["action"] for m in msg["markers"]}["controller/force"] == MK.DELETE
 
     labels = ["x_t_x", "x_t_y", "x_t_z", "z_x"]
-    msg = MK.controller_markers(5, compliant=MK.compliant_frame(labels, [0.1, 0.2, 0.3, 9.0]))
+    msg = MK.controller_markers(5, compliant=CM.compliant_frame(labels, [0.1, 0.2, 0.3, 9.0]))
     (sphere,) = msg["markers"]
     assert sphere["type"] == MK.SPHERE and [sphere["pose"]["position"][k] for k in "xyz"] == [0.1, 0.2, 0.3]
-    assert MK.compliant_frame(["error_x", "error_y", "error_z"], [1, 2, 3]) is None
+    assert CM.compliant_frame(["error_x", "error_y", "error_z"], [1, 2, 3]) is None
 
 
 def test_markers_do_not_touch_the_laws_model():
@@ -233,7 +234,7 @@ def test_markers_do_not_touch_the_laws_model():
     law = load_law("joint_pd_gravity")(model, {})
     model.fk(np.array([0.1, 0.0, 0.2]))
     before = [M.homogeneous.copy() for M in model.data.oMf]
-    MK.controller_markers_for(0, law=law, model=kin, q=np.zeros(3),
+    CM.controller_markers_for(0, law=law, model=kin, q=np.zeros(3),
                               reference=References(joint=(np.ones(3), np.zeros(3), np.zeros(3))), wrench=np.ones(6),
                               labels=[], values=[])
     assert all(np.array_equal(a, b.homogeneous) for a, b in zip(before, model.data.oMf, strict=True))
@@ -265,8 +266,8 @@ def test_joint_state_reader_on_rclpy_serialised_messages():
 @pytest.fixture(scope="module")
 def default_bags(tmp_path_factory):
     """In-process bags (0.05 s) of a joint-space, a task-space and a contact scenario, decoded."""
-    from rpr_sim import core_loop
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools import core_loop
+    from rpr_sim.tools.scenario import load_scenario
 
     base = tmp_path_factory.mktemp("layout_bags")
     out = {}
@@ -383,8 +384,8 @@ def test_plant_publishes_robot_description_transient_local(tmp_path, monkeypatch
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    from rpr_sim.domain import claim_domain
-    from rpr_sim.runner import child_env, find_executable
+    from rpr_sim.tools.domain import claim_domain
+    from rpr_sim.tools.runner import child_env, find_executable
 
     claim = claim_domain()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -435,9 +436,9 @@ def test_plant_publishes_robot_description_transient_local(tmp_path, monkeypatch
 def contact_runs(tmp_path_factory):
     """The admittance-on-a-plane scenario (0.4 s) on the node graph (lockstep, recorded; run_graph
     verifies that the bag lost nothing) and in-process."""
-    from rpr_sim import core_loop
-    from rpr_sim.runner import run_graph
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools import core_loop
+    from rpr_sim.tools.runner import run_graph
+    from rpr_sim.tools.scenario import load_scenario
 
     base = tmp_path_factory.mktemp("viz_graph")
     sc = load_scenario(admittance_copy(base, 0.4))

@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from rpr_sim.report import RunData, load_run
-from rpr_sim.runner import run_scenario
+from rpr_sim.tools.report import RunData, load_run
+from rpr_sim.tools.runner import run_scenario
 
 
 @dataclass
@@ -51,7 +51,7 @@ def run_variant(tmp_path):
     run in-process without figures."""
     import yaml
 
-    from rpr_sim.config import config_dir
+    from rpr_sim.model.config import config_dir
 
     def run(name: str, edit) -> dict[str, Any]:
         data = yaml.safe_load((config_dir() / "scenarios" / f"{name}.yaml").read_text())

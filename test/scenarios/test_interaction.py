@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rpr_sim.scenario import load_scenario
+from rpr_sim.tools.scenario import load_scenario
 
 KE = 1000.0
 F_D = -2.0

@@ -1,5 +1,5 @@
-"""Scenario tier, section 3 (joint space): the report's experiments, run through rpr_sim.runner and asserted
-on metrics.json ("joint_error" from rpr_sim.report, "experiment" from rpr_sim.experiments.joint).
+"""Scenario tier, section 3 (joint space): the report's experiments, run through rpr_sim.tools.runner and asserted
+on metrics.json ("joint_error" from rpr_sim.tools.report, "experiment" from rpr_sim.tools.experiments.joint).
 
 Tolerances, and why (measured values at 1 kHz in the comments of each test):
 - set-point regulation (figure 3.2): "zero steady-state error" is |q̃| < 1e-4 (rad or m) over the last
@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 from rpr_controllers.mismatch import scaled_parameters
-from rpr_sim.config import config_dir, load_yaml
 from rpr_sim.model import load_robot
+from rpr_sim.model.config import config_dir, load_yaml
 
 SCENARIOS = [
     "joint_pd_gravity", "joint_pd_integral", "joint_pd_no_gravity", "joint_inverse_dynamics",

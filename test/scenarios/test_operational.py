@@ -3,7 +3,7 @@ inverse dynamics (figures 4.4, 4.5) and the singularity/workspace handling.
 
 Each scenario runs in-process once per session (fixture ``scenario_run``); the assertions read its
 metrics.json: the generic ``cartesian_error`` and the ``experiment`` block written by
-rpr_sim.experiments.task. The runs are deterministic (lockstep, fixed step), so the tolerances are not
+rpr_sim.tools.experiments.task. The runs are deterministic (lockstep, fixed step), so the tolerances are not
 there for noise: they state how close to the analytic prediction the discrete-time loop must be, and
 each is a few times smaller than the effect the test is about.
 
@@ -24,8 +24,8 @@ import math
 import pytest
 import yaml
 
-from rpr_sim.config import ConfigError, config_dir
-from rpr_sim.scenario import load_scenario
+from rpr_sim.model.config import ConfigError, config_dir
+from rpr_sim.tools.scenario import load_scenario
 
 OP_TOPICS = ("/ee_pose", "/cartesian_reference", "/joint_states", "/effort_command")
 OP_SCENARIOS = ("op_pd_gravity", "op_inverse_dynamics", "op_singularity")

@@ -1,4 +1,4 @@
-"""rpr_sim.bag and rpr_sim.bag_recover: bag layout, independent readers, CDR bytes, recovery.
+"""rpr_interfaces.bag and rpr_sim.tools.bag_recover: bag layout, independent readers, CDR bytes, recovery.
 
 Independent references used here: rosbags (reader and CDR (de)serialiser), mcap (reader, CRCs),
 mcap_ros2 (dynamic encoder/decoder) and rclpy (deserialize_message / serialize_message, DDS).
@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 import yaml
 
-from rpr_sim import bag
-from rpr_sim.bag import BagWriter, encode_cdr, header, message_definition, read_arrays, read_bag
-from rpr_sim.bag_recover import main as recover_main
-from rpr_sim.bag_recover import recover
+from rpr_interfaces import bag
+from rpr_interfaces.bag import BagWriter, encode_cdr, header, message_definition, read_arrays, read_bag
+from rpr_sim.tools.bag_recover import main as recover_main
+from rpr_sim.tools.bag_recover import recover
 
 REPO = Path(__file__).resolve().parents[2]
 SHARE = Path(sys.prefix) / "share"
@@ -472,7 +472,8 @@ def test_module_does_not_import_rclpy(tmp_path: Path) -> None:
     code = textwrap.dedent(
         f"""
         import sys
-        from rpr_sim import bag, bag_recover
+        from rpr_interfaces import bag
+        from rpr_sim.tools import bag_recover
         gen_types = {[*HOT_TYPES, "tf2_msgs/msg/TFMessage", "nav_msgs/msg/Odometry"]!r}
         with bag.BagWriter({str(tmp_path / "b")!r}) as w:
             for t in gen_types:
@@ -926,7 +927,7 @@ def test_recover_after_sigkill(tmp_path: Path) -> None:
     script = textwrap.dedent(
         """
         import os, signal, sys
-        from rpr_sim.bag import BagWriter
+        from rpr_interfaces.bag import BagWriter
         w = BagWriter(sys.argv[1], chunk_size=2048)
         w.add_topic("/a", "std_msgs/msg/String")
         w.add_topic("/b", "sensor_msgs/msg/JointState")
@@ -985,7 +986,7 @@ def test_recover_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
         recover_main(["--help"])
     assert exc.value.code == 0 and "--out" in capsys.readouterr().out
     run = subprocess.run(
-        [sys.executable, "-m", "rpr_sim.bag_recover", str(tmp_path / "missing")],
+        [sys.executable, "-m", "rpr_sim.tools.bag_recover", str(tmp_path / "missing")],
         cwd=REPO, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert run.returncode == 2 and run.stderr.count("\n") == 1 and "Traceback" not in run.stderr

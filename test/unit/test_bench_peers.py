@@ -14,7 +14,7 @@ import pytest
 
 from bench.peers import TOLERANCE, BenchSpec, load_peer, random_states, validate
 from rpr_sim.model import load_robot
-from rpr_sim.scenario import load_scenario
+from rpr_sim.tools.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +70,8 @@ def test_random_states_are_inside_the_limits(model):
 
 @pytest.mark.parametrize("name", ["lean", "rtb"])
 def test_peer_loop_tracks_like_ours(name, model, spec):
-    """A few steps of each Python peer's loop follow the same trajectory as rpr_sim.core_loop."""
-    from rpr_sim import core_loop
+    """A few steps of each Python peer's loop follow the same trajectory as rpr_sim.tools.core_loop."""
+    from rpr_sim.tools import core_loop
 
     peer = _peer(name, model)
     short = dataclasses.replace(spec, steps=50)

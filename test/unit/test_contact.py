@@ -1,4 +1,4 @@
-"""Unit tests for rpr_sim.contact: the environment models of sections 5.1-5.4."""
+"""Unit tests for rpr_sim.world.contact: the environment models of sections 5.1-5.4."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rpr_sim.config import ConfigError, Section
-from rpr_sim.contact import NoContact, PlaneContact, contact_from_config
+from rpr_sim.model.config import ConfigError, Section
+from rpr_sim.world.contact import NoContact, PlaneContact, contact_from_config
 
 
 def section(data: dict) -> Section:

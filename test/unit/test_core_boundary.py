@@ -1,30 +1,36 @@
-"""The core layer never imports rclpy: every control law and core module is usable without ROS."""
+"""The pure layers never import rclpy: the model, the world, the laws, the codec and the in-process
+loop are usable without ROS. The modules are read off the layer table (test_layers)."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 
-import pytest
+from test_layers import layer_of, module_files
 
-CORE = ["rpr_sim.model", "rpr_sim.integrate", "rpr_sim.contact", "rpr_sim.trajectories", "rpr_sim.plant",
-        "rpr_sim.core_loop", "rpr_sim.bag", "rpr_sim.scenario", "rpr_sim.config", "rpr_interfaces.topics",
-        "rpr_controllers.base", "rpr_controllers.joint_pd_gravity", "rpr_controllers.joint_inverse_dynamics",
-        "rpr_controllers.adaptive", "rpr_controllers.op_pd_gravity", "rpr_controllers.op_inverse_dynamics",
-        "rpr_controllers.compliance", "rpr_controllers.force_control", "rpr_controllers.parallel_force_position",
-        "rpr_controllers.admittance", "rpr_sim.experiments"]
+ROS_ADAPTERS = {"rpr_interfaces.convert"}  # numpy <-> rclpy message objects: needs the message packages
+TOOLS = ["rpr_sim.tools.core_loop", "rpr_sim.tools.scenario", "rpr_sim.tools.experiments",
+         "rpr_sim.tools.step_recorder", "rpr_sim.tools.report", "rpr_controllers.nodes.markers", "rpr_sim.nodes.tf"]
+CORE = sorted(m for m in module_files()
+              if layer_of(m) in {"interfaces", "model", "laws", "world"} and m not in ROS_ADAPTERS) + TOOLS
 
 
-@pytest.mark.parametrize("module", CORE)
-def test_core_module_does_not_import_rclpy(module: str) -> None:
-    code = f"import sys, {module}; print('rclpy' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+def test_the_pure_modules_do_not_import_rclpy() -> None:
+    """Each module imported alone, in order, in one fresh interpreter: the first that brings in rclpy
+    is named."""
+    code = ("import importlib, sys\n"
+            f"for m in {CORE!r}:\n"
+            "    importlib.import_module(m)\n"
+            "    if 'rclpy' in sys.modules:\n"
+            "        print(m); break\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False", f"importing {module} imported rclpy"
+    assert out.stdout.strip() == "", f"importing {out.stdout.strip()} imported rclpy"
+    assert len(CORE) > 30
 
 
 def test_an_in_process_run_does_not_import_rclpy(tmp_path) -> None:
-    code = ("import sys; from rpr_sim.scenario import load_scenario; from rpr_sim import core_loop; "
+    code = ("import sys; from rpr_sim.tools.scenario import load_scenario; from rpr_sim.tools import core_loop; "
             "sc = load_scenario('demo'); sc.duration = 0.05; core_loop.run(sc, None); print('rclpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert out.returncode == 0, out.stderr

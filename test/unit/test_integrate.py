@@ -1,4 +1,4 @@
-"""rpr_sim.integrate: the RK4 and semi-implicit Euler steps, their accuracy, energy conservation,
+"""rpr_sim.world.integrate: the RK4 and semi-implicit Euler steps, their accuracy, energy conservation,
 sub-steps, the end stops, divergence and argument checking."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from robotkit import write_robot
 
-from rpr_sim.integrate import DivergenceError, Integrator
 from rpr_sim.model import load_robot
+from rpr_sim.world.integrate import DivergenceError, Integrator
 
 
 @pytest.fixture(scope="module")

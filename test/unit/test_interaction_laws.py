@@ -2,7 +2,7 @@
 parallel force/position and admittance.
 
 Closed loop as in test_task_space_laws: Integrator (RK4, 1 ms) + Controller, and an inline spring
-environment (not rpr_sim.contact, so these tests do not depend on its API) with the project's sign
+environment (not rpr_sim.world.contact, so these tests do not depend on its API) with the project's sign
 convention: ``h_e`` is the wrench the end effector exerts ON the environment, i.e. minus the force the
 environment applies on it; the plant gets h_e (eq 2.3: τ − Jᵀh_e) and the law gets it as ``wrench``.
 
@@ -27,9 +27,9 @@ from rpr_controllers.compliance import Compliance
 from rpr_controllers.force_control import ForceControl
 from rpr_controllers.parallel_force_position import ParallelForcePosition
 from rpr_controllers.task_space import integrate_admittance
-from rpr_sim.integrate import Integrator
 from rpr_sim.model import load_robot
-from rpr_sim.trajectories import Circle, SetpointSequence
+from rpr_sim.world.integrate import Integrator
+from rpr_sim.world.trajectories import Circle, SetpointSequence
 
 DT = 1e-3
 

@@ -1,7 +1,7 @@
 """Unit tests for the joint-space laws of section 3: PD + gravity (eq 3.1), inverse dynamics (eq 3.2,
 3.3) with model mismatch, and Slotine-Li adaptive control (eq 3.4), for the pendulum and the RPR arm.
 
-Closed-loop checks run a small simulation in the test: the plant is rpr_sim.integrate.Integrator (RK4,
+Closed-loop checks run a small simulation in the test: the plant is rpr_sim.world.integrate.Integrator (RK4,
 τ held over each 1 ms control period, as in the scenarios), the law runs inside base.Controller (with
 its saturation). One check evaluates the law continuously (at every RK4 stage) instead, to separate the
 law's exactness from the sampled-data (zero-order hold) effect.
@@ -21,9 +21,9 @@ from rpr_controllers.base import Controller, ParameterError, References, State, 
 from rpr_controllers.joint_inverse_dynamics import JointInverseDynamics, error_ode_solution
 from rpr_controllers.joint_pd_gravity import JointPDGravity
 from rpr_controllers.mismatch import model_from_parameters, scaled_model, scaled_parameters
-from rpr_sim.integrate import Integrator
 from rpr_sim.model import RobotModel, load_robot
-from rpr_sim.trajectories import Setpoint, SumOfSines
+from rpr_sim.world.integrate import Integrator
+from rpr_sim.world.trajectories import Setpoint, SumOfSines
 
 DT = 1e-3  # the control period of the scenarios (1 kHz)
 Ref = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]

@@ -1,11 +1,11 @@
-"""rpr-run's --placement rule (rpr_sim.runner.placement_of): no processes needed."""
+"""rpr-run's --placement rule (rpr_sim.tools.runner.placement_of): no processes needed."""
 
 from __future__ import annotations
 
 import pytest
 
-from rpr_sim.config import ConfigError
-from rpr_sim.runner import REALTIME_PRIORITY, NodeSpec, Placement, placement_of
+from rpr_sim.model.config import ConfigError
+from rpr_sim.tools.runner import REALTIME_PRIORITY, NodeSpec, Placement, placement_of
 
 NODES = [NodeSpec(name, exe, {}) for name, exe in (("trajectory", "trajectory"), ("environment", "environment"),
                                                     ("force_control", "force_control"), ("recorder", "recorder"),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rpr_sim.model import load_robot
-from rpr_sim.plant import CommandError, Plant
+from rpr_sim.world.plant import CommandError, Plant
 
 
 @pytest.mark.parametrize("period", [0.001, 0.005, 0.02])
@@ -58,7 +58,7 @@ def test_contact_wrench_checks() -> None:
 def test_quaternion_from_matrix_agrees_with_pinocchio_on_every_branch():
     import pinocchio as pin
 
-    from rpr_sim.plant import quaternion_from_matrix
+    from rpr_sim.model.rotations import quaternion_from_matrix
 
     rng = np.random.default_rng(3)
     rotations = [pin.exp3(rng.normal(size=3) * 2.0) for _ in range(200)]
@@ -76,7 +76,7 @@ def test_quaternions_from_matrices_give_the_bits_of_one_by_one():
     on every branch of Shepperd's method."""
     import pinocchio as pin
 
-    from rpr_sim.plant import quaternion_from_matrix, quaternions_from_matrices
+    from rpr_sim.model.rotations import quaternion_from_matrix, quaternions_from_matrices
 
     rng = np.random.default_rng(5)
     rotations = [pin.exp3(rng.normal(size=3) * 2.0) for _ in range(300)]
@@ -91,7 +91,7 @@ def test_quaternions_from_matrices_give_the_bits_of_one_by_one():
 
 def test_ee_floats_are_the_outputs_properties_bit_for_bit():
     """What the plant node publishes (one kinematics pass, Python floats) is what core_loop records."""
-    from rpr_sim.plant import PlantOutputs
+    from rpr_sim.world.plant import PlantOutputs
 
     m = load_robot("rpr")
     rng = np.random.default_rng(11)

@@ -1,4 +1,4 @@
-"""Loading robot YAML files: every error names the file and the key (rpr_sim.config / rpr_sim.model).
+"""Loading robot YAML files: every error names the file and the key (rpr_sim.model.config / rpr_sim.model).
 
 Each case edits a tmp_path copy of config/robots/rpr.yaml (or pendulum.yaml) with PyYAML.
 """
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from rpr_sim.config import ConfigError
 from rpr_sim.model import load_robot
+from rpr_sim.model.config import ConfigError
 
 ROBOTS = Path(__file__).resolve().parents[2] / "config" / "robots"
 

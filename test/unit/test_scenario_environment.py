@@ -1,5 +1,5 @@
-"""The scenario's ``environment.node`` (rpr_sim.scenario): free space run as an environment node that
-answers zero wrenches, in the graph (rpr_sim.runner.graph_spec) and in-process (rpr_sim.core_loop),
+"""The scenario's ``environment.node`` (rpr_sim.tools.scenario): free space run as an environment node that
+answers zero wrenches, in the graph (rpr_sim.tools.runner.graph_spec) and in-process (rpr_sim.tools.core_loop),
 without changing the motion; and the errors that name the key."""
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import pytest
 import yaml
 
 from rpr_interfaces import topics as T
-from rpr_sim import core_loop
-from rpr_sim.bag import read_arrays
-from rpr_sim.config import ConfigError, config_dir
-from rpr_sim.contact import NoContact, PlaneContact
-from rpr_sim.runner import graph_spec
-from rpr_sim.scenario import load_scenario
+from rpr_interfaces.bag import read_arrays
+from rpr_sim.model.config import ConfigError, config_dir
+from rpr_sim.tools import core_loop
+from rpr_sim.tools.runner import graph_spec
+from rpr_sim.tools.scenario import load_scenario
+from rpr_sim.world.contact import NoContact, PlaneContact
 
 PLANE = {"type": "spring_plane", "axis": "z", "side": -1, "position": 0.5, "stiffness": 1000.0}
 

@@ -1,4 +1,4 @@
-"""core_loop's bag written a block of steps at a time (rpr_sim.step_recorder) is the bag written step by
+"""core_loop's bag written a block of steps at a time (rpr_sim.tools.step_recorder) is the bag written step by
 step, byte for byte, for every kind of scenario: references of each kind, contact, controller markers,
 plant diagnostics; and a run that fails keeps every step it recorded."""
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from rpr_interfaces import topics as T
-from rpr_sim import core_loop
-from rpr_sim.bag import read_bag
-from rpr_sim.plant import DivergenceError, Plant
-from rpr_sim.scenario import load_scenario
+from rpr_interfaces.bag import read_bag
+from rpr_sim.tools import core_loop
+from rpr_sim.tools.scenario import load_scenario
+from rpr_sim.world.plant import DivergenceError, Plant
 
 SCENARIOS = ["bench_inverse_dynamics", "op_pd_gravity", "compliance", "force_pi", "parallel_force_position",
              "admittance", "adaptive_rpr"]

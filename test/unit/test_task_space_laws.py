@@ -1,6 +1,6 @@
 """Unit tests (no ROS) for the operational-space laws of section 4 and their helpers (task_space.py).
 
-The closed-loop tests run a tiny simulation: the plant is rpr_sim.integrate.Integrator (RK4, 1 ms, the
+The closed-loop tests run a tiny simulation: the plant is rpr_sim.world.integrate.Integrator (RK4, 1 ms, the
 law's torque held over the period), the law runs inside rpr_controllers.base.Controller (input checks,
 saturation). Initial configurations come from model.ik, within the joint limits and away from
 singularities (smallest singular value of J_P >= 0.12).
@@ -24,9 +24,9 @@ from rpr_controllers.task_space import (
     error_ode_solution,
     rotation_zyz,
 )
-from rpr_sim.integrate import Integrator
 from rpr_sim.model import load_robot
-from rpr_sim.trajectories import Quintic, section_4_2
+from rpr_sim.world.integrate import Integrator
+from rpr_sim.world.trajectories import Quintic, section_4_2
 
 DT = 1e-3
 

@@ -1,4 +1,4 @@
-"""rpr_sim.tf: the link transforms for /tf and /tf_static compose to RobotModel.frame_placements, their
+"""rpr_sim.nodes.tf: the link transforms for /tf and /tf_static compose to RobotModel.frame_placements, their
 TFMessage CDR is the dynamic encoder's and decodes with an independent reader (rosbags' jazzy typestore,
 which knows tf2_msgs), the raw JointState reader gets the positions right, and an in-process bag carries
 /tf for every joint state."""
@@ -13,9 +13,9 @@ import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from rpr_interfaces import topics as T
-from rpr_sim.bag import encode_cdr
+from rpr_interfaces.bag import encode_cdr
 from rpr_sim.model import load_robot
-from rpr_sim.tf import TF_TYPE, JointStateReader, TfTree, joint_positions, kinematic_chain
+from rpr_sim.nodes.tf import TF_TYPE, JointStateReader, TfTree, joint_positions, kinematic_chain
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 ROBOTS = ["rpr", "pendulum"]
@@ -23,7 +23,7 @@ TOL = 1e-12
 
 
 def matrix(p, quat) -> np.ndarray:
-    """4x4 from a translation and an (x, y, z, w) quaternion, written out independently of rpr_sim.tf."""
+    """4x4 from a translation and an (x, y, z, w) quaternion, written out independently of rpr_sim.nodes.tf."""
     x, y, z, w = quat
     n = x * x + y * y + z * z + w * w
     assert abs(n - 1.0) < 1e-12, f"not a unit quaternion: {quat}"
@@ -158,7 +158,7 @@ def test_tf_from_a_raw_joint_state():
 
 
 def demo_copy(directory: Path, duration: float) -> Path:
-    from rpr_sim.config import config_dir
+    from rpr_sim.model.config import config_dir
 
     data = yaml.safe_load((config_dir() / "scenarios" / "demo.yaml").read_text())
     data["duration"] = duration
@@ -172,8 +172,8 @@ def test_in_process_bag_carries_tf_for_every_joint_state(tmp_path):
     equal to frame_placements at its positions; /tf_static once, transient local."""
     from rosbags.rosbag2 import Reader
 
-    from rpr_sim import core_loop
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools import core_loop
+    from rpr_sim.tools.scenario import load_scenario
 
     sc = load_scenario(demo_copy(tmp_path, 0.05))
     res = core_loop.run(sc, tmp_path / "bag")

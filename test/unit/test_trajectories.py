@@ -1,4 +1,4 @@
-"""Unit tests for rpr_sim.trajectories: analytic derivatives, exact integration, config, validation."""
+"""Unit tests for rpr_sim.world.trajectories: analytic derivatives, exact integration, config, validation."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from rpr_sim.config import ConfigError, Section
-from rpr_sim.trajectories import (
+from rpr_sim.model.config import ConfigError, Section
+from rpr_sim.world.trajectories import (
     Circle,
     Quintic,
     Reference,

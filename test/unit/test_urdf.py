@@ -1,6 +1,6 @@
 """rpr-urdf: the URDF written from a robot YAML builds, in Pinocchio, the model the YAML builds (B, g, fk,
 Jacobian to 1e-12 on random states), with the joint types, limits and inertials of the model, the
-frames of rpr_sim.tf, and simple visuals; and the CLI behaves (help, one-line errors, exit codes)."""
+frames of rpr_sim.nodes.tf, and simple visuals; and the CLI behaves (help, one-line errors, exit codes)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ import pinocchio as pin
 import pytest
 
 from rpr_sim.model import load_robot
-from rpr_sim.tf import TfTree
-from rpr_sim.urdf import main, urdf_from_model, urdf_from_robot
+from rpr_sim.model.urdf import urdf_from_model, urdf_from_robot
+from rpr_sim.nodes.tf import TfTree
+from rpr_sim.tools.urdf_cli import main
 
 ROBOTS = ["rpr", "pendulum"]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rpr_interfaces import wire as W
-from rpr_sim.bag import decode_cdr, encode_cdr
+from rpr_interfaces.bag import decode_cdr, encode_cdr
 
 NAMES = ["joint1", "joint2", "joint3"]
 STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]

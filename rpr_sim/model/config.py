@@ -40,7 +40,7 @@ def config_dir() -> Path:
     candidates: list[Path] = []
     if os.environ.get(CONFIG_ENV):
         candidates.append(Path(os.environ[CONFIG_ENV]))
-    candidates.append(Path(__file__).resolve().parents[1] / "config")  # source tree / editable install
+    candidates.append(Path(__file__).resolve().parents[2] / "config")  # source tree / editable install
     try:  # colcon install: share/rpr_arm/config through the ament index
         from ament_index_python.packages import get_package_share_directory
 
@@ -48,8 +48,8 @@ def config_dir() -> Path:
     except Exception:
         pass
     here = Path(__file__).resolve()
-    if len(here.parents) > 4:  # <prefix>/lib/pythonX.Y/site-packages/rpr_sim/config.py: pip install [--prefix]
-        candidates.append(here.parents[4] / "share" / PACKAGE / "config")
+    if len(here.parents) > 5:  # <prefix>/lib/pythonX.Y/site-packages/rpr_sim/model/config.py: pip install [--prefix]
+        candidates.append(here.parents[5] / "share" / PACKAGE / "config")
     candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")
     for c in candidates:
         if (c / "robots").is_dir():

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from rpr_sim.config import ConfigError, Section, evaluate, load_yaml, resolve
+from rpr_sim.model.config import ConfigError, Section, evaluate, load_yaml, resolve
 
 __all__ = ["RobotModel", "UnreachableError", "load_robot"]
 

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from rpr_sim.config import ConfigError, Section
+from rpr_sim.model.config import ConfigError, Section
 
 KINDS = ("joint", "cartesian", "force")
 TYPES = ("setpoint", "setpoint_sequence", "sum_of_sines", "square_wave_acceleration", "circle",

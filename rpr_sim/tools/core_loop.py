@@ -11,9 +11,9 @@ same order as the lockstep protocol (DESIGN.md), so the joint states agree bit f
         plant applies command k and contact k over one period (k < N)
 
 With a bag directory it writes the same topics and message contents as the recorder would, and what
-the recorder adds itself: /tf per joint state and /tf_static once (rpr_sim.tf), /robot_description
+the recorder adds itself: /tf per joint state and /tf_static once (rpr_sim.nodes.tf), /robot_description
 (the plant's URDF), /environment/markers once and /controller/markers every MARKERS_EVERY steps
-(rpr_interfaces.markers, the bytes the nodes publish). rpr_sim.step_recorder encodes the bag a block of
+(rpr_interfaces.markers, the bytes the nodes publish). rpr_sim.tools.step_recorder encodes the bag a block of
 steps at a time with numpy; the file is the one step-by-step encoding writes, byte for byte.
 """
 
@@ -27,16 +27,17 @@ from typing import Any
 import numpy as np
 
 from rpr_controllers.base import Controller, References, State, load_law
+from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
-from rpr_sim.bag import BagWriter, encode_cdr
-from rpr_sim.contact import contact_from_config
+from rpr_interfaces.bag import BagWriter, encode_cdr
 from rpr_sim.model import load_robot
-from rpr_sim.plant import Plant
-from rpr_sim.scenario import Scenario
-from rpr_sim.step_recorder import DEFAULT_BLOCK_STEPS, StepRecorder
-from rpr_sim.trajectories import reference_from_config
+from rpr_sim.tools.scenario import Scenario
+from rpr_sim.tools.step_recorder import DEFAULT_BLOCK_STEPS, StepRecorder
+from rpr_sim.world.contact import contact_from_config
+from rpr_sim.world.plant import Plant
+from rpr_sim.world.trajectories import reference_from_config
 
 DIAGNOSTICS_EVERY = 100  # steps; the plant node's default
 DIAG_T = T.TOPICS[T.PLANT_DIAGNOSTICS].type
@@ -105,7 +106,7 @@ class RunResult:
 def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True,
         block_steps: int = DEFAULT_BLOCK_STEPS) -> RunResult:
     """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given. The bag is
-    encoded ``block_steps`` steps at a time (rpr_sim.step_recorder; 1 = step by step, the same bytes)."""
+    encoded ``block_steps`` steps at a time (rpr_sim.tools.step_recorder; 1 = step by step, the same bytes)."""
     if block_steps < 1:
         raise ValueError(f"block_steps must be >= 1, got {block_steps}")
     world = build_world(sc)
@@ -122,8 +123,8 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
     markers = T.CONTROLLER_MARKERS in topics
     counts: dict[str, int] = dict.fromkeys(topics, 0)
     if bag_dir is not None and record:
-        from rpr_sim.tf import TfTree
-        from rpr_sim.urdf import urdf_from_model
+        from rpr_sim.model.urdf import urdf_from_model
+        from rpr_sim.nodes.tf import TfTree
 
         writer = BagWriter(bag_dir)
         for name, type_name in {**topics, T.TF: T.TOPICS[T.TF].type, T.TF_STATIC: T.TOPICS[T.TF_STATIC].type}.items():
@@ -158,7 +159,7 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
                     extras = [("after_plant", T.PLANT_DIAGNOSTICS, W.encode(DIAG_T, W.diagnostics(
                         t_ns, model.name, plant.counters.values(), "running")))]
                 if markers and (controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as the controller node does
-                    extras = [*(extras or []), ("last", T.CONTROLLER_MARKERS, MK.encode(MK.controller_markers_for(
+                    extras = [*(extras or []), ("last", T.CONTROLLER_MARKERS, MK.encode(CM.controller_markers_for(
                         t_ns, law=controller.law, model=marker_model, q=o.q, reference=reference,
                         wrench=o.ee_wrench if needs_wrench else None, labels=labels, values=values)))]
                 recorder.record(o, sampled, contact_w, tau, labels, values, extras)

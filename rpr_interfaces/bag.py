@@ -38,7 +38,7 @@ output, not serialize_message output.
 
 A SIGKILLed writer leaves an .mcap without summary and no metadata.yaml; every chunk completed
 before (chunks are written when full and by :meth:`BagWriter.flush`) is recovered by
-``rpr-bag-recover`` (:mod:`rpr_sim.bag_recover`).
+``rpr-bag-recover`` (:mod:`rpr_sim.tools.bag_recover`).
 """
 
 from __future__ import annotations
@@ -213,7 +213,7 @@ def _msg_text(type_name: str) -> str:
                 where = ", ".join(str(p / "share") for p in _search_prefixes())
                 raise LookupError(
                     f"no definition for {name}: {name.split('/')[0]}/msg/{name.split('/')[2]}.msg "
-                    f"is not under {where}; register it with rpr_sim.bag.register_definition()"
+                    f"is not under {where}; register it with rpr_interfaces.bag.register_definition()"
                 )
             text = path.read_text(encoding="utf-8")
         _text_cache[name] = text
@@ -1250,7 +1250,7 @@ class BagWriter:
         self._closed = False
         self._file = open(self.mcap_path, "xb")  # closed in close()
         try:
-            self._writer = _McapWriter(self._file, int(chunk_size), comp[key], "rpr_sim.bag")
+            self._writer = _McapWriter(self._file, int(chunk_size), comp[key], "rpr_interfaces.bag")
         except BaseException:
             self._file.close()
             raise

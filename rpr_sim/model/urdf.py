@@ -1,8 +1,7 @@
-"""rpr-urdf: a URDF of a robot YAML, built from the same Pinocchio model the simulator runs.
+"""The URDF of a robot YAML, built from the same Pinocchio model the simulator runs (``rpr-urdf``:
+rpr_sim.tools.urdf_cli).
 
-    rpr-urdf config/robots/rpr.yaml -o rpr.urdf      # or a robot name: rpr-urdf pendulum
-
-Joints, their placements and limits come from :func:`rpr_sim.tf.kinematic_chain` (so the URDF's links
+Joints, their placements and limits come from :func:`rpr_sim.model.chain.kinematic_chain` (so the URDF's links
 are the TF frames the bags carry: base_link, link1 ..., ee), the inertials (mass, centre of mass,
 inertia about it) from the model's bodies, viscous and Coulomb friction go into <dynamics>. Numbers are
 written with 17 significant digits: Pinocchio builds from this file the model the YAML builds (B, g,
@@ -13,17 +12,14 @@ box for the prismatic bar, a pedestal, joint hubs and a sphere at the end effect
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from rpr_interfaces.topics import BASE_FRAME
-from rpr_sim.cli import EXIT_OK, parser, run_cli
 
-__all__ = ["main", "urdf_from_model", "urdf_from_robot"]
+__all__ = ["urdf_from_model", "urdf_from_robot", "urdf_summary"]
 
 MATERIALS = {"rpr_grey": "0.55 0.57 0.6 1", "rpr_orange": "0.95 0.55 0.15 1", "rpr_blue": "0.2 0.45 0.85 1",
              "rpr_dark": "0.2 0.2 0.22 1", "rpr_red": "0.85 0.15 0.15 1"}
@@ -96,7 +92,7 @@ def _link_radius(model, k: int, length: float) -> tuple[float, bool]:
 
 def urdf_from_model(model, *, source: str = "") -> str:
     """The URDF text of a :class:`rpr_sim.model.RobotModel`."""
-    from rpr_sim.tf import kinematic_chain
+    from rpr_sim.model.chain import kinematic_chain
 
     pm = model.pin_model
     chain = kinematic_chain(model, BASE_FRAME)
@@ -177,41 +173,6 @@ def urdf_from_robot(name_or_path: str) -> str:
     return urdf_from_model(load_robot(name_or_path))
 
 
-EPILOG = """examples:
-  rpr-urdf config/robots/rpr.yaml -o rpr.urdf    # the 3-DOF arm
-  rpr-urdf pendulum                              # to stdout
-  rpr-urdf rpr -o rpr.urdf && check_urdf rpr.urdf  # urdfdom's checker, on a full ROS install
-
-exit codes: 0 ok, 2 bad input (no such robot, an invalid YAML, an unwritable output)
-"""
-
-
-def _main(argv: Sequence[str] | None) -> int:
-    p = parser("rpr-urdf", "Write the URDF of a robot YAML (links, joints with limits, inertials, visuals).",
-               EPILOG)
-    p.add_argument("robot", help="robot name in config/robots, or a path to a robot YAML")
-    p.add_argument("-o", "--output", type=Path, help="write the URDF here (default: stdout)")
-    a = p.parse_args(argv)
-    text = urdf_from_robot(a.robot)
-    if a.output is None:
-        sys.stdout.write(text)
-        return EXIT_OK
-    try:
-        a.output.write_text(text)
-    except OSError as exc:
-        raise ValueError(f"cannot write {a.output}: {exc.strerror or exc}") from None
-    print(f"wrote {a.output} ({model_summary(text)})", file=sys.stderr)
-    return EXIT_OK
-
-
-def model_summary(text: str) -> str:
+def urdf_summary(text: str) -> str:
+    """"N links, M joints" of a URDF text."""
     return f"{text.count('<link ')} links, {text.count('<joint ')} joints"
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    sys.exit(run_cli("rpr-urdf", _main, argv))
-
-
-if __name__ == "__main__":
-    main()
-

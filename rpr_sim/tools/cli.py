@@ -1,11 +1,5 @@
-"""Shared command-line behaviour: one readable error line, exit codes, and --debug for tracebacks.
-
-Exit codes (documented in the README):
-  0  success
-  1  the run failed (a peer died, the simulation diverged, an assertion on the run failed)
-  2  bad input: a command-line argument, a config file, or a parameter
-  130 interrupted (Ctrl-C)
-"""
+"""Shared command-line behaviour: one readable error line, the exit codes of
+:mod:`rpr_interfaces.process`, and --debug for tracebacks."""
 
 from __future__ import annotations
 
@@ -14,9 +8,12 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
-from rpr_sim.config import ConfigError
+from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from rpr_sim.model.config import ConfigError
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "RunFailed", "error_line", "parser",
+           "run_cli"]
+
 
 
 class RunFailed(RuntimeError):

@@ -1,6 +1,6 @@
-"""Experiment metrics for the joint-space scenarios of section 3 (see rpr_sim.experiments).
+"""Experiment metrics for the joint-space scenarios of section 3 (see rpr_sim.tools.experiments).
 
-Each function takes the run (``rpr_sim.report.RunData``, read back from the bag), the scenario and its
+Each function takes the run (``rpr_sim.tools.report.RunData``, read back from the bag), the scenario and its
 ``metrics.options`` and returns a JSON-able dict, written under ``"experiment"`` in metrics.json:
 
 - ``pd_steady_state`` (figure 3.2, eq 3.1): per joint settling time to a band around the set point,
@@ -298,7 +298,7 @@ def adaptive(data: Any, scenario: Any, options: dict[str, Any]) -> dict[str, Any
     - ``structural_rank``: the rank of Y over random states, and the share of θ̃(T) in its null space
       (parameter combinations that no reference can identify: the RPR arm has 16 base parameters of 33).
     """
-    from rpr_sim.trajectories import reference_from_config
+    from rpr_sim.world.trajectories import reference_from_config
 
     law = _law(scenario)
     plant = _plant(scenario)

@@ -4,7 +4,7 @@ A step of a run publishes the same topics with the same layout every time (fixed
 frames, labels and vector lengths), so a block of B steps is B rows of one record layout. The
 recorder keeps each step's numbers (a few references, no encoding), and every ``block_steps`` steps
 writes them as whole MCAP records at once (the ``block`` methods of :mod:`rpr_interfaces.wire` and
-:class:`rpr_sim.tf.TfTree`, then :meth:`rpr_sim.bag.BagWriter.write_steps`). A step that differs
+:class:`rpr_sim.nodes.tf.TfTree`, then :meth:`rpr_interfaces.bag.BagWriter.write_steps`). A step that differs
 (plant diagnostics every DIAGNOSTICS_EVERY steps, controller markers, a new set of labels) ends the
 block and is encoded alone by :meth:`StepRecorder.step_messages`, the per-step reference. Both give
 the same bag, byte for byte (test_step_recorder).
@@ -18,8 +18,9 @@ import numpy as np
 
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
-from rpr_sim.bag import BagWriter
-from rpr_sim.plant import PlantOutputs, quaternions_from_matrices
+from rpr_interfaces.bag import BagWriter
+from rpr_sim.model.rotations import quaternions_from_matrices
+from rpr_sim.world.plant import PlantOutputs
 
 CART_T = T.TOPICS[T.CARTESIAN_REFERENCE].type
 DEFAULT_BLOCK_STEPS = 500

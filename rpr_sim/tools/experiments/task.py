@@ -1,4 +1,4 @@
-"""Experiment metrics for the task-space scenarios (see rpr_sim.experiments): sections 4 and 5.
+"""Experiment metrics for the task-space scenarios (see rpr_sim.tools.experiments): sections 4 and 5.
 
 Each function takes (data: RunData, scenario: Scenario, options: dict) and returns a JSON-able dict
 that rpr-report writes under ``"experiment"`` in metrics.json; the scenario tests assert on it.
@@ -73,7 +73,7 @@ def law_params(sc) -> dict[str, Any]:
 def reference(sc, kind: str):
     """The scenario's reference of this kind, rebuilt (analytic derivatives), or None."""
     from rpr_sim.model import load_robot
-    from rpr_sim.trajectories import reference_from_config
+    from rpr_sim.world.trajectories import reference_from_config
 
     if kind not in sc.references:
         return None
@@ -88,7 +88,7 @@ def sample(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def environment(sc):
     """The scenario's contact model, or None in free space."""
-    from rpr_sim.contact import contact_from_config
+    from rpr_sim.world.contact import contact_from_config
 
     return None if sc.free_space else contact_from_config(sc.contact_section())
 

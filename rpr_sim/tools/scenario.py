@@ -9,8 +9,8 @@
     physics: {dt: 0.001, substeps: 1, integrator: rk4}   # control period = dt * substeps
     initial: {q: [..], qd: [..]}   # or {position: [x, y, z], q_hint: [..]} solved by IK
     plant: {effort_limit: [..], watchdog_timeout: 0.05, max_contact_force: 1e4, safe_damping: [..]}
-    reference: {joint: {...}, cartesian: {...}, force: {...}}   # rpr_sim.trajectories types
-    environment: {type: none}      # rpr_sim.contact types; node: true runs the environment node for none too
+    reference: {joint: {...}, cartesian: {...}, force: {...}}   # rpr_sim.world.trajectories types
+    environment: {type: none}      # rpr_sim.world.contact types; node: true runs the environment node for none too
     controller: {scheme: joint_pd_gravity, robot: <optional controller-side robot>, params: {...}}
     metrics: {settle_tolerance: 0.01, steady_state_window: 1.0}
 """
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rpr_sim.config import ConfigError, Section, config_dir, load_yaml, resolve
+from rpr_sim.model.config import ConfigError, Section, config_dir, load_yaml, resolve
 
 
 @dataclass
@@ -68,16 +68,16 @@ class Scenario:
         return self.environment.get("type", "none") == "none"
 
     def contact_section(self) -> Section:
-        """The contact model's mapping (environment without ``node``), for rpr_sim.contact.contact_from_config."""
+        """The contact model's mapping (environment without ``node``), for rpr_sim.world.contact.contact_from_config."""
         return Section(self.environment, file=self.file, path="environment")
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Parse and validate a scenario, its references, environment and controller parameters."""
     from rpr_controllers.base import ParameterError, load_law
-    from rpr_sim.contact import contact_from_config
     from rpr_sim.model import UnreachableError, load_robot
-    from rpr_sim.trajectories import reference_from_config, validate_reference
+    from rpr_sim.world.contact import contact_from_config
+    from rpr_sim.world.trajectories import reference_from_config, validate_reference
 
     path = resolve(name_or_path, "scenarios")
     data = load_yaml(path)
@@ -166,7 +166,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         "options": dict(ms.raw("options", {}) or {}),
     }
     if metrics["experiment"]:
-        from rpr_sim.experiments import EXPERIMENTS
+        from rpr_sim.tools.experiments import EXPERIMENTS
 
         if metrics["experiment"] not in EXPERIMENTS:
             raise ms.error("experiment", f"unknown experiment (known: {', '.join(sorted(EXPERIMENTS))})")

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_OK, parser, run_cli
+from rpr_sim.tools.cli import EXIT_OK, parser, run_cli
 
 
 @dataclass
@@ -73,7 +73,7 @@ def load_run(bag_dir: str | Path) -> RunData:
     """Read a bag written by the recorder or core_loop."""
     import yaml
 
-    from rpr_sim.bag import read_all_arrays
+    from rpr_interfaces.bag import read_all_arrays
 
     bag_dir = Path(bag_dir)
     meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -362,7 +362,7 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
     name = sc.name if sc is not None else Path(bag_dir).parent.name
     metrics["scenario"] = name
     if sc is not None and sc.metrics.get("experiment"):
-        from rpr_sim.experiments import compute
+        from rpr_sim.tools.experiments import compute
 
         metrics["experiment"] = compute(sc.metrics["experiment"], d, sc, sc.metrics.get("options", {}))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float) + "\n")
@@ -434,44 +434,6 @@ def headline(name: str, metrics: dict[str, Any]) -> tuple[str, str]:
     return what, fmt.format(value)
 
 
-def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto") -> int:
-    """Run every scenario that reproduces a report figure, then print a table of their metrics."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    from rpr_sim.config import config_dir, load_yaml
-    from rpr_sim.runner import run_scenario
-
-    names = [p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"))
-             if load_yaml(p).get("figure")]
-    results: dict[str, Any] = {}
-    failed: dict[str, str] = {}
-    done = 0
-
-    def show():
-        bar = "#" * int(24 * done / max(len(names), 1))
-        print(f"[{bar:<24}] {done}/{len(names)} scenarios", file=sys.stderr, flush=True)
-
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
-                               placement=placement if jobs <= 1 else "off"): n for n in names}
-        for fut, n in futures.items():
-            try:
-                results[n] = fut.result()
-            except Exception as exc:
-                failed[n] = str(exc).splitlines()[0]
-            done += 1
-            show()
-    print("\n| scenario | figure | mode | wall [s] | RTF | status |\n|---|---|---|---|---|---|")
-    for n in names:
-        fig = load_yaml(config_dir() / "scenarios" / f"{n}.yaml").get("figure", "")
-        if n in results:
-            r = results[n]
-            print(f"| {n} | {fig} | {r['mode']} | {r['wall_time']:.1f} | {r['real_time_factor']:.2f} | ok |")
-        else:
-            print(f"| {n} | {fig} | - | - | - | FAILED: {failed[n]} |")
-    return 1 if failed else EXIT_OK
-
-
 def _main(argv: Sequence[str] | None) -> int:
     p = parser("rpr-report", "Redraw figures and metrics from a bag.")
     p.add_argument("bag", type=Path, help="a bag directory (with metadata.yaml)")
@@ -483,7 +445,7 @@ def _main(argv: Sequence[str] | None) -> int:
                          f"rpr-bag-recover first")
     sc = None
     if a.scenario:
-        from rpr_sim.scenario import load_scenario
+        from rpr_sim.tools.scenario import load_scenario
 
         sc = load_scenario(a.scenario)
     out = a.out or a.bag.parent

@@ -7,8 +7,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rpr_sim.cli import parser, run_cli
 from rpr_sim.model import load_robot
+from rpr_sim.tools.cli import parser, run_cli
 
 EPILOG = """examples:
   rpr-model rpr --q 0.7854 -0.1 0        # the report's section 2.3 pose: static torques

@@ -1,6 +1,6 @@
 """TF for the arm: what robot_state_publisher would broadcast for our URDF, computed from q. Pure.
 
-The tree follows the arm's joints, with the URDF's names (:mod:`rpr_sim.urdf` builds its joints from
+The tree follows the arm's joints, with the URDF's names (:mod:`rpr_sim.model.urdf` builds its joints from
 :func:`kinematic_chain` too, so the two cannot disagree)::
 
     base_link --joint1--> link1 --joint2--> link2 --joint3--> link3 --ee_joint (fixed)--> ee
@@ -11,7 +11,7 @@ effector) go on ``/tf_static`` once. Composed from ``base_link``, they equal
 :meth:`rpr_sim.model.RobotModel.frame_placements` (test_tf).
 
 :class:`TfTree` computes them with a few float operations per joint (no Pinocchio call), and encodes
-``tf2_msgs/msg/TFMessage`` CDR itself, byte for byte what :func:`rpr_sim.bag.encode_cdr` gives from the
+``tf2_msgs/msg/TFMessage`` CDR itself, byte for byte what :func:`rpr_interfaces.bag.encode_cdr` gives from the
 built-in definition, in about 3 µs (the dynamic encoder takes about 60). :func:`joint_positions` reads
 the stamp and the positions out of a raw ``sensor_msgs/msg/JointState`` CDR buffer (what the recorder
 receives) without decoding the rest.
@@ -21,23 +21,22 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S, TF, TF_STATIC
-from rpr_sim.plant import quaternion_from_matrix as _plant_quaternion
+from rpr_sim.model.chain import JointSpec, kinematic_chain
+from rpr_sim.model.rotations import quaternion_from_matrix as _plant_quaternion
 
 __all__ = ["TF", "TF_STATIC", "TF_TYPE", "JointSpec", "JointStateReader", "TfTree", "joint_positions",
            "kinematic_chain"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
-EE_JOINT_SUFFIX = "_joint"  # the fixed joint to the frame 'ee' is 'ee_joint'
 
 
 def _quaternion(R) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix, w >= 0 (rpr_sim.plant.quaternion_from_matrix, as a tuple)."""
+    """(x, y, z, w) of a rotation matrix, w >= 0 (rpr_sim.world.plant.quaternion_from_matrix, as a tuple)."""
     return tuple(float(x) for x in _plant_quaternion(np.asarray(R, dtype=float)))
 
 
@@ -51,83 +50,6 @@ def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, flo
             aw * bw - ax * bx - ay * by - az * bz)
 
 
-@dataclass(frozen=True)
-class JointSpec:
-    """One joint of the URDF / one transform of the TF tree.
-
-    ``rotation``/``translation``: the joint's placement in the parent link (the transform at q = 0);
-    ``axis``: a unit vector in the child frame (zero for fixed joints); ``q_index``: its entry in q.
-    """
-
-    name: str
-    type: str  # "revolute", "prismatic" or "fixed"
-    parent: str
-    child: str
-    rotation: np.ndarray
-    translation: np.ndarray
-    axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    q_index: int = -1
-    lower: float = 0.0
-    upper: float = 0.0
-    effort: float = 0.0
-    velocity: float = 0.0
-
-    def transform(self, q: Any = 0.0) -> np.ndarray:
-        """The 4x4 parent -> child transform at joint value q."""
-        T = np.eye(4)
-        a = np.array(self.axis)
-        if self.type == "revolute":
-            c, s = math.cos(q), math.sin(q)
-            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            T[:3, :3] = self.rotation @ (np.eye(3) + s * K + (1 - c) * (K @ K))
-            T[:3, 3] = self.translation
-        elif self.type == "prismatic":
-            T[:3, :3] = self.rotation
-            T[:3, 3] = self.translation + self.rotation @ (a * q)
-        else:
-            T[:3, :3] = self.rotation
-            T[:3, 3] = self.translation
-        return T
-
-
-_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
-
-
-def kinematic_chain(model, base_frame: str = BASE_FRAME) -> list[JointSpec]:
-    """The joints of a :class:`rpr_sim.model.RobotModel` as URDF joints, root first.
-
-    Moving joints take their name from the model and their child link from the BODY frame on them
-    (link1 ...); every other frame (the end effector 'ee') hangs off its joint's link by a fixed joint.
-    """
-    import pinocchio as pin
-
-    pm = model.pin_model
-    link_of = {0: base_frame}
-    for f in pm.frames:
-        if f.type == pin.FrameType.BODY and f.parentJoint > 0 and f.parentJoint not in link_of:
-            link_of[f.parentJoint] = f.name
-    chain: list[JointSpec] = []
-    for j in range(1, pm.njoints):
-        short = pm.joints[j].shortname()  # JointModelRZ, JointModelPX, ...
-        kind = short[-2]
-        if kind not in "RP" or short[-1] not in _AXES:
-            raise ValueError(f"joint {pm.names[j]}: {short} is not a revolute or prismatic joint about x, y or z")
-        M = pm.jointPlacements[j]
-        k = pm.idx_qs[j]
-        chain.append(JointSpec(
-            name=pm.names[j], type="revolute" if kind == "R" else "prismatic",
-            parent=link_of[pm.parents[j]], child=link_of.get(j, f"link{j}"),
-            rotation=M.rotation.copy(), translation=M.translation.copy(), axis=_AXES[short[-1]], q_index=k,
-            lower=float(pm.lowerPositionLimit[k]), upper=float(pm.upperPositionLimit[k]),
-            effort=float(pm.effortLimit[pm.idx_vs[j]]), velocity=float(pm.velocityLimit[pm.idx_vs[j]])))
-    for f in pm.frames:
-        if f.type != pin.FrameType.BODY and f.parentJoint > 0:
-            chain.append(JointSpec(name=f.name + EE_JOINT_SUFFIX, type="fixed", parent=link_of[f.parentJoint],
-                                   child=f.name, rotation=f.placement.rotation.copy(),
-                                   translation=f.placement.translation.copy()))
-    return chain
-
-
 def _cdr_string(s: str) -> bytes:
     e = s.encode("utf-8")
     return struct.pack("<I", len(e) + 1) + e + b"\0"
@@ -136,7 +58,7 @@ def _cdr_string(s: str) -> bytes:
 def _tf_packer(pairs: list[tuple[str, str]]) -> tuple[struct.Struct, list[bytes]]:
     """A struct for a whole TFMessage with these (parent, child) frames: its arguments are, per
     transform, sec, nanosec, the two CDR strings and 7 doubles. Offsets count the 4-byte
-    encapsulation header, as in rpr_sim.bag: 8-byte alignment is relative to its end."""
+    encapsulation header, as in rpr_interfaces.bag: 8-byte alignment is relative to its end."""
     fmt = "<4sI"
     o = 8
     strings: list[bytes] = []
@@ -162,8 +84,8 @@ class TfTree:
 
     ``transforms(q)`` -> [(parent, child, (x, y, z), (qx, qy, qz, qw))] for the moving joints;
     ``static_transforms()`` the same for the fixed ones. ``message``/``static_message`` give TFMessage
-    dicts for :meth:`rpr_sim.bag.BagWriter.write_message`; ``encode``/``encode_static`` the CDR bytes
-    for :meth:`rpr_sim.bag.BagWriter.write` (the fast path).
+    dicts for :meth:`rpr_interfaces.bag.BagWriter.write_message`; ``encode``/``encode_static`` the CDR bytes
+    for :meth:`rpr_interfaces.bag.BagWriter.write` (the fast path).
     """
 
     def __init__(self, model, base_frame: str = BASE_FRAME):
@@ -229,7 +151,7 @@ class TfTree:
                                for parent, child, p, r in items]}
 
     def message(self, t_ns: int, q) -> dict[str, Any]:
-        """The /tf TFMessage dict at stamp t_ns (plain-Python form of rpr_sim.bag)."""
+        """The /tf TFMessage dict at stamp t_ns (plain-Python form of rpr_interfaces.bag)."""
         return self._message(t_ns, self.transforms(q))
 
     def static_message(self, t_ns: int = 0) -> dict[str, Any]:
@@ -237,7 +159,7 @@ class TfTree:
         return self._message(t_ns, self.static_transforms())
 
     def encode(self, t_ns: int, q) -> bytes:
-        """The /tf message's CDR bytes (== rpr_sim.bag.encode_cdr(TF_TYPE, self.message(t_ns, q))).
+        """The /tf message's CDR bytes (== rpr_interfaces.bag.encode_cdr(TF_TYPE, self.message(t_ns, q))).
         The hot path of the recorder: about 2 µs for the 3 joints (q a tuple of floats)."""
         if len(q) != self.nq:
             raise ValueError(f"expected {self.nq} joint positions, got {len(q)}")

@@ -29,8 +29,8 @@ import numpy as np
 import yaml
 
 from rpr_interfaces import topics as T
-from rpr_sim.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
-from rpr_sim.config import ConfigError
+from rpr_sim.model.config import ConfigError
+from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -80,7 +80,7 @@ def law_ros_params(scheme: str, params: dict[str, Any]) -> dict[str, Any]:
 def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
     """The nodes of a scenario's graph and their parameters (what a launch file would hold)."""
     from rpr_controllers.base import load_law
-    from rpr_sim.core_loop import build_world, recorded_topics
+    from rpr_sim.tools.core_loop import build_world, recorded_topics
 
     world = build_world(sc)
     law_cls = load_law(sc.scheme)
@@ -368,7 +368,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    from rpr_sim.domain import claim_domain
+    from rpr_sim.tools.domain import claim_domain
 
     claim = claim_domain(domain_id)
     nodes = graph_spec(sc, out, mode, record)
@@ -497,7 +497,7 @@ def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
                  placement: str = "auto") -> dict[str, Any]:
-    from rpr_sim.scenario import load_scenario
+    from rpr_sim.tools.scenario import load_scenario
 
     sc = load_scenario(name)
     mode = mode or sc.mode
@@ -506,7 +506,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         shutil.rmtree(out / "bag")
     out.mkdir(parents=True, exist_ok=True)
     if in_process:
-        from rpr_sim import core_loop
+        from rpr_sim.tools import core_loop
 
         if mode != "lockstep":
             raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
@@ -524,17 +524,54 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     info["real_time_factor"] = info["sim_time"] / info["wall_time"] if info["wall_time"] > 0 else 0.0
     (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     if record:
-        from rpr_sim import report
+        from rpr_sim.tools import report
 
         report.write_report(out / "bag", out, sc, info, figures=figures)
     return info
+
+def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto") -> int:
+    """Run every scenario that reproduces a report figure, then print a table of their metrics."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rpr_sim.model.config import config_dir, load_yaml
+
+    names = [p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"))
+             if load_yaml(p).get("figure")]
+    results: dict[str, Any] = {}
+    failed: dict[str, str] = {}
+    done = 0
+
+    def show():
+        bar = "#" * int(24 * done / max(len(names), 1))
+        print(f"[{bar:<24}] {done}/{len(names)} scenarios", file=sys.stderr, flush=True)
+
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
+                               placement=placement if jobs <= 1 else "off"): n for n in names}
+        for fut, n in futures.items():
+            try:
+                results[n] = fut.result()
+            except Exception as exc:
+                failed[n] = str(exc).splitlines()[0]
+            done += 1
+            show()
+    print("\n| scenario | figure | mode | wall [s] | RTF | status |\n|---|---|---|---|---|---|")
+    for n in names:
+        fig = load_yaml(config_dir() / "scenarios" / f"{n}.yaml").get("figure", "")
+        if n in results:
+            r = results[n]
+            print(f"| {n} | {fig} | {r['mode']} | {r['wall_time']:.1f} | {r['real_time_factor']:.2f} | ok |")
+        else:
+            print(f"| {n} | {fig} | - | - | - | FAILED: {failed[n]} |")
+    return 1 if failed else EXIT_OK
+
 
 def _main(argv: Sequence[str] | None) -> int:
     p = parser("rpr-run", __doc__.strip().splitlines()[0], EPILOG)
     p.add_argument("scenario", nargs="?", help="scenario name (config/scenarios) or YAML path")
     p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>)")
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="override the scenario's time mode")
-    p.add_argument("--in-process", action="store_true", help="run through rpr_sim.core_loop, no middleware")
+    p.add_argument("--in-process", action="store_true", help="run through rpr_sim.tools.core_loop, no middleware")
     p.add_argument("--domain-id", type=int, help="use this ROS_DOMAIN_ID instead of a free one")
     p.add_argument("--no-record", action="store_true", help="do not record a bag (no figures either)")
     p.add_argument("--no-figures", action="store_true", help="write metrics but skip the PNG figures")
@@ -552,7 +589,7 @@ def _main(argv: Sequence[str] | None) -> int:
                         "chain under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
     a = p.parse_args(argv)
-    from rpr_sim.scenario import list_scenarios
+    from rpr_sim.tools.scenario import list_scenarios
 
     if a.list:
         rows = list_scenarios()
@@ -561,8 +598,6 @@ def _main(argv: Sequence[str] | None) -> int:
             print(f"{name:<{width}}  {desc}")
         return EXIT_OK
     if a.all:
-        from rpr_sim.report import run_all
-
         return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process,
                        placement=a.placement if a.jobs <= 1 else "off")
     if not a.scenario:

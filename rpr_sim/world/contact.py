@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rpr_sim.config import Section
+from rpr_sim.model.config import Section
 
 TYPES = ("none", "spring_plane", "spring_damper", "spring_friction")
 _AXES = {"x": 0, "y": 1, "z": 2}

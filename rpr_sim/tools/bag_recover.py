@@ -4,7 +4,7 @@ A SIGKILLed recorder leaves an .mcap without summary or footer, possibly ending 
 record, and no ``metadata.yaml``. This tool scans the file record by record from the start, keeps
 every complete record (schemas, channels, messages of every chunk whose data and CRC are intact),
 stops at the first truncated or damaged record, and writes a new bag directory (.mcap with summary
-+ ``metadata.yaml``) with :class:`rpr_sim.bag.BagWriter`. Schema texts, QoS profiles and type hashes
++ ``metadata.yaml``) with :class:`rpr_interfaces.bag.BagWriter`. Schema texts, QoS profiles and type hashes
 are taken from the input file, so message types need not be installed.
 
 Usage: ``rpr-bag-recover <bag_dir | file.mcap> [--out <new_dir>] [--compression none|zstd|lz4]``
@@ -141,7 +141,7 @@ class _Recovery:
 
     def _bag(self) -> Any:
         if self.writer is None:
-            from rpr_sim.bag import BagWriter
+            from rpr_interfaces.bag import BagWriter
 
             self.writer = BagWriter(self.out_dir, chunk_size=self.chunk_size, compression=self.compression)
         return self.writer
@@ -170,7 +170,7 @@ class _Recovery:
             self.counts[topic] += 1
 
     def _add_topic(self, c: Any) -> str | None:
-        from rpr_sim.bag import DEFAULT_QOS_PROFILE_YAML, _parse_qos
+        from rpr_interfaces.bag import DEFAULT_QOS_PROFILE_YAML, _parse_qos
 
         if c.message_encoding != "cdr" or c.schema_id not in self.schemas:
             return None
