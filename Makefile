@@ -9,7 +9,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit bench lint figures clean help
+.PHONY: venv demo test test-unit bench lint figures docs clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
@@ -17,6 +17,7 @@ help:
 	@echo "make test    run every test tier (unit, nodes, scenarios)"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make lint    ruff check"
+	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.controller_docs)"
 
 venv: $(STAMP)
 
@@ -44,6 +45,9 @@ $(BENCH_STAMP): $(STAMP) bench/requirements.txt
 
 bench: $(BENCH_STAMP)
 	$(PY) -m bench
+
+docs: $(STAMP)
+	$(PY) -m rpr_sim.controller_docs
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
