@@ -351,8 +351,8 @@ def render_index(entries: Sequence[tuple[str, type[ControlLaw], LawDoc, Example 
     """docs/controllers/README.md: one row per scheme, and the parameters every node declares."""
     out = [MARKER, "# Controllers", "",
            "One page per control scheme, generated from the law's docstring, NEEDS and PARAMS. Regenerate "
-           "with `make docs`; add `--check` to the generator's command to list the stale pages instead (exit 1).",
-           ""]
+           "with `make docs`. The generator's `--check` writes nothing and exits 1 naming the stale pages; "
+           "test/unit/test_controller_docs.py runs the same check.", ""]
     rows = []
     for scheme, law_cls, doc, example in entries:
         subs, _ = topics_of(law_cls)
@@ -414,7 +414,8 @@ def write_pages(pages: dict[str, str], root: Path = ROOT) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m rpr_sim.controller_docs", description=__doc__.split("\n")[0])
+    module = __spec__.name if __spec__ is not None else __name__  # wherever this module lives
+    ap = argparse.ArgumentParser(prog=f"python -m {module}", description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 and name the stale pages if the files differ")
     ap.add_argument("--root", type=Path, default=ROOT, help=f"the source tree (default {ROOT})")
