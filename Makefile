@@ -17,7 +17,7 @@ help:
 	@echo "make test    run every test tier (unit, nodes, scenarios)"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make lint    ruff check"
-	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.controller_docs)"
+	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
 
 venv: $(STAMP)
 
@@ -47,7 +47,7 @@ bench: $(BENCH_STAMP)
 	$(PY) -m bench
 
 docs: $(STAMP)
-	$(PY) -m rpr_sim.controller_docs
+	$(PY) -m rpr_sim.tools.controller_docs
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -1,4 +1,4 @@
-"""docs/controllers/*.md are what rpr_sim.controller_docs writes (regenerated in memory), their links resolve,
+"""docs/controllers/*.md are what rpr_sim.tools.controller_docs writes (regenerated in memory), their links resolve,
 and the check can fail (a changed PARAMS default makes the page stale)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from rpr_controllers.base import ControlLaw, load_law
-from rpr_sim import controller_docs as CD
+from rpr_sim.tools import controller_docs as CD
 
 SCHEMES = ["joint_pd_gravity", "joint_inverse_dynamics", "adaptive", "op_pd_gravity", "op_inverse_dynamics",
            "compliance", "force_control", "parallel_force_position", "admittance"]
