@@ -880,6 +880,11 @@ _OP_MESSAGE_INDEX = 0x07
 _p_msg_index_head = struct.Struct("<BQHI").pack
 
 
+# The writer named in every bag's MCAP header since the first release: a stable name, not a module path,
+# so that moving the module leaves the bags byte-identical.
+MCAP_LIBRARY = "rpr_sim.bag"
+
+
 class _McapWriter:
     def __init__(self, stream: Any, chunk_size: int, compression: str, library: str) -> None:
         from mcap.data_stream import RecordBuilder
@@ -1250,7 +1255,7 @@ class BagWriter:
         self._closed = False
         self._file = open(self.mcap_path, "xb")  # closed in close()
         try:
-            self._writer = _McapWriter(self._file, int(chunk_size), comp[key], "rpr_interfaces.bag")
+            self._writer = _McapWriter(self._file, int(chunk_size), comp[key], MCAP_LIBRARY)
         except BaseException:
             self._file.close()
             raise
