@@ -247,7 +247,7 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         else:
             fig.tight_layout()
         p = out / name
-        fig.savefig(p, dpi=90)
+        fig.savefig(p, dpi=150)
         plt.close(fig)
         paths.append(p)
 
@@ -276,7 +276,7 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         fig.suptitle(f"{title}: forces")
         fig.tight_layout()
         p = out / "forces.png"
-        fig.savefig(p, dpi=90)
+        fig.savefig(p, dpi=150)
         plt.close(fig)
         paths.append(p)
     if d.command is not None:
@@ -290,7 +290,7 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         ax.set_title(f"{title}: /effort_command")
         fig.tight_layout()
         p = out / "efforts.png"
-        fig.savefig(p, dpi=90)
+        fig.savefig(p, dpi=150)
         plt.close(fig)
         paths.append(p)
     if d.controller is not None and d.controller.labels:
@@ -313,7 +313,7 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
             fig.suptitle(f"{title}: /controller/state")
             fig.tight_layout()
             p = out / "controller_state.png"
-            fig.savefig(p, dpi=90)
+            fig.savefig(p, dpi=150)
             plt.close(fig)
             paths.append(p)
         theta = [i for i, lab in enumerate(labels) if lab.startswith("theta_") and lab != "theta_error_norm"]
@@ -343,7 +343,7 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
             fig.suptitle(f"{title}: parameter estimates (dashed: the plant's true values)")
             fig.tight_layout()
             p = out / "parameters.png"
-            fig.savefig(p, dpi=90)
+            fig.savefig(p, dpi=150)
             plt.close(fig)
             paths.append(p)
     return paths
