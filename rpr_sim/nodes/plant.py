@@ -225,10 +225,16 @@ def build_node():
             self.states_published += 1  # on each of STATE_TOPICS
             if o.k % self.diagnostics_every == 0:
                 self.publish_diagnostics(t)
-            if o.k >= self.end_step and not self.done:
+            if o.k >= self.end_step and self.realtime:
+                self.finish_run()
+            # lockstep: done once every input stamped end_step is in (try_step), so that the bag ends as
+            # core_loop's does, with the answers to the last state
+
+        def finish_run(self) -> None:
+            if not self.done:
                 self.done = True
                 self.set_status("done")
-                self.get_logger().info(f"done: {o.k} steps, t = {o.t_ns / 1e9:.3f} s")
+                self.get_logger().info(f"done: {self.plant.k} steps, t = {self.plant.t_ns / 1e9:.3f} s")
 
         def counters(self, window: bool = True) -> dict[str, float]:
             """Plant counters, plus realtime latency statistics (the last 1000 commands, or all)."""
@@ -356,6 +362,9 @@ def build_node():
             tau = self.cmd.pop(k)
             contact = self.contact.pop(k, None)
             self.last_progress = time.monotonic()
+            if k >= self.end_step:
+                self.finish_run()
+                return
             self.advance(tau, contact)
 
         def check_lockstep_progress(self) -> None:
