@@ -1,13 +1,15 @@
 """python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
 
     python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
 2 the node graph against a minimal rclpy lockstep ceiling; 3 realtime mode; 4 RobotModel call overhead;
-5 scaling with physics sub-steps and ``rpr-run --all --jobs``. A miss is reported as MISS, never
-hidden; the exit code is 0 when every section ran (misses included) and 1 when one of them crashed.
+5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_sim.bag's own MCAP writer and CDR
+encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer).
+A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
+and 1 when one of them crashed.
 """
 
 from __future__ import annotations
@@ -30,13 +32,16 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
+#: bag writers: interleaved repetitions (the order reversed every other one) the ratios are the median of
+BAG_REPEATS = 5
 
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
-           "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0}
+           "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0,
+           "bag_container_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -584,6 +589,62 @@ def scaling_section(sc, work: Path, table: Table, duration: float, subset: int, 
     return {"substeps": s, "run_all": a}
 
 
+# ------------------------------------------------------------------------------------------------ 6 bag
+
+def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
+    from bench import bag_writer
+
+    r = bag_writer.run(sc, work, repeats)
+    n, med, ups, size = r["messages"], r["median_wall_s"], r["us_per_message"], r["bytes"]
+    rate, ratio, empty = r["messages_per_s"], r["ratios"], r["median_empty_bag_wall_s"]
+    what = (f"{n:,} messages on {r['topics']} topics of a {sc.duration:g} s core_loop run, open to close incl. fsync, "
+            f"median of {r['repeats']} interleaved")
+
+    def walls(a: str, b: str) -> str:
+        return (f"{med[a]:.3f} s vs {med[b]:.3f} s ({ups[a]:.1f} vs {ups[b]:.1f} us/msg); files {size[a]:,} vs "
+                f"{size[b]:,} B; without messages (topics, metadata, close) {1e3 * empty[a]:.0f} vs "
+                f"{1e3 * empty[b]:.0f} ms")
+
+    t = TARGETS["bag_container_vs_mcap"]
+    c = ratio["container_project_vs_mcap"]
+    table.add("6", "bag of CDR bytes, msgs/s: BagWriter.write vs mcap.writer.Writer.add_message",
+              _n(rate["project_cdr"]), _n(rate["mcap_cdr"]), _x(c), f">= {t:.1f}x", _verdict(c >= t),
+              f"{what}; {walls('project_cdr', 'mcap_cdr')}")
+    t = TARGETS["bag_dicts_vs_mcap_ros2"]
+    d = ratio["whole_project_vs_mcap_ros2"]
+    table.add("6", "bag from dicts, msgs/s: BagWriter.write_message vs mcap_ros2.writer.Writer.write_message",
+              _n(rate["project_dict"]), _n(rate["mcap_ros2"]), _x(d), f">= {t:.1f}x", _verdict(d >= t),
+              f"the same messages decoded once to dicts; {walls('project_dict', 'mcap_ros2')}")
+    if "steps_project_vs_mcap" in ratio:
+        table.add("6", "(diagnostic) bag of CDR bytes in core_loop's blocks, msgs/s: BagWriter.write_steps vs "
+                       "mcap Writer.add_message", _n(rate["project_steps"]), _n(rate["mcap_cdr"]),
+                  _x(ratio["steps_project_vs_mcap"]), "(info)", "-",
+                  f"the in-process simulator's path (numpy rows, {len(r['step_topics'])} topics a step, the rest "
+                  f"inserted); {walls('project_steps', 'mcap_cdr')}")
+    e = r["encode_us_per_message"]
+    groups = r["encoder_groups"]
+    table.add("6", "(diagnostic) encoding only, us/msg: hand-written encoders (FAST_TYPES) vs mcap_ros2's dynamic",
+              f"{e['project_fast']:.2f}", f"{e['mcap_ros2_fast']:.2f}", _x(ratio["encode_fast_project_vs_mcap_ros2"]),
+              "(info)", "-", f"{sum(groups['fast'].values()):,} messages of {', '.join(sorted(groups['fast']))}")
+    table.add("6", "(diagnostic) encoding only, us/msg, other types: rpr_sim.bag (mcap_ros2 after _normalize_value) "
+                   "vs mcap_ros2", f"{e['project_other']:.2f}", f"{e['mcap_ros2_other']:.2f}",
+              _x(ratio["encode_other_project_vs_mcap_ros2"]), "(info)", "-",
+              f"{sum(groups['other'].values()):,} messages of {', '.join(sorted(groups['other']))}")
+    v = r["verify"]
+    raw = [k for k in ("project_steps", "project_cdr", "mcap_cdr") if k in v]
+    raw_ok = all(v[k]["all_identical"] for k in raw)
+    dict_diff = sorted({t for k in ("project_dict", "mcap_ros2") for t in v[k]["differing_topics"]})
+    same_enc = r["project_dict_vs_mcap_ros2_payloads_identical"]
+    table.add("6", "every file read back (mcap.reader) to the source bag's records (topic, times, sequence, payload)",
+              "all" if raw_ok else "NOT all", f"{n:,} records", "", "all, for the CDR-byte writers",
+              _verdict(raw_ok),
+              "; ".join(f"{k} {v[k]['identical_records']:,}" for k in v)
+              + f"; from dicts, both encoders give the same bytes ({same_enc:,} of {n:,})"
+              + (f", which differ from the source on {', '.join(dict_diff)} only (the nodes' bytes carry the "
+                 f"wire's trailing padding)" if dict_diff else ""))
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ main
 
 def main(argv: list[str] | None = None) -> int:
@@ -632,6 +693,7 @@ def main(argv: list[str] | None = None) -> int:
         "realtime": lambda: realtime_section(sc, work, table, realtime_s),
         "model": lambda: model_section(sc, table),
         "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
+        "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
     }
     for name in SECTIONS:
         if name not in only:
