@@ -41,7 +41,7 @@ BAG_REPEATS = 5
 
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
            "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0,
-           "bag_container_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5}
+           "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -605,6 +605,8 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
                 f"{size[b]:,} B; without messages (topics, metadata, close) {1e3 * empty[a]:.0f} vs "
                 f"{1e3 * empty[b]:.0f} ms")
 
+    # The targets say whether rpr_sim.bag's own writer and encoders earn their code: below 1.5x,
+    # mcap's Writer (and mcap_ros2's) would do.
     t = TARGETS["bag_container_vs_mcap"]
     c = ratio["container_project_vs_mcap"]
     table.add("6", "bag of CDR bytes, msgs/s: BagWriter.write vs mcap.writer.Writer.add_message",
@@ -616,9 +618,11 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
               _n(rate["project_dict"]), _n(rate["mcap_ros2"]), _x(d), f">= {t:.1f}x", _verdict(d >= t),
               f"the same messages decoded once to dicts; {walls('project_dict', 'mcap_ros2')}")
     if "steps_project_vs_mcap" in ratio:
-        table.add("6", "(diagnostic) bag of CDR bytes in core_loop's blocks, msgs/s: BagWriter.write_steps vs "
-                       "mcap Writer.add_message", _n(rate["project_steps"]), _n(rate["mcap_cdr"]),
-                  _x(ratio["steps_project_vs_mcap"]), "(info)", "-",
+        t = TARGETS["bag_steps_vs_mcap"]
+        st = ratio["steps_project_vs_mcap"]
+        table.add("6", "bag of CDR bytes in core_loop's blocks, msgs/s: BagWriter.write_steps vs mcap "
+                       "Writer.add_message", _n(rate["project_steps"]), _n(rate["mcap_cdr"]), _x(st), f">= {t:.1f}x",
+                  _verdict(st >= t),
                   f"the in-process simulator's path (numpy rows, {len(r['step_topics'])} topics a step, the rest "
                   f"inserted); {walls('project_steps', 'mcap_cdr')}")
     e = r["encode_us_per_message"]
