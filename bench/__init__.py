@@ -7,7 +7,7 @@ model the same robot).
 
 Modules: ``bench.peers`` (Drake, Robotics Toolbox, the lean Pinocchio loop), ``bench.graph`` (the node
 graph against a minimal rclpy lockstep ceiling, py-spy per node), ``bench.realtime``,
-``bench.model_overhead``, ``bench.scaling``, ``bench.bag_writer`` (rpr_sim.bag's writer against mcap's).
+``bench.model_overhead``, ``bench.scaling``, ``bench.bag_writer`` (rpr_interfaces.bag's writer against mcap's).
 """
 
 from __future__ import annotations

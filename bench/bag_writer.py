@@ -1,6 +1,6 @@
-"""Section 6: rpr_sim.bag's hand-written MCAP writer and CDR encoders against mcap's own writers.
+"""Section 6: rpr_interfaces.bag's hand-written MCAP writer and CDR encoders against mcap's own writers.
 
-rpr_sim.bag writes bags with a lean MCAP writer of its own (``_McapWriter``, behind ``BagWriter``) and
+rpr_interfaces.bag writes bags with a lean MCAP writer of its own (``_McapWriter``, behind ``BagWriter``) and
 hand-written CDR encoders for the hot types; its comment says mcap's ``Writer`` costs ~5.6 us a
 message and its own ~1 us. This measures it on the messages of a real run: ``core_loop`` runs the
 bench scenario into a bag (every topic, ~100k messages for the 10 s scenario), the bag is read back
@@ -68,7 +68,7 @@ def read_records(mcap_file: Path) -> list[tuple[str, int, int, int, bytes]]:
 def load_source(mcap_file: Path) -> Source:
     from mcap.reader import make_reader
 
-    from rpr_sim.bag import decode_cdr
+    from rpr_interfaces.bag import decode_cdr
 
     topics, records, dicts = [], [], []
     with open(mcap_file, "rb") as f:
@@ -93,7 +93,7 @@ def _close(f) -> None:
 
 
 def write_project(src: Source, path: Path, dicts: bool) -> Path:
-    from rpr_sim.bag import BagWriter
+    from rpr_interfaces.bag import BagWriter
 
     bag = BagWriter(path)
     for topic, type_name, text, meta in src.topics:
@@ -214,7 +214,7 @@ def step_blocks(src: Source, block_steps: int) -> tuple[list[str], list[tuple[An
 
 
 def write_project_steps(src: Source, path: Path) -> Path:
-    from rpr_sim.bag import BagWriter
+    from rpr_interfaces.bag import BagWriter
 
     bag = BagWriter(path)
     for topic, type_name, text, meta in src.topics:
@@ -260,7 +260,7 @@ def encoders(src: Source) -> dict[str, dict[str, tuple[Any, Any, list[Any]]]]:
     it, the type's messages); groups: the types with a hand-written encoder (FAST_TYPES) and the others."""
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from rpr_sim.bag import FAST_TYPES, _encoder
+    from rpr_interfaces.bag import FAST_TYPES, _encoder
 
     texts = {ty: text for _, ty, text, _ in src.topics}
     types = {t: ty for t, ty, _, _ in src.topics}
@@ -287,8 +287,8 @@ def run(sc, work: Path, repeats: int) -> dict[str, Any]:
     """The source bag from core_loop, then ``repeats`` interleaved repetitions of every contender."""
     import numpy as np
 
-    from rpr_sim import core_loop
-    from rpr_sim.step_recorder import DEFAULT_BLOCK_STEPS
+    from rpr_sim.tools import core_loop
+    from rpr_sim.tools.step_recorder import DEFAULT_BLOCK_STEPS
 
     if work.exists():
         shutil.rmtree(work)

@@ -868,10 +868,14 @@ def decode_cdr(type_name: str, data: bytes) -> Any:
 # --------------------------------------------------------------------------------------------------
 # MCAP file writer
 # --------------------------------------------------------------------------------------------------
-# A lean chunked MCAP writer: mcap-python's Writer costs ~5.6 us per message (a dataclass and a
-# seek-patched BytesIO per record), this one ~1 us. The record classes of mcap.records write all
-# the non-message records. Schema and Channel records go straight into the data section (outside
-# chunks), so after flush() every topic is on disk even if it has no message yet.
+# A lean chunked MCAP writer, kept because `python -m bench --only bag` shows it is needed: on the
+# 100,615 messages of a 10 s bench run (same bytes, 1 MiB chunks, fsync), mcap.writer.Writer takes
+# 7.7 us a message, BagWriter.write 3.4 (1.8-2.5x faster) and write_steps, core_loop's path, 1.6
+# (4-5x); from dicts, write_message 17.7 against mcap_ros2's Writer 35.2 (the hand-written encoders
+# are 4x faster; other types 0.7-0.9x). The files read back to identical records (docs/benchmarks.md).
+# The record classes of mcap.records write all the non-message records. Schema and Channel records go
+# straight into the data section (outside chunks), so after flush() every topic is on disk even if it
+# has no message yet.
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _p_msg_record = struct.Struct("<BQHIQQ").pack  # opcode, record length, channel, sequence, log, publish

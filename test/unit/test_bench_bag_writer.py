@@ -7,7 +7,7 @@ one repetition.
 from __future__ import annotations
 
 from bench import bag_writer, scenario_copy
-from rpr_sim.scenario import load_scenario
+from rpr_sim.tools.scenario import load_scenario
 
 
 def test_bag_writers_write_the_same_records(tmp_path):
