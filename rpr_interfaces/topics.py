@@ -1,4 +1,5 @@
-"""Topic names, message types and QoS of the rpr_arm graph. Pure: importable without rclpy.
+"""Topic names, message types, QoS, and who publishes and subscribes each, of the rpr_arm graph. Pure:
+importable without rclpy.
 
 Wrench sign conventions (written once, here):
 - ``/contact_wrench``: the wrench the ENVIRONMENT APPLIES ON THE END EFFECTOR, [f; μ] in base axes at
@@ -17,45 +18,89 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+#: The conditions a row of TOPICS may name (``when``), each true or false for one run (rpr_sim.tools.plan
+#: evaluates them from the scenario, without building the plant).
+CONDITIONS: dict[str, str] = {
+    "always": "every run",
+    "environment node": "an environment node runs (a contact model, or free space with node: true)",
+    "contact model": "the environment is a contact model, not free space",
+    "references": "the scenario has a reference, so the trajectory node runs",
+    "joint reference": "the scenario has a joint reference",
+    "cartesian reference": "the scenario has a Cartesian reference",
+    "force reference": "the scenario has a force reference",
+    "needs joint": "the control law NEEDS the joint reference",
+    "needs cartesian": "the control law NEEDS the Cartesian reference",
+    "needs force": "the control law NEEDS the force reference",
+    "needs wrench": "the control law NEEDS the measured wrench",
+    "markers": "the control law draws markers (rpr_interfaces.markers.has_markers)",
+    "record": "the run records a bag, so the recorder runs",
+}
+ALWAYS = "always"
+
+#: node role -> the condition under which its node runs (the controller node is named after its control law)
+ROLES: dict[str, str] = {"plant": ALWAYS, "controller": ALWAYS, "trajectory": "references",
+                         "environment": "environment node", "recorder": "record"}
+
+
+@dataclass(frozen=True)
+class Subscriber:
+    role: str  # a key of ROLES
+    when: str = ALWAYS  # a key of CONDITIONS
+
+
+RECORDER = Subscriber("recorder")  # the recorder subscribes to every topic on the graph
+
 
 @dataclass(frozen=True)
 class Topic:
+    """One topic of the graph. It is published when its publisher's node runs and ``when`` holds, and each
+    subscriber's node subscribes when it runs, the topic is published, and the subscriber's ``when`` holds."""
+
     name: str
     type: str  # ROS type name, pkg/msg/Type
-    publisher: str  # node that publishes it
+    publisher: str  # the role that publishes it ("bag": not on the graph, written into the bag)
     description: str
+    subscribers: tuple[Subscriber, ...] = ()
+    when: str = ALWAYS
 
 
+#: In the order the recorder records them (and core_loop writes them into the bag).
 TOPICS: dict[str, Topic] = {t.name: t for t in [
-    Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", "sim time; all nodes run with use_sim_time"),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", "sim time; all nodes run with use_sim_time",
+          (Subscriber("trajectory"), RECORDER)),
     Topic("/joint_states", "sensor_msgs/msg/JointState", "plant",
-          "position, velocity, effort = the torque applied over the last step"),
-    Topic("/ee_pose", "geometry_msgs/msg/PoseStamped", "plant", "end-effector pose in the base frame"),
-    Topic("/ee_twist", "geometry_msgs/msg/TwistStamped", "plant", "end-effector twist, base axes"),
+          "position, velocity, effort = the torque applied over the last step", (Subscriber("controller"), RECORDER)),
+    Topic("/ee_pose", "geometry_msgs/msg/PoseStamped", "plant", "end-effector pose in the base frame",
+          (Subscriber("environment"), RECORDER)),
+    Topic("/ee_twist", "geometry_msgs/msg/TwistStamped", "plant", "end-effector twist, base axes",
+          (Subscriber("environment", "contact model"), RECORDER)),
     Topic("/ee_wrench", "geometry_msgs/msg/WrenchStamped", "plant",
-          "F/T sensor: h_e, the wrench the end effector exerts on the environment"),
-    Topic("/contact_wrench", "geometry_msgs/msg/WrenchStamped", "environment",
-          "the wrench the environment applies on the end effector (= -h_e)"),
-    Topic("/joint_reference", "trajectory_msgs/msg/JointTrajectory", "trajectory",
-          "one point: q_d, qd_d, qdd_d"),
-    Topic("/cartesian_reference", "trajectory_msgs/msg/MultiDOFJointTrajectory", "trajectory",
-          "one point: x_d (translation), xd_d (linear velocity), xdd_d (linear acceleration)"),
-    Topic("/force_reference", "geometry_msgs/msg/WrenchStamped", "trajectory",
-          "f_d, in the h_e convention (what the end effector should exert)"),
-    Topic("/effort_command", "sensor_msgs/msg/JointState", "controller",
-          "effort only, stamped with the state it answers"),
+          "F/T sensor: h_e, the wrench the end effector exerts on the environment",
+          (Subscriber("controller", "needs wrench"), RECORDER)),
     Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "plant",
-          "counters: rejected commands and wrenches, saturation, latency, deadline misses, watchdog"),
+          "counters: rejected commands and wrenches, saturation, latency, deadline misses, watchdog", (RECORDER,)),
+    Topic("/contact_wrench", "geometry_msgs/msg/WrenchStamped", "environment",
+          "the wrench the environment applies on the end effector (= -h_e)", (Subscriber("plant"), RECORDER)),
+    Topic("/joint_reference", "trajectory_msgs/msg/JointTrajectory", "trajectory",
+          "one point: q_d, qd_d, qdd_d", (Subscriber("controller", "needs joint"), RECORDER), "joint reference"),
+    Topic("/cartesian_reference", "trajectory_msgs/msg/MultiDOFJointTrajectory", "trajectory",
+          "one point: x_d (translation), xd_d (linear velocity), xdd_d (linear acceleration)",
+          (Subscriber("controller", "needs cartesian"), RECORDER), "cartesian reference"),
+    Topic("/force_reference", "geometry_msgs/msg/WrenchStamped", "trajectory",
+          "f_d, in the h_e convention (what the end effector should exert)",
+          (Subscriber("controller", "needs force"), RECORDER), "force reference"),
+    Topic("/effort_command", "sensor_msgs/msg/JointState", "controller",
+          "effort only, stamped with the state it answers", (Subscriber("plant"), RECORDER)),
     Topic("/controller/state", "sensor_msgs/msg/JointState", "controller",
-          "self-describing diagnostics: name[i] labels position[i] (errors, estimates, frames)"),
+          "self-describing diagnostics: name[i] labels position[i] (errors, estimates, frames)", (RECORDER,)),
     Topic("/controller/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "controller",
-          "refused inputs by kind (wrong size, non-finite, empty), published when one is refused"),
+          "refused inputs by kind (wrong size, non-finite, empty), published when one is refused", (RECORDER,)),
     Topic("/robot_description", "std_msgs/msg/String", "plant",
-          "the URDF of the simulated robot (rpr_sim.model.urdf), transient local, once"),
+          "the URDF of the simulated robot (rpr_sim.model.urdf), transient local, once", (RECORDER,)),
     Topic("/environment/markers", "visualization_msgs/msg/MarkerArray", "environment",
-          "the contact plane and its spring axis (rpr_interfaces.markers), transient local, once"),
+          "the contact plane and its spring axis (rpr_interfaces.markers), transient local, once", (RECORDER,)),
     Topic("/controller/markers", "visualization_msgs/msg/MarkerArray", "controller",
-          "T_d (cube), the compliant frame x_t, the measured force arrow; every 20th step"),
+          "T_d (cube), the compliant frame x_t, the measured force arrow; every 20th step", (RECORDER,), "markers"),
     # "bag": not on the graph (tf2_msgs is not among the PyPI wheels); the recorder and core_loop write them
     Topic("/tf", "tf2_msgs/msg/TFMessage", "bag",
           "the arm's link transforms, one per /joint_states message, at its stamp (rpr_sim.nodes.tf)"),

@@ -16,7 +16,7 @@ Everything on a page comes from the code, so a page cannot drift from what the n
   the ROS type, default and range ``ros2 param describe`` shows), and the node's own NODE_PARAMS; the
   parameters every node declares (rpr_sim.nodes.common.COMMON_PARAMS) are on the index page;
 - example scenario: config/scenarios/<scheme>.yaml if it uses the scheme, else the first (by name) that
-  does, with its gains as the params file of the node (rpr_sim.tools.runner.law_ros_params, what rpr-run gives it).
+  does, with its gains as the params file of the node (rpr_sim.tools.plan.law_ros_params, what rpr-run gives it).
 
 The output is deterministic: no timestamps, schemes in report-section order, scenarios by name.
 Paths are found from the installed packages (not from this file's location), so the module can move.
@@ -42,7 +42,7 @@ from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
 from rpr_sim.nodes.common import COMMON_PARAMS, Param
-from rpr_sim.tools.runner import law_ros_params
+from rpr_sim.tools.plan import law_ros_params
 from rpr_sim.tools.scenario import load_scenario
 
 #: the source tree: the parent of the rpr_controllers package (independent of where this module lives)

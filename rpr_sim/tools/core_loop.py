@@ -26,13 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from rpr_controllers.base import Controller, References, State, load_law
+from rpr_controllers.base import Controller, References, State
 from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
 from rpr_interfaces.bag import BagWriter, encode_cdr
 from rpr_sim.model import load_robot
+from rpr_sim.tools.plan import Plan, plan_of
 from rpr_sim.tools.scenario import Scenario
 from rpr_sim.tools.step_recorder import DEFAULT_BLOCK_STEPS, StepRecorder
 from rpr_sim.world.contact import contact_from_config
@@ -45,47 +46,38 @@ DIAG_T = T.TOPICS[T.PLANT_DIAGNOSTICS].type
 
 @dataclass
 class World:
-    """The core objects of one scenario, built from its validated description."""
+    """The core objects of one scenario, built from its plan."""
 
-    scenario: Scenario
+    plan: Plan
     plant: Plant
     contact: Any  # a ContactModel (NoContact: free space run as a node), or None for free space
     references: dict[str, Any]
     controller: Controller
 
     @property
+    def scenario(self) -> Scenario:
+        return self.plan.scenario
+
+    @property
     def model(self):
         return self.plant.model
 
 
-def build_world(sc: Scenario) -> World:
-    model = load_robot(sc.robot)
+def build_world(source: Scenario | Plan) -> World:
+    """The plant, the contact model, the references and the controller of a plan (a scenario's, in lockstep)."""
+    plan = source if isinstance(source, Plan) else plan_of(source, mode="lockstep")
+    sc = plan.scenario
+    model = load_robot(plan.robot)
     plant = Plant(model, sc.q0, sc.qd0, dt=sc.dt, substeps=sc.substeps, method=sc.integrator,
                   effort_limit=np.array(sc.plant["effort_limit"]), max_contact_force=sc.plant["max_contact_force"],
                   safe_damping=np.array(sc.plant["safe_damping"]))
     # free space is no model, unless the environment runs as a node: then NoContact, as that node has
-    contact = contact_from_config(sc.contact_section()) if sc.environment_node else None
-    refs = {}
-    for kind, dim in (("joint", model.nq), ("cartesian", 3), ("force", 3)):
-        if kind in sc.references:
-            refs[kind] = reference_from_config(sc.section("reference").section(kind), kind, dim)
-    law = load_law(sc.scheme)(load_robot(sc.controller_robot), sc.controller_params)
-    return World(scenario=sc, plant=plant, contact=contact, references=refs, controller=Controller(law))
-
-
-def recorded_topics(world: World) -> dict[str, str]:
-    """Topic -> type of everything a run of this world publishes (what the recorder records)."""
-    names = [T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.PLANT_DIAGNOSTICS]
-    if world.contact is not None:
-        names.append(T.CONTACT_WRENCH)
-    names += [{"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}[k]
-              for k in ("joint", "cartesian", "force") if k in world.references]
-    names += [T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_DIAGNOSTICS, T.ROBOT_DESCRIPTION]
-    if world.contact is not None:
-        names.append(T.ENVIRONMENT_MARKERS)
-    if MK.has_markers(world.controller.law.NEEDS):
-        names.append(T.CONTROLLER_MARKERS)
-    return {n: T.TOPICS[n].type for n in names}
+    contact = contact_from_config(sc.contact_section()) if plan.environment_node else None
+    dims = {"joint": model.nq, "cartesian": 3, "force": 3}
+    refs = {kind: reference_from_config(sc.section("reference").section(kind), kind, dims[kind])
+            for kind in plan.references}
+    law = plan.law(load_robot(plan.controller_robot), dict(plan.law_params))
+    return World(plan=plan, plant=plant, contact=contact, references=refs, controller=Controller(law))
 
 
 @dataclass
@@ -103,13 +95,14 @@ class RunResult:
     sim_time: float = 0.0
 
 
-def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, record: bool = True,
+def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=None, record: bool = True,
         block_steps: int = DEFAULT_BLOCK_STEPS) -> RunResult:
-    """Run the scenario to its end. ``progress(k, N)`` is called every 1000 steps if given. The bag is
+    """Run a plan (or a scenario's) to its end. ``progress(k, N)`` is called every 1000 steps if given. The bag is
     encoded ``block_steps`` steps at a time (rpr_sim.tools.step_recorder; 1 = step by step, the same bytes)."""
     if block_steps < 1:
         raise ValueError(f"block_steps must be >= 1, got {block_steps}")
-    world = build_world(sc)
+    world = build_world(source)
+    sc = world.scenario
     plant, contact, refs, controller = world.plant, world.contact, world.references, world.controller
     model = plant.model
     needs_wrench = "wrench" in controller.law.NEEDS
@@ -119,7 +112,7 @@ def run(sc: Scenario, bag_dir: str | Path | None = None, *, progress=None, recor
         free_wrench.flags.writeable = False
     N = sc.steps
     writer = recorder = None
-    topics = recorded_topics(world)
+    topics = world.plan.topics  # what the recorder would record
     markers = T.CONTROLLER_MARKERS in topics
     counts: dict[str, int] = dict.fromkeys(topics, 0)
     if bag_dir is not None and record:

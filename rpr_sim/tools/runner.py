@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
 from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
+from rpr_sim.tools.plan import plan_of
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -57,100 +57,10 @@ class GraphRun:
     nodes: list[NodeSpec] = field(default_factory=list)
     domain_id: int = 0
 
-def _floats(values) -> list[float]:
-    return [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
-
-def law_ros_params(scheme: str, params: dict[str, Any]) -> dict[str, Any]:
-    """Scenario controller params -> ROS parameter values of the declared types."""
-    from rpr_controllers.base import load_law
-
-    out: dict[str, Any] = {}
-    for spec in load_law(scheme).PARAMS:
-        if spec.name not in params:
-            continue
-        v = params[spec.name]
-        if spec.kind in ("bool", "choice"):
-            out[spec.name] = v
-        elif spec.kind == "scalar":
-            out[spec.name] = float(v)
-        else:
-            out[spec.name] = _floats(v)
-    return out
-
 def graph_spec(sc, out: Path, mode: str, record: bool = True) -> list[NodeSpec]:
-    """The nodes of a scenario's graph and their parameters (what a launch file would hold)."""
-    from rpr_controllers.base import load_law
-    from rpr_sim.tools.core_loop import build_world, recorded_topics
-
-    world = build_world(sc)
-    law_cls = load_law(sc.scheme)
-    has_env = world.contact is not None
-    summaries = out / "summaries"
-    nodes: list[NodeSpec] = []
-    ref_topics = {"joint": T.JOINT_REFERENCE, "cartesian": T.CARTESIAN_REFERENCE, "force": T.FORCE_REFERENCE}
-    subscribers: dict[str, int] = {}
-
-    def sub(topic: str, n: int = 1) -> None:
-        subscribers[topic] = subscribers.get(topic, 0) + n
-
-    topics = recorded_topics(world)
-    if record:
-        for t in topics:
-            sub(t)
-    sub(T.JOINT_STATES)
-    sub(T.EFFORT_COMMAND)
-    if world.references:
-        sub(T.CLOCK)
-    if has_env:
-        sub(T.EE_POSE)
-        if not world.contact.free_space:  # in free space the environment node reads no twist
-            sub(T.EE_TWIST)
-        sub(T.CONTACT_WRENCH)
-    if "wrench" in law_cls.NEEDS:
-        sub(T.EE_WRENCH)
-    for kind in world.references:
-        if kind in law_cls.NEEDS:
-            sub(ref_topics[kind])
-
-    def expected(*names: str) -> list[str]:
-        return [f"{n}={subscribers[n]}" for n in names if subscribers.get(n)] or [""]
-
-    common = {"executor": "events", "ready_timeout": 30.0}
-    peers = []
-    if world.references:
-        params = {"robot": sc.robot, "duration": sc.duration, "use_sim_time": True,
-                  "lookahead_period": sc.period if mode == "lockstep" else 0.0,
-                  "lookahead_steps": REFERENCE_LOOKAHEAD_STEPS,
-                  "expected_subscribers": expected(*(ref_topics[k] for k in world.references))}
-        for kind in world.references:
-            params[f"{kind}_reference"] = yaml.safe_dump(sc.references[kind], default_flow_style=True).strip()
-        nodes.append(NodeSpec("trajectory", "trajectory", params))
-    if has_env:
-        nodes.append(NodeSpec("environment", "environment", {
-            "contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
-            "expected_subscribers": expected(T.CONTACT_WRENCH, T.ENVIRONMENT_MARKERS)}))
-    nodes.append(NodeSpec(sc.scheme, sc.scheme, {
-        "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
-        "expected_subscribers": expected(T.EFFORT_COMMAND, T.CONTROLLER_STATE, T.CONTROLLER_MARKERS,
-                                         T.CONTROLLER_DIAGNOSTICS),
-        **law_ros_params(sc.scheme, sc.controller_params)}))
-    if record:
-        nodes.append(NodeSpec("recorder", "recorder", {
-            "bag_dir": str(out / "bag"), "topics": list(topics), "use_sim_time": True, "robot": sc.robot,
-            "latched_topics": [t for t in topics if t in T.LATCHED_TOPICS] or [""]}))
-    peers = [n.name for n in nodes]
-    nodes.append(NodeSpec("plant", "plant", {
-        "robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
-        "substeps": sc.substeps, "integrator": sc.integrator, "mode": mode, "duration": sc.duration,
-        "effort_limit": _floats(sc.plant["effort_limit"]), "watchdog_timeout": sc.plant["watchdog_timeout"],
-        "max_contact_force": sc.plant["max_contact_force"], "safe_damping": _floats(sc.plant["safe_damping"]),
-        "use_contact": has_env, "peers": peers, "use_sim_time": False,
-        "expected_subscribers": expected(T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH,
-                                         T.PLANT_DIAGNOSTICS, T.ROBOT_DESCRIPTION)}))
-    for n in nodes:
-        n.params = {**common, **n.params, "summary_file": str(summaries / f"{n.name}.json")}
-        n.summary = summaries / f"{n.name}.json"
-    return nodes
+    """The nodes of a scenario's graph and their parameters (what a launch file would hold): its plan's."""
+    return [NodeSpec(n.name, n.executable, dict(n.params), summary=Path(n.params["summary_file"]))
+            for n in plan_of(sc, out, mode, record).nodes]
 
 def find_executable(exe: str) -> str:
     """The entry point's script: next to this Python (venv / pip), in lib/rpr_arm (colcon), or on PATH."""
@@ -184,10 +94,6 @@ PLACEMENT_CHOICES = ("auto", "pin", "off")
 
 #: lockstep --placement auto/pin: the roles that run on the other CPUs, beside the plant-controller chain
 BESIDE_THE_CHAIN = ("recorder", "trajectory")
-
-#: lockstep: the trajectory answers /clock t_k with the references of t_(k+2). Beside the busy recorder it
-#: was late for t_(k+1) on 23 % of the steps (the controller then waited for it); one period more of slack
-REFERENCE_LOOKAHEAD_STEPS = 2
 
 #: realtime --placement auto: the SCHED_FIFO priority of each control-loop role. The plant's
 #: tick is the deadline, so it preempts the controller, which preempts the rest.
@@ -511,7 +417,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         if mode != "lockstep":
             raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
         progress = Progress(f"{sc.name} (in-process)", sc.steps)
-        res = core_loop.run(sc, out / "bag" if record else None,
+        res = core_loop.run(plan_of(sc, out, mode, record), out / "bag" if record else None,
                             progress=None if quiet else (lambda k, n: progress.update(k)))
         if not quiet:
             progress.close()

@@ -323,7 +323,7 @@ def test_trajectory_with_a_lookahead_of_m_steps_publishes_the_first_m_then_answe
     then /clock t_k -> t_(k+m), and nothing past the duration."""
     from rosgraph_msgs.msg import Clock
 
-    from rpr_sim.tools.runner import REFERENCE_LOOKAHEAD_STEPS
+    from rpr_sim.tools.plan import REFERENCE_LOOKAHEAD_STEPS
 
     m = 3
     assert REFERENCE_LOOKAHEAD_STEPS >= 2
