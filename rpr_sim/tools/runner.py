@@ -1,6 +1,7 @@
 """rpr-run: run a scenario on the node graph (one process per node) or in-process, then report.
 
     rpr-run config/scenarios/demo.yaml [--out runs/demo] [--mode lockstep|realtime] [--in-process]
+    rpr-run demo --dry-run [--format table|yaml|json]
     rpr-run --list
     rpr-run --all [--out runs] [--jobs 2]
 
@@ -30,12 +31,14 @@ import yaml
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
 from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
-from rpr_sim.tools.plan import plan_of
+from rpr_sim.tools.plan import FORMATS, format_plan, plan_of
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
   rpr-run joint_inverse_dynamics --in-process         # the same scenario without middleware
   rpr-run demo --mode realtime                        # wall-clock plant with a watchdog
+  rpr-run compliance --dry-run                        # the graph: each node's parameters and topics; starts nothing
+  rpr-run compliance --dry-run --format yaml          # the same plan, machine-readable (or --format json)
   rpr-run --list                                      # every scenario with its description
   rpr-run --all --jobs 2                              # every figure of the report
 
@@ -481,6 +484,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--domain-id", type=int, help="use this ROS_DOMAIN_ID instead of a free one")
     p.add_argument("--no-record", action="store_true", help="do not record a bag (no figures either)")
     p.add_argument("--no-figures", action="store_true", help="write metrics but skip the PNG figures")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the graph (each node's executable, parameters, the topics it publishes with their "
+                        "subscribers, the topics it subscribes to) and exit: nothing is started or written")
+    p.add_argument("--format", choices=FORMATS, help="--dry-run's output: table (default), yaml or json")
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
@@ -495,6 +502,10 @@ def _main(argv: Sequence[str] | None) -> int:
                         "chain under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
     a = p.parse_args(argv)
+    if a.format and not a.dry_run:
+        p.error("--format needs --dry-run")
+    if a.dry_run and (a.list or a.all):
+        p.error("--dry-run prints one scenario's graph: give a scenario, not --list or --all")
     from rpr_sim.tools.scenario import list_scenarios
 
     if a.list:
@@ -508,6 +519,14 @@ def _main(argv: Sequence[str] | None) -> int:
                        placement=a.placement if a.jobs <= 1 else "off")
     if not a.scenario:
         p.error("a scenario is required (or --list / --all)")
+    if a.dry_run:
+        if a.in_process:
+            p.error("--dry-run prints the node graph, which --in-process does not start")
+        from rpr_sim.tools.scenario import load_scenario
+
+        plan = plan_of(load_scenario(a.scenario), a.out, a.mode, record=not a.no_record)
+        print(format_plan(plan, a.format or "table"))  # nothing started, no domain claimed, no folder made
+        return EXIT_OK
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
                         figures=not a.no_figures, placement=a.placement)
     out = a.out or Path("runs") / info["scenario"]

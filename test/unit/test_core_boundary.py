@@ -9,7 +9,7 @@ import sys
 from test_layers import layer_of, module_files
 
 ROS_ADAPTERS = {"rpr_interfaces.convert"}  # numpy <-> rclpy message objects: needs the message packages
-TOOLS = ["rpr_sim.tools.core_loop", "rpr_sim.tools.scenario", "rpr_sim.tools.experiments",
+TOOLS = ["rpr_sim.tools.core_loop", "rpr_sim.tools.plan", "rpr_sim.tools.scenario", "rpr_sim.tools.experiments",
          "rpr_sim.tools.step_recorder", "rpr_sim.tools.report", "rpr_controllers.nodes.markers", "rpr_sim.nodes.tf"]
 CORE = sorted(m for m in module_files()
               if layer_of(m) in {"interfaces", "model", "laws", "world"} and m not in ROS_ADAPTERS) + TOOLS
