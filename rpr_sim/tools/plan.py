@@ -67,6 +67,8 @@ class NodePlan:
 
 @dataclass(frozen=True)
 class Plan:
+    """One run of a scenario, resolved: what core_loop builds and what rpr-run starts."""
+
     scenario: Scenario
     mode: str  # lockstep or realtime
     record: bool  # a bag is recorded: the recorder runs
@@ -152,7 +154,7 @@ def conditions_of(sc: Scenario, law: type[ControlLaw], record: bool) -> frozense
         holds.add("record")
     unknown = holds - set(T.CONDITIONS)
     if unknown:  # a law's NEEDS the topic table does not name
-        raise ConfigError(f"controller.scheme: {sc.scheme} NEEDS {sorted(unknown)[0][6:]!r}, which no topic "
+        raise ConfigError(f"{sc.scheme} NEEDS {sorted(unknown)[0][6:]!r}, which no topic "
                           "provides", file=sc.file, key="controller.scheme")
     return frozenset(holds)
 

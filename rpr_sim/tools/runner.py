@@ -31,7 +31,7 @@ import yaml
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
 from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
-from rpr_sim.tools.plan import FORMATS, format_plan, plan_of
+from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -479,7 +479,7 @@ def _main(argv: Sequence[str] | None) -> int:
     p = parser("rpr-run", __doc__.strip().splitlines()[0], EPILOG)
     p.add_argument("scenario", nargs="?", help="scenario name (config/scenarios) or YAML path")
     p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>)")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], help="override the scenario's time mode")
+    p.add_argument("--mode", choices=MODES, help="override the scenario's time mode")
     p.add_argument("--in-process", action="store_true", help="run through rpr_sim.tools.core_loop, no middleware")
     p.add_argument("--domain-id", type=int, help="use this ROS_DOMAIN_ID instead of a free one")
     p.add_argument("--no-record", action="store_true", help="do not record a bag (no figures either)")

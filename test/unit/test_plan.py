@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from rpr_controllers.base import load_law
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError, config_dir
 from rpr_sim.tools import core_loop
@@ -128,3 +129,11 @@ def test_no_recorder_and_no_environment():
 def test_a_bad_mode_names_the_key():
     with pytest.raises(ConfigError, match="key 'mode': expected one of lockstep, realtime, got 'fast'"):
         plan_of(load_scenario("demo"), None, "fast")
+
+
+def test_a_need_no_topic_provides_names_the_scheme(monkeypatch):
+    sc = load_scenario("demo")
+    law = load_law(sc.scheme)
+    monkeypatch.setattr(law, "NEEDS", frozenset({"joint", "torque"}))
+    with pytest.raises(ConfigError, match=f"key 'controller.scheme': {sc.scheme} NEEDS 'torque', which no topic"):
+        plan_of(sc)
