@@ -38,6 +38,7 @@ EPILOG = """examples:
   rpr-run demo --mode realtime                        # wall-clock plant with a watchdog
   rpr-run --list                                      # every scenario with its description
   rpr-run --all --jobs 2                              # every figure of the report
+  rpr-run demo --emit runs/demo_graph                 # params files + start.sh, to start the nodes by hand
 
 exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130 interrupted
 """
@@ -360,6 +361,130 @@ def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
             p.wait()
     return p.returncode
 
+def write_params_file(directory: Path, n: NodeSpec) -> Path:
+    """The params file rpr-run passes to node ``n``: <directory>/<name>.yaml, {name: {ros__parameters: ...}}."""
+    pfile = directory / f"{n.name}.yaml"
+    pfile.write_text(yaml.safe_dump({n.name: {"ros__parameters": n.params}}, sort_keys=False))
+    return pfile
+
+
+def _sh(word: str) -> str:
+    import shlex
+
+    return shlex.quote(str(word))
+
+
+START_SH = """#!/usr/bin/env bash
+# The {scenario} graph ({mode}), as a launch file would start it: every node through its own entry point
+# with its params file, in the background; Ctrl-C (or SIGTERM) stops them, the recorder last.
+# Written by: rpr-run {scenario_arg} --emit {directory}
+# ROS_DOMAIN_ID: $ROS_DOMAIN_ID if set, else {domain_hint}.
+set -u
+DIR={directory}
+VENV_BIN={venv_bin}
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${{ROS_AUTOMATIC_DISCOVERY_RANGE:-{discovery}}}"
+export RMW_IMPLEMENTATION="${{RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}}"
+unset ROS_LOCALHOST_ONLY
+if [ -z "${{ROS_DOMAIN_ID:-}}" ]; then
+{domain_block}
+fi
+export ROS_DOMAIN_ID
+echo "start.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
+mkdir -p "$DIR/summaries"
+rm -rf "$DIR/bag"  # the recorder needs a new bag directory (rpr-run removes <out>/bag alike)
+if command -v ros2 >/dev/null 2>&1; then
+  run_node() {{ exec ros2 run rpr_arm "$2" --ros-args --params-file "$DIR/params/$1.yaml"; }}
+else
+  run_node() {{ exec "$VENV_BIN/$2" --ros-args --params-file "$DIR/params/$1.yaml"; }}
+fi
+# job control: each node in its own process group (a background job of a non-interactive shell would
+# otherwise ignore SIGINT); stop_all signals each group
+set -m
+PRODUCERS=()
+RECORDER=""
+start_node() {{  # NAME EXE
+  run_node "$1" "$2" &
+  if [ "$2" = recorder ]; then RECORDER=$!; else PRODUCERS+=($!); fi
+  echo "start.sh: started $1 (pid $!)"
+}}
+stop_all() {{
+  trap - INT TERM
+  for pid in "${{PRODUCERS[@]}}"; do kill -INT -- "-$pid" 2>/dev/null; done
+  for pid in "${{PRODUCERS[@]}}"; do wait "$pid" 2>/dev/null; done
+  if [ -n "$RECORDER" ]; then kill -INT -- "-$RECORDER" 2>/dev/null; wait "$RECORDER" 2>/dev/null; fi
+  exit 0
+}}
+trap stop_all INT TERM
+{starts}
+echo "start.sh: every node started; the plant says 'done' on /rpr/status at the end; Ctrl-C stops the graph"
+wait
+"""
+
+README_TXT = """The {scenario} graph ({mode}), emitted by: rpr-run {scenario_arg} --emit {directory}
+
+params/<node>.yaml   the params file rpr-run passes to each node (the same parameters)
+start.sh             starts every node in the background, as a launch file would; Ctrl-C stops them
+                     (the recorder last, so that it drains everything)
+
+To start each node in its own terminal, in any order and with any delay up to its ready_timeout
+({ready_timeout:g} s), set the same environment in every terminal first:
+
+    export ROS_DOMAIN_ID={domain_example}      # any id in 0-101 no other graph on this machine uses
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+
+then one node per terminal (with ros2 on PATH; else the venv's scripts, second form):
+
+{commands}
+
+Each node waits for its peers by matching, never by sleeping; the plant makes step 0 once every node
+in its 'peers' list has announced ready on /rpr/ready, so the bag does not depend on the start order.
+At the end the plant publishes 'done' on /rpr/status (sim time {duration:g} s) and keeps running: stop
+the nodes with Ctrl-C, the recorder last. The bag is {bag}.
+"""
+
+
+def emit_graph(sc, directory: Path, mode: str, *, scenario_arg: str, domain_id: int | None = None,
+               record: bool = True) -> list[Path]:
+    """rpr-run --emit: the params files of the graph, start.sh and README.txt in ``directory``; starts nothing.
+    Paths in the params files (bag, summaries) are absolute, under ``directory``."""
+    directory = Path(directory).resolve()
+    nodes = graph_spec(sc, directory, mode, record)
+    (directory / "params").mkdir(parents=True, exist_ok=True)
+    written = [write_params_file(directory / "params", n) for n in nodes]
+    if domain_id is not None:
+        domain_hint = f"{domain_id} (rpr-run --domain-id)"
+        domain_block = f"  ROS_DOMAIN_ID={domain_id}"
+    else:
+        from rpr_sim.domain import FIRST, LAST, LOCK_DIR
+
+        domain_hint = "a free one, locked as rpr-run locks it, for as long as the script runs"
+        # the lock rpr_sim.domain.claim_domain takes (flock on <LOCK_DIR>/<id>.lock), held by fd 9
+        domain_block = (f"  mkdir -p {_sh(LOCK_DIR)}\n"
+                        f"  for d in $(shuf -i {FIRST}-{LAST}); do\n"
+                        f"    exec 9>{_sh(LOCK_DIR)}/$d.lock\n"
+                        "    if flock -n 9; then ROS_DOMAIN_ID=$d; break; fi\n"
+                        "    exec 9>&-\n"
+                        "  done\n"
+                        '  [ -n "${ROS_DOMAIN_ID:-}" ] || { echo "start.sh: no free ROS_DOMAIN_ID" >&2; exit 1; }')
+    venv_bin = Path(find_executable("plant")).parent
+    starts = "\n".join(f"start_node {_sh(n.name)} {_sh(n.exe)}" for n in nodes)
+    fields = {"scenario": sc.name, "mode": mode, "scenario_arg": _sh(scenario_arg), "directory": _sh(directory),
+              "venv_bin": _sh(venv_bin), "discovery": GRAPH_DISCOVERY_RANGE}
+    script = directory / "start.sh"
+    script.write_text(START_SH.format(**fields, domain_hint=domain_hint, domain_block=domain_block, starts=starts))
+    script.chmod(0o755)
+    commands = "\n".join(
+        f"    ros2 run rpr_arm {n.exe} --ros-args --params-file {_sh(directory / 'params' / f'{n.name}.yaml')}\n"
+        f"    {_sh(venv_bin / n.exe)} --ros-args --params-file {_sh(directory / 'params' / f'{n.name}.yaml')}\n"
+        for n in nodes).rstrip()
+    readme = directory / "README.txt"
+    readme.write_text(README_TXT.format(**fields, ready_timeout=min(n.params["ready_timeout"] for n in nodes),
+                                        domain_example=domain_id if domain_id is not None else 42,
+                                        commands=commands, duration=sc.duration,
+                                        bag=directory / "bag" if record else "not recorded (--no-record)"))
+    return [*written, script, readme]
+
+
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
               timeout: float = 60.0, quiet: bool = False, placement: str = "auto") -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
@@ -403,8 +528,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
     try:
         for n in nodes:
-            pfile = out / "params" / f"{n.name}.yaml"
-            pfile.write_text(yaml.safe_dump({n.name: {"ros__parameters": n.params}}, sort_keys=False))
+            pfile = write_params_file(out / "params", n)
             n.log = out / "logs" / f"{n.name}.log"
             with open(n.log, "w") as log:
                 n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
@@ -538,6 +662,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--domain-id", type=int, help="use this ROS_DOMAIN_ID instead of a free one")
     p.add_argument("--no-record", action="store_true", help="do not record a bag (no figures either)")
     p.add_argument("--no-figures", action="store_true", help="write metrics but skip the PNG figures")
+    p.add_argument("--emit", type=Path, metavar="DIR",
+                   help="start nothing: write the graph's params files (DIR/params/<node>.yaml, as rpr-run passes "
+                        "them), DIR/start.sh (every node through its entry point, in the background, as a "
+                        "launch file would) and DIR/README.txt (one node per terminal)")
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
@@ -567,6 +695,18 @@ def _main(argv: Sequence[str] | None) -> int:
                        placement=a.placement if a.jobs <= 1 else "off")
     if not a.scenario:
         p.error("a scenario is required (or --list / --all)")
+    if a.emit is not None:
+        from rpr_sim.scenario import load_scenario
+
+        sc = load_scenario(a.scenario)
+        if a.in_process:
+            p.error("--emit writes the node graph: it does not go with --in-process")
+        written = emit_graph(sc, a.emit, a.mode or sc.mode, scenario_arg=a.scenario, domain_id=a.domain_id,
+                             record=not a.no_record)
+        for path in written:
+            print(f"wrote {path}")
+        print(f"start the graph with {a.emit.resolve() / 'start.sh'}, or one node per terminal (README.txt)")
+        return EXIT_OK
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
                         figures=not a.no_figures, placement=a.placement)
     out = a.out or Path("runs") / info["scenario"]

@@ -22,12 +22,15 @@ from rpr_sim.nodes.common import Param, make_node_class, run_node
 
 PROG = "recorder"
 DESCRIPTION = __doc__
-TOPICS_HELP = """  subscribes every topic in the 'topics' parameter
+TOPICS_HELP = """  subscribes every topic in the 'topics' parameter; without it, as `ros2 bag record -a` does, every
+             topic of the rpr_arm graph (rpr_interfaces.topics) that a publisher offers, as it is discovered
   writes     /tf /tf_static into the bag (with 'robot'; derived from /joint_states, never subscribed)"""
 PARAMS = (
     Param("bag_dir", "", "the rosbag2 directory to create (must not exist or be empty)"),
-    Param("topics", [""], "topics to record: names from the rpr_arm graph, or name=pkg/msg/Type for others"),
-    Param("latched_topics", [""], "topics recorded with transient-local durability (e.g. /robot_description)"),
+    Param("topics", [""], "topics to record: names from the rpr_arm graph, or name=pkg/msg/Type for others "
+          "([''] = every topic of the rpr_arm graph that is published, subscribed as it is discovered)"),
+    Param("latched_topics", [""], "topics recorded with transient-local durability (e.g. /robot_description; "
+          "[''] with no 'topics': the graph's latched ones)"),
     Param("flush_period", 1.0, "seconds between chunk flushes (bounds what a SIGKILL loses)", min=0.01),
     Param("drain_idle", 0.3, "on shutdown: close once no message arrived for this long (s)", min=0.0, max=60.0),
     Param("drain_timeout", 10.0, "on shutdown: close after this long at most (s)", min=0.0, max=600.0),
@@ -80,9 +83,11 @@ def build_node():
                                           file="node recorder")
                     type_name = T.TOPICS[name].type
                 self.topics[name] = type_name
-            if not self.topics:
-                raise ConfigError("parameter 'topics': nothing to record", file="node recorder")
+            # no topics given: record the graph's topics as they are discovered (ros2 bag record -a)
+            self.discover = not self.topics
             self.latched = {t for t in self.param("latched_topics") if t}
+            if self.discover and not self.latched:
+                self.latched = set(T.LATCHED_TOPICS)
             compression = None if self.param("compression") == "none" else self.param("compression")
             try:
                 self.writer = BagWriter(self.param("bag_dir"), compression=compression)
@@ -107,7 +112,8 @@ def build_node():
         def start(self, executor) -> None:
             self.executor = executor
             subs = {}
-            for name, type_name in self.topics.items():
+
+            def subscribe(name: str, type_name: str) -> None:
                 spec = T.LATCHED_QOS if name in self.latched else T.DATA_QOS
                 qos = C.qos(spec)
                 try:
@@ -118,6 +124,21 @@ def build_node():
                 self.writer.add_topic(name, type_name, T.offered_qos_yaml(spec))
                 stamped = 2 if type_name in _ARRAY_STAMPED else int(type_name.startswith(_STAMPED_PREFIXES))
                 subs[name] = self.create_subscription(msg_type, name, self._callback(name, stamped), qos, raw=True)
+
+            for name, type_name in self.topics.items():
+                subscribe(name, type_name)
+
+            def discover() -> None:
+                """Subscribe to every topic of the graph's table that some publisher offers now."""
+                offered = {name for name, _types in self.get_topic_names_and_types()}
+                for name, topic in T.TOPICS.items():
+                    if (name in offered and name not in subs and topic.publisher != "bag"
+                            and self.count_publishers(name) > 0):
+                        self.topics[name] = topic.type
+                        self.counts[name] = 0
+                        subscribe(name, topic.type)
+                        self.get_logger().info(f"recording {name} (discovered)")
+
             if self.tf is not None:
                 self.writer.add_topic(T.TF, T.TOPICS[T.TF].type, T.offered_qos_yaml(T.DATA_QOS))
                 self.writer.add_topic(T.TF_STATIC, T.TOPICS[T.TF_STATIC].type, T.offered_qos_yaml(T.LATCHED_QOS))
@@ -130,7 +151,13 @@ def build_node():
             self.create_timer(self.param("flush_period"), self.writer.flush,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
-            self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
+            if self.discover:
+                discover()
+                self.create_timer(0.1, discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self.get_logger().info(f"recording every rpr_arm topic published, as discovered, to "
+                                       f"{self.param('bag_dir')}")
+            else:
+                self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
             self.announce_ready()
 
         def _callback(self, topic: str, stamped: int):
