@@ -171,7 +171,9 @@ def build_node(scheme: str):
             self.announce_ready()
             if self.states_before_ready:
                 self.get_logger().info(f"{self.states_before_ready} states arrived before every subscriber was "
-                                       "matched; answering from the next one")
+                                       "matched; answering from the next one" + (
+                                           " (lockstep: the plant sends its current state again when a node "
+                                           "announces ready)" if self.lockstep else ""))
 
         # --- inputs: each is checked, then the step is tried --------------------------------
         def refuse(self, what: str, message: str, t: int | None = None) -> None:

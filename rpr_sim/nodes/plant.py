@@ -1,8 +1,13 @@
 """plant: integrates the arm under /effort_command and /contact_wrench and owns sim time (/clock).
 
 Lockstep (default): publish state k; advance to k+1 only once the command stamped k (and, with
-``use_contact``, the contact wrench stamped k) has arrived. Realtime: step on the wall clock with a
-zero-order hold on the last command; a watchdog applies the safe hold when commands stop.
+``use_contact``, the contact wrench stamped k) has arrived. State 0 goes out once every subscription has
+a publisher, every published topic its expected_subscribers and every node in ``peers`` is ready on
+/rpr/ready; a node that announces ready later (one started by hand after the plant, or restarted) gets
+the current state again (and again every RESEND_RETRY_S while that step waits), so that no start order
+stalls the loop; the answers to a state sent again come twice, and the second is ignored. Realtime: step
+on the wall clock with a zero-order hold on the last command; a watchdog applies the safe hold when
+commands stop.
 """
 
 from __future__ import annotations
@@ -47,6 +52,10 @@ PARAMS = (
           min=0.01, max=3600.0),
     Param("diagnostics_every", 100, "publish /plant/diagnostics every this many steps", min=1),
 )
+#: lockstep: how long a state sent again for a newly ready node waits for every subscription to match
+RESEND_MATCH_WAIT_S = 1.0
+#: lockstep: a state sent again goes out again after this long without a step
+RESEND_RETRY_S = 1.0
 
 
 def build_node():
@@ -112,6 +121,11 @@ def build_node():
             self.end_step = math.inf if v["duration"] <= 0 else round(v["duration"] * 1e9 / self.plant.period_ns)
             self.peers = {p for p in v["peers"] if p}
             self.ready_peers: set[str] = set()
+            self.resend_since = 0.0  # lockstep: a node announced ready after the current state went out (when)
+            self.resent_states = 0  # how often the current state went out again for such a node
+            self.resent_steps: set[int] = set()  # the steps sent again: a second answer to one is ignored
+            self.last_resend = 0.0
+            self.duplicate_answers = 0
             self.started = False
             self.done = False
             self.cmd: dict[int, np.ndarray] = {}
@@ -186,8 +200,11 @@ def build_node():
                     raise NodeExit(EXIT_FAILED, f"plant: peers not ready after {self.param('ready_timeout'):g} s: "
                                                 f"{', '.join(missing)}")
                 executor.spin_once(timeout_sec=0.02)
+            if self.stop_requested:  # SIGINT/SIGTERM while waiting: no step 0
+                return
             self.announce_ready()
             self.started = True
+            self.last_progress = time.monotonic()  # the lockstep timeout counts from state 0, not the wait
             self.set_status("running")
             self.get_logger().info(
                 f"{self.param('mode')}: robot {self.model.name}, period {self.plant.period_ns / 1e6:g} ms "
@@ -203,6 +220,41 @@ def build_node():
 
         def on_ready(self, msg) -> None:
             self.ready_peers.add(msg.data)
+            # each node announces once (transient local): after step 0 it is a node that joined late
+            if (self.started and msg.data != self.get_name() and not self.realtime and not self.done
+                    and not self.failure):
+                # it may have dropped the current state (not ready yet) or joined after it: send it again
+                self.resend_since = self.resend_since or time.monotonic()
+                self.resend_state()
+
+        def resend_state(self) -> None:
+            """Lockstep: the current state again, for a node that announced ready after it went out, once
+            every subscription the graph shows on the state topics is matched (the ready message may
+            overtake the match), or after RESEND_MATCH_WAIT_S at the latest (a subscriber that never
+            matches, e.g. one of incompatible QoS). Every node answers a stamp once, so the nodes that had
+            the state already ignore it; the bag of such a run holds the state twice."""
+            if not self.resend_since:
+                return
+            waited = time.monotonic() - self.resend_since
+            for topic in STATE_TOPICS:
+                if self.pub[topic].get_subscription_count() < self.count_subscribers(topic) and \
+                        waited < RESEND_MATCH_WAIT_S:
+                    return  # retried by check_lockstep_progress
+            self.resend_since = 0.0
+            o = self.plant.outputs()
+            t = o.t_ns
+            publish_joint_states, publish_pose, publish_twist, publish_wrench, publish_clock = self.state_publishers
+            publish_joint_states(self.js_bytes(t, o.q, o.qd, o.effort))
+            position, quaternion, twist = o.ee_floats()
+            publish_pose(self.pose_bytes(t, position, quaternion))
+            publish_twist(self.six_bytes(t, twist))
+            publish_wrench(self.six_bytes(t, o.ee_wrench))
+            publish_clock(W.clock_bytes(t))
+            self.states_published += 1
+            self.resent_states += 1
+            self.resent_steps.add(o.k)
+            self.last_resend = time.monotonic()
+            self.get_logger().info(f"state {o.k} sent again: a node announced ready after it went out")
 
         def set_status(self, text: str) -> None:
             self.status_text = text
@@ -302,6 +354,9 @@ def build_node():
                     self.latest_cmd_wall = time.monotonic()
                 return
             if k < now_k:
+                if k in self.resent_steps:  # the second answer to a state sent again
+                    self.duplicate_answers += 1
+                    return
                 self.reject("past_stamp", f"stamp of step {k} arrived at step {now_k}")
                 return
             # lockstep: an invalid command for the current step is replaced by the safe hold
@@ -330,6 +385,9 @@ def build_node():
                           f"clamped to max_contact_force {self.plant.max_contact_force:g} N at step {self.plant.k}")
             if self.realtime:
                 self.latest_contact = w
+                return
+            if k < self.plant.k and k in self.resent_steps:  # the second answer to a state sent again
+                self.duplicate_answers += 1
                 return
             if k != self.plant.k:
                 self.plant.counters.reject_wrench("wrong_stamp")
@@ -361,6 +419,12 @@ def build_node():
         def check_lockstep_progress(self) -> None:
             if self.done or self.failure:
                 return
+            if (self.plant.k in self.resent_steps and not self.resend_since
+                    and time.monotonic() - self.last_resend > RESEND_RETRY_S):
+                # a late joiner's answer to the state sent again may have been lost to a match still under way
+                # between it and its own peers (e.g. the trajectory and a controller that started after it)
+                self.resend_since = time.monotonic()
+            self.resend_state()
             waited = time.monotonic() - self.last_progress
             if waited > self.param("lockstep_timeout"):
                 k = self.plant.k
@@ -422,6 +486,7 @@ def build_node():
                                  "fixed_layout_reads": {T.EFFORT_COMMAND: self.read_command.hits,
                                                         **({T.CONTACT_WRENCH: self.read_contact.hits}
                                                            if self.use_contact else {})},
+                                 "resent_states": self.resent_states, "duplicate_answers": self.duplicate_answers,
                                  "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
                                  "failure": self.failure})
 
