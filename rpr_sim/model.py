@@ -412,8 +412,9 @@ class RobotModel:
 
     def manipulability(self, q: np.ndarray) -> float:
         """Yoshikawa's measure sqrt(det(J_P J_Pᵀ)) of the position Jacobian."""
-        Jp = self.position_jacobian(q)
-        return float(math.sqrt(max(np.linalg.det(Jp @ Jp.T), 0.0)))
+        Jp = np.asarray(self.position_jacobian(q)).reshape(3, -1)
+        JJ = Jp.T @ Jp if Jp.shape[1] < 3 else Jp @ Jp.T  # fewer joints than 3 (the pendulum): det(J_Pᵀ J_P)
+        return float(math.sqrt(max(np.linalg.det(JJ), 0.0)))
 
     # --- inverse kinematics (section 1.2, with its errata fixed) -------------------------------
     def ik_all(self, p: np.ndarray) -> list[np.ndarray]:

@@ -357,5 +357,16 @@ def run_controller(scheme: str, argv: list[str] | None = None) -> None:
               + "".join(f" {t}" for k, t in (("joint", T.JOINT_REFERENCE), ("cartesian", T.CARTESIAN_REFERENCE),
                                              ("force", T.FORCE_REFERENCE), ("wrench", T.EE_WRENCH))
                         if k in law_cls.NEEDS)]
+    examples = [f"{scheme} --ros-args -p mode:=lockstep   # the law's default gains"]
+    vector = next((p for p in law_params(law_cls) if p.type_name() == "double[]" and not p.read_only), None)
+    if vector is not None:  # a list quoted for bash; rcl reads [1.0, 2.0] as double[] (write 2.0, not 2)
+        examples.append(f"{scheme} --ros-args -p '{vector.name}:={[float(x) for x in vector.default]}'")
+    from rpr_sim.config import config_dir
+
+    scenario = next((p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"), key=lambda p: p.stem != scheme)
+                     if f"scheme: {scheme}\n" in p.read_text()), None)  # a scenario of this scheme, if any
+    if scenario is not None:
+        examples.append(f"rpr-run {scenario} --emit runs/{scenario}_graph && {scheme} --ros-args --params-file "
+                        f"runs/{scenario}_graph/params/{scheme}.yaml")
     sys.exit(run_node(lambda: build_node(scheme), scheme, description, (*NODE_PARAMS, *law_params(law_cls)),
-                      "\n".join(topics), argv))
+                      "\n".join(topics), argv, examples))

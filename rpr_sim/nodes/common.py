@@ -72,7 +72,8 @@ class NodeExit(Exception):
         super().__init__(message)
 
 
-def print_help(prog: str, description: str, params: Sequence[Param], topics: str) -> None:
+def print_help(prog: str, description: str, params: Sequence[Param], topics: str,
+               examples: Sequence[str] = ()) -> None:
     print(f"usage: ros2 run rpr_arm {prog} [--ros-args --params-file FILE | -p name:=value ...]\n")
     print(description.strip() + "\n")
     if topics:
@@ -85,6 +86,10 @@ def print_help(prog: str, description: str, params: Sequence[Param], topics: str
         if p.choices:
             rng = f" one of {{{', '.join(p.choices)}}}"
         print(f"  {p.name} ({p.type_name()}, default {p.default!r}){rng}\n      {p.description}")
+    if examples:  # each line pastes into bash as it is: YAML mappings and lists quoted for rcl's -p parser
+        print(f"\nexamples (with the venv active; `ros2 run rpr_arm {prog} ...` takes the same arguments):")
+        for line in examples:
+            print(f"  {line}")
     print("\nexit codes: 0 ok, 1 the run failed, 2 bad parameters or config, 130 interrupted")
 
 
@@ -356,13 +361,13 @@ def spin_loop(executor, stop_future, events: bool) -> Callable[[], None]:
 
 
 def run_node(factory: Callable[[], Any], prog: str, description: str, params: Sequence[Param], topics: str,
-             argv: Sequence[str] | None = None) -> int:
+             argv: Sequence[str] | None = None, examples: Sequence[str] = ()) -> int:
     """Start one node: --help, rclpy.init without rclpy's signal handlers, spin until SIGINT/SIGTERM
     or the node stops itself, then finish() and the summary. Returns the exit code."""
     argv = list(sys.argv if argv is None else argv)
     ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     if any(a in ("-h", "--help") for a in argv[1:ros_at]):
-        print_help(prog, description, params, topics)
+        print_help(prog, description, params, topics, examples)
         return EXIT_OK
     extra = [a for a in argv[1:ros_at] if a != "--debug"]
     if extra:

@@ -19,7 +19,8 @@ TOPICS_HELP = """  publishes  /contact_wrench /environment/markers (transient lo
   subscribes /ee_pose /ee_twist (not in free space: type none)"""
 PARAMS = (
     Param("contact", "{type: none}", "the contact model as a YAML mapping, e.g. "
-          "'{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000}' (see rpr_sim.contact)"),
+          "{type: spring_plane, axis: z, side: -1, position: 0.5, stiffness: 1000} (see rpr_sim.contact; on the "
+          "command line a quoted YAML string: see the examples)"),
 )
 
 
@@ -132,8 +133,15 @@ def build_node():
     return EnvironmentNode()
 
 
+EXAMPLES = (
+    "environment --ros-args -p \"contact:='{type: spring_plane, axis: z, side: -1, position: 0.5, "
+    "stiffness: 1000}'\"",
+    "environment   # free space: a zero wrench for every /ee_pose",
+)
+
+
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":

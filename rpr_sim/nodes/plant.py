@@ -493,8 +493,15 @@ def build_node():
     return PlantNode()
 
 
+EXAMPLES = (
+    "plant --ros-args -p duration:=5.0 -p 'initial_q:=[0.0, 0.1, 0.0]'   # lockstep, waits for a controller",
+    "plant --ros-args -p mode:=realtime -p watchdog_timeout:=0.05",
+    "rpr-run demo --emit runs/demo_graph && plant --ros-args --params-file runs/demo_graph/params/plant.yaml",
+)
+
+
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":

@@ -219,8 +219,14 @@ def build_node():
     return RecorderNode()
 
 
+EXAMPLES = (
+    "recorder --ros-args -p bag_dir:=runs/my_bag   # every rpr_arm topic published (ros2 bag record -a)",
+    "recorder --ros-args -p bag_dir:=runs/arm_bag -p 'topics:=[/joint_states, /effort_command]' -p robot:=rpr",
+)
+
+
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":

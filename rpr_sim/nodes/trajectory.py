@@ -18,7 +18,8 @@ TOPICS_HELP = """  publishes  /joint_reference /cartesian_reference /force_refer
   subscribes /clock"""
 PARAMS = (
     Param("robot", "rpr", "robot the references are validated against (limits, workspace)"),
-    Param("joint_reference", "", "joint reference as a YAML mapping, e.g. '{type: setpoint, value: [0, 0.1, 0]}'"),
+    Param("joint_reference", "", "joint reference as a YAML mapping, e.g. {type: setpoint, value: [0, 0.1, 0]} "
+          "(on the command line a quoted YAML string: see the examples)"),
     Param("cartesian_reference", "", "Cartesian position reference as a YAML mapping (type circle, quintic, ...)"),
     Param("force_reference", "", "force reference f_d (h_e convention) as a YAML mapping"),
     Param("duration", 10.0, "horizon in sim seconds over which the references are validated", min=0.0),
@@ -145,8 +146,17 @@ def build_node():
     return TrajectoryNode()
 
 
+EXAMPLES = (
+    "trajectory --ros-args -p \"joint_reference:='{type: setpoint, value: [0, 0.1, 0]}'\"",
+    "trajectory --ros-args -p \"joint_reference:='{type: sum_of_sines, offset: [0.0, 0.05, 0.0], "
+    "amplitude: [0.4, 0.05, 0.5], frequency_hz: [0.3, 0.25, 0.4]}'\" -p duration:=5.0",
+    "trajectory --ros-args -p \"cartesian_reference:='{type: section_4_2, center: [0.45, 0.0, 0.55], "
+    "radius: 0.08, normal: [1.0, 0.0, 1.0]}'\"",
+)
+
+
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv))
+    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":
