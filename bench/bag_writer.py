@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rpr_interfaces.shim import mcap_dynamic, mcap_ros2_register_channel
+
 CONTENDERS = ("project_steps", "project_cdr", "mcap_cdr", "project_dict", "mcap_ros2")
 CHUNK_SIZE = 1024 * 1024  # BagWriter's and mcap's default
 
@@ -153,7 +155,7 @@ def write_mcap_ros2(src: Source, path: Path) -> Path:
         by_topic[topic] = sch
         # mcap_ros2 registers a channel without metadata on a topic's first message; registered here
         # first, with the QoS and type hash, the file has the same channels as the others
-        w._channel_ids[topic] = w._writer.register_channel(topic, "cdr", sch.id, meta)
+        mcap_ros2_register_channel(w, topic, sch.id, meta)
     wm = w.write_message
     for (topic, log, pub, seq, _), msg in zip(src.records, src.dicts, strict=True):
         wm(topic, by_topic[topic], msg, log, pub, seq)
@@ -258,7 +260,7 @@ def verify(src: Source, files: dict[str, Path]) -> dict[str, Any]:
 def encoders(src: Source) -> dict[str, dict[str, tuple[Any, Any, list[Any]]]]:
     """group -> type -> (the project's encoder as write_message uses it, mcap_ros2's as its Writer builds
     it, the type's messages); groups: the types with a hand-written encoder (FAST_TYPES) and the others."""
-    from mcap_ros2._dynamic import serialize_dynamic
+    _, serialize_dynamic = mcap_dynamic()
 
     from rpr_interfaces.bag import FAST_TYPES, _encoder
 

@@ -825,7 +825,9 @@ def _normalize_value(type_name: str, value: Any) -> dict[str, Any]:
 def _dynamic_encoder(type_name: str) -> Callable[[Any], bytes]:
     enc = _dynamic_encoders.get(type_name)
     if enc is None:
-        from mcap_ros2._dynamic import serialize_dynamic
+        from rpr_interfaces.shim import mcap_dynamic
+
+        _, serialize_dynamic = mcap_dynamic()
 
         with _lock:
             raw = serialize_dynamic(type_name, message_definition(type_name))[type_name]
@@ -857,7 +859,9 @@ def decode_cdr(type_name: str, data: bytes) -> Any:
     name = normalize_type(type_name)
     dec = _dynamic_decoders.get(name)
     if dec is None:
-        from mcap_ros2._dynamic import generate_dynamic
+        from rpr_interfaces.shim import mcap_dynamic
+
+        generate_dynamic, _ = mcap_dynamic()
 
         with _lock:
             dec = generate_dynamic(name, message_definition(name))[name]

@@ -145,30 +145,16 @@ def make_node_class():
             own input of the same step: drop that subscription; set_sim_time() feeds the clock instead."""
             if self.SIM_TIME_SOURCE is None or not self.get_parameter("use_sim_time").value:
                 return
-            source = self._time_source
-            sub = getattr(source, "_clock_sub", None)
-            if sub is None:
-                raise RuntimeError("rclpy's TimeSource has no /clock subscription to replace: the rclpy version "
-                                   "differs from the pinned one")
-            self.destroy_subscription(sub)
-            source._clock_sub = None
-            self.sim_time_from_input = True
-            from rclpy.clock_type import ClockType
-            from rclpy.impl.implementation_singleton import rclpy_implementation
+            from rpr_interfaces import shim
 
-            # what Clock.set_ros_time_override(Time(...)) calls, without its type checks and the Time object:
-            # 1.5 instead of 5.5 us, once a step (the clock lives as long as the node, on this one thread)
-            try:
-                self._set_override = self.get_clock().handle.set_ros_time_override
-                self._time_point = rclpy_implementation.rcl_time_point_t
-            except AttributeError as exc:
-                raise RuntimeError(f"rclpy's clock API differs from the pinned one ({exc})") from None
-            self._ros_time = ClockType.ROS_TIME
+            shim.drop_clock_subscription(self)
+            self.sim_time_from_input = True
+            self._set_override = shim.clock_override(self)  # once a step (the clock lives as long as the node)
 
         def set_sim_time(self, t_ns: int) -> None:
             """The node's clock reads t_ns from now on (use_sim_time, with SIM_TIME_SOURCE)."""
             if self.sim_time_from_input:
-                self._set_override(self._time_point(t_ns, self._ros_time))
+                self._set_override(t_ns)
 
         def sim_time_summary(self) -> dict[str, Any]:
             """What the node's clock reads, and where it comes from (for the summary)."""
@@ -181,9 +167,11 @@ def make_node_class():
         def _declare_all(self) -> None:
             from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+            from rpr_interfaces import shim
+
             params = (*self.PARAMS, *COMMON_PARAMS)
             known = {p.name for p in params} | {"use_sim_time"}
-            unknown = sorted(k for k in self._parameter_overrides if k not in known)
+            unknown = sorted(k for k in shim.parameter_overrides(self) if k not in known)
             if unknown:
                 raise ConfigError(f"unknown parameter '{unknown[0]}' (known: {', '.join(sorted(known))})",
                                   file=f"node {self.get_name()}")
@@ -294,14 +282,10 @@ def make_node_class():
 
 
 def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
-    """``publisher.publish`` for serialised bytes, minus rclpy's per-call type dispatch and handle guard
-    (about 2 µs a message): for the hot topics of a single-threaded node, which destroys no publisher
-    while it spins. The handle's ``publish_raw`` is what ``Publisher.publish(bytes)`` calls."""
-    publish_raw = getattr(publisher.handle, "publish_raw", None)
-    if publish_raw is None:
-        raise RuntimeError("rclpy's publisher handle has no publish_raw: the rclpy version differs from the "
-                           "pinned one")
-    return publish_raw
+    """``publisher.publish`` for serialised bytes (rpr_interfaces.shim.raw_publisher)."""
+    from rpr_interfaces import shim
+
+    return shim.raw_publisher(publisher)
 
 
 def read_stamped(data: bytes, reader: Callable[[bytes], Any], msg_type: Any,

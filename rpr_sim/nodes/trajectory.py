@@ -97,7 +97,7 @@ def build_node():
             self.pub = {topic: self.create_publisher(types[kind], topic, q)
                         for kind, _, topic in KINDS if kind in self.refs}
             self.topic_of = {kind: topic for kind, _, topic in KINDS}
-            self.publish_raw = {topic: raw_publisher(pub) for topic, pub in self.pub.items()}
+            self.publish_bytes = {topic: raw_publisher(pub) for topic, pub in self.pub.items()}
             self.ref_bytes, self.six_bytes = W.JointReferenceBytes(self.model.joint_names), W.SixBytes()
             sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q, raw=True)  # wire.read_clock
             self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
@@ -136,7 +136,7 @@ def build_node():
                     data = W.encode(T.TOPICS[topic].type, W.cartesian_reference(t_ns, p, v, a))
                 else:
                     data = self.six_bytes(t_ns, p)
-                self.publish_raw[topic](data)
+                self.publish_bytes[topic](data)
                 self.published[topic] += 1
 
         def finish(self) -> None:
