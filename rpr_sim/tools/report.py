@@ -9,7 +9,6 @@ the axis label; efforts; the controller's state), metrics.json and summary.md.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ import numpy as np
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.cli import EXIT_OK, parser, run_cli
+from rpr_sim.tools.experiments.metrics import settling_time
 
 
 @dataclass
@@ -121,15 +121,6 @@ def load_run(bag_dir: str | Path) -> RunData:
 
 
 # --- metrics ---------------------------------------------------------------------------------------
-
-def settling_time(t: np.ndarray, e: np.ndarray, tol: float) -> float:
-    """The first time after which |e| stays within tol (NaN if it never settles)."""
-    outside = np.nonzero(np.abs(e) > tol)[0]
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
-
 
 def overshoot(actual: np.ndarray, start: float, target: float) -> float:
     """Overshoot past a set point, as a fraction of the step (0 when there is no step)."""

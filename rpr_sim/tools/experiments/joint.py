@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from rpr_sim.tools.experiments.metrics import settling_time
+
 __all__ = ["EXPERIMENTS", "adaptive", "inverse_dynamics_ode", "mismatch_bounded", "pd_steady_state"]
 
 
@@ -90,15 +92,6 @@ def _saturation(data: Any, scenario: Any) -> dict[str, Any]:
     peak = np.nanmax(np.abs(data.command), axis=0) if data.command is not None else np.zeros(limit.size)
     return {"max_abs_effort": _floats(peak), "effort_limit": _floats(limit),
             "saturated": bool(np.any(peak >= limit * (1.0 - 1e-12)))}
-
-
-def _settling_time(t: np.ndarray, x: np.ndarray, band: float) -> float:
-    """First time after which |x| stays within band (NaN if it is outside at the last sample)."""
-    outside = np.nonzero(np.abs(x) > band)[0]
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
 
 
 def _controller_columns(data: Any, labels: list[str]) -> np.ndarray:
@@ -181,8 +174,8 @@ def pd_steady_state(data: Any, scenario: Any, options: dict[str, Any]) -> dict[s
         at_final = residual(q[-1]) / KP
     overshoot = np.maximum(((q - target) * np.sign(step)).max(axis=0), 0.0) / np.maximum(np.abs(step), 1e-12)
     overshoot = np.where(np.abs(step) < 1e-9, 0.0, overshoot)
-    settle = np.array([_settling_time(t, e[:, i], band[i]) for i in range(e.shape[1])])
-    settle_final = np.array([_settling_time(t, e[:, i] - e_ss[i], band[i]) for i in range(e.shape[1])])
+    settle = np.array([settling_time(t, e[:, i], band[i]) for i in range(e.shape[1])])
+    settle_final = np.array([settling_time(t, e[:, i] - e_ss[i], band[i]) for i in range(e.shape[1])])
     qd_tail = np.abs(data.qd[tail]).max(axis=0)
     joints = _per_joint(
         data.joint_names, start=start, target=target, step=step, settle_band=band, settling_time=settle,

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from rpr_sim.tools.experiments.metrics import settling_time
+
 AXES = ("x", "y", "z")
 
 
@@ -116,14 +118,6 @@ def rise_time(t: np.ndarray, s: np.ndarray, lo: float = 0.1, hi: float = 0.9) ->
     u = (s - s[0]) / span
     i_lo, i_hi = int(np.argmax(u >= lo)), int(np.argmax(u >= hi))
     return float(t[i_hi] - t[i_lo])
-
-
-def settling_time(t: np.ndarray, e: np.ndarray, tol: float) -> float:
-    """First time after which |e| stays within tol (NaN if it never settles)."""
-    out = np.nonzero(np.abs(e) > tol)[0]
-    if out.size == 0:
-        return 0.0
-    return float(t[out[-1] + 1]) if out[-1] + 1 < t.size else math.nan
 
 
 def _finite(*arrays: np.ndarray | None) -> bool:
