@@ -95,7 +95,7 @@ def _median(xs: list[float]) -> float:
 
 def _exact_error(spec, n: int) -> np.ndarray:
     """q̃(t_k) of the ideal continuous closed loop (eq 3.3) from q̃(0), q̃̇(0): what a perfect run follows."""
-    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+    from rpr_controllers.error_dynamics import error_ode_solution
 
     t = np.arange(n) * spec.dt
     q_d, qd_d, _ = spec.reference(0.0)

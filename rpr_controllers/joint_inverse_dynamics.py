@@ -4,7 +4,7 @@
 
 with B, C, g and the friction from the CONTROLLER's model. With a perfect model the closed loop is
 the linear error system q̃̈ + K_D q̃̇ + K_P q̃ = 0 (eq 3.3), q̃ = q_d − q, whose exact solution is
-:func:`error_ode_solution`.
+:func:`rpr_controllers.error_dynamics.error_ode_solution`.
 
 Model mismatch (figure 3.5), all per joint:
 
@@ -32,7 +32,7 @@ from rpr_controllers.base import ControlLaw, ParameterError, ParamSpec, Referenc
 from rpr_controllers.mismatch import scaled_model
 from rpr_sim.model import RobotModel
 
-__all__ = ["JointInverseDynamics", "error_ode_solution"]
+__all__ = ["JointInverseDynamics"]
 
 
 class JointInverseDynamics(ControlLaw):
@@ -100,54 +100,6 @@ class JointInverseDynamics(ControlLaw):
 
     def diagnostics(self) -> tuple[list[str], np.ndarray]:
         return self.diagnostic_labels, np.concatenate([self.error, self.error_rate])
-
-
-def error_ode_solution(t: Any, e0: Any, ed0: Any, KP: Any, KD: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The exact solution (e(t), ė(t)) of ë + K_D ė + K_P e = 0 (eq 3.3) from e(0) = e0, ė(0) = ed0.
-
-    ``e0``, ``ed0``, ``KP``, ``KD`` broadcast together (one value per joint, or scalars); the result has
-    shape ``np.shape(t) + that shape``. With α = K_D/2 and Δ = α² − K_P:
-
-    - Δ < 0 (under-damped, ω = √−Δ): e = e^{−αt} [e0 cos ωt + (ė0 + α e0) sin(ωt)/ω];
-    - Δ = 0 (critically damped):     e = e^{−αt} [e0 + (ė0 + α e0) t];
-    - Δ > 0 (over-damped, β = √Δ):   e = e0 e^{−αt} cosh βt + (ė0 + α e0) e^{−αt} sinh(βt)/β,
-      evaluated as e^{(β−α)t} (1 ± e^{−2βt})/2 with expm1, so that it neither overflows for large βt
-      nor cancels for small βt.
-
-    Every form is continuous in Δ, so the critical case is taken for |Δ| <= 1e-12 (α² + K_P) only.
-    K_P, K_D >= 0 is assumed (a stable or marginally stable error system).
-    """
-    t = np.asarray(t, dtype=float)
-    e0, ed0, KP, KD = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (e0, ed0, KP, KD)))
-    tt = t.reshape(t.shape + (1,) * e0.ndim)
-    a = 0.5 * KD
-    disc = a * a - KP
-    k = ed0 + a * e0
-    crit = np.abs(disc) <= 1e-12 * (a * a + np.abs(KP))
-    under = (disc < 0) & ~crit
-    over = (disc > 0) & ~crit
-    decay = np.exp(-a * tt)
-    e = np.zeros(np.broadcast_shapes(tt.shape, e0.shape))
-    ed = np.zeros_like(e)
-    # critically damped
-    ec = decay * (e0 + k * tt)
-    e = np.where(crit, ec, e)
-    ed = np.where(crit, -a * ec + decay * k, ed)
-    # under-damped
-    w = np.sqrt(np.where(under, -disc, 1.0))
-    c, s = np.cos(w * tt), np.sin(w * tt)
-    eu = decay * (e0 * c + k * s / w)
-    e = np.where(under, eu, e)
-    ed = np.where(under, -a * eu + decay * (k * c - e0 * w * s), ed)
-    # over-damped: E_c = e^{−αt} cosh βt, E_s/β = e^{−αt} sinh(βt)/β
-    b = np.where(over, np.sqrt(np.abs(disc)), np.where(a > 0, a, 1.0))  # off-branch: finite, unused
-    lead = np.exp((b - a) * tt)
-    Ec = 0.5 * lead * (1.0 + np.exp(-2.0 * b * tt))
-    Es_b = -0.5 * lead * np.expm1(-2.0 * b * tt) / b
-    eo = e0 * Ec + k * Es_b
-    e = np.where(over, eo, e)
-    ed = np.where(over, -a * eo + e0 * b * b * Es_b + k * Ec, ed)
-    return e, ed
 
 
 LAW = JointInverseDynamics

@@ -5,7 +5,7 @@
 x̃ = x_d − x_e, x̃̇ = ẋ_d − J_A q̇, the task being the end-effector position (J_A = J_P, 3x3). With a
 perfect model and J_P invertible, J_P q̈ + J̇_P q̇ = ẍ_e gives the linear error system
 x̃̈ + K_D x̃̇ + K_P x̃ = 0 (the "equivalent double integrator" of figure 4.5), whose exact solution is
-:func:`rpr_controllers.task_space.error_ode_solution`. The references have analytic derivatives
+:func:`rpr_controllers.error_dynamics.error_ode_solution`. The references have analytic derivatives
 (rpr_sim.world.trajectories), so the lag the report blamed on Simulink's numeric derivative is absent.
 
 J_A⁻¹ is the damped least-squares inverse of task_space (schedule there: zero damping while the smallest

@@ -31,8 +31,7 @@ singularity: only for comparisons.
 Manipulability is Yoshikawa's sqrt(det(J_P J_Pᵀ)) = σ_1 σ_2 σ_3 (``model.manipulability``), taken from
 the same SVD.
 
-Also here: the closed-form solution of the double-integrator error system (:func:`error_ode_solution`),
-the admittance ODE of section 5.4 as a pure stepper and integrator (:func:`admittance_step`,
+Also here: the admittance ODE of section 5.4 as a pure stepper and integrator (:func:`admittance_step`,
 :func:`integrate_admittance`), gain-matrix checks, and :class:`TaskSpaceLaw`, the base of the six laws.
 """
 
@@ -59,7 +58,6 @@ __all__ = [
     "damping_schedule",
     "dls_gain_bound",
     "dls_inverse",
-    "error_ode_solution",
     "integrate_admittance",
     "position_error",
     "rotation_zyz",
@@ -137,71 +135,6 @@ def rotation_zyz(phi: Any) -> np.ndarray:
     Ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
     Rz2 = np.array([[cc, -sc, 0.0], [sc, cc, 0.0], [0.0, 0.0, 1.0]])
     return Rz1 @ Ry @ Rz2
-
-
-# --- the closed-loop error system ----------------------------------------------------------------
-
-def _axis_solution(t: np.ndarray, e0: float, ed0: float, kp: float, kd: float) -> tuple[np.ndarray, np.ndarray]:
-    """ë + kd ė + kp e = 0: e = e^{−αt}[e0 C(t) + (ė0 + α e0) S(t)], α = kd/2, β² = kp − α²,
-    C = cos βt, S = sin(βt)/β (β² >= 0) or cosh, sinh(γt)/γ with γ² = −β² (over-damped)."""
-    a = 0.5 * kd
-    b2 = kp - a * a
-    k = ed0 + a * e0
-    if b2 >= 0.0:
-        w = math.sqrt(b2)
-        C = np.cos(w * t)
-        S = t * np.sinc(w * t / math.pi)          # sin(wt)/w, = t at w = 0 (critical damping)
-        decay = np.exp(-a * t)
-    else:
-        g = math.sqrt(-b2)
-        # e^{−αt} cosh γt and e^{−αt} sinh(γt)/γ without overflow: e^{(γ−α)t}(1 ± e^{−2γt})/2
-        lead = np.exp((g - a) * t)
-        C = 0.5 * (1.0 + np.exp(-2.0 * g * t))
-        S = -0.5 * np.expm1(-2.0 * g * t) / g
-        decay = lead
-    e = decay * (e0 * C + k * S)
-    ed = -a * e + decay * (-b2 * e0 * S + k * C)
-    return e, ed
-
-
-def error_ode_solution(t: Any, e0: Any, ed0: Any, KP: Any, KD: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The exact (e(t), ė(t)) of ë + K_D ė + K_P e = 0 from e(0) = e0, ė(0) = ė0, shape (len(t), n).
-
-    This is the closed loop of operational-space inverse dynamics with a perfect model and no damping
-    (section 4.2: "an equivalent double integrator" under a PD). K_P, K_D: scalars, vectors (the
-    diagonal) or n x n matrices; matrices must be diagonal or symmetric and commuting (then solved in
-    their common eigenbasis). Raises ValueError otherwise.
-    """
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    e0 = np.atleast_1d(np.asarray(e0, dtype=float))
-    ed0 = np.broadcast_to(np.asarray(ed0, dtype=float), e0.shape)
-    n = e0.size
-
-    def as_matrix(K: Any) -> np.ndarray:
-        K = np.asarray(K, dtype=float)
-        if K.ndim == 0:
-            return K * np.eye(n)
-        if K.ndim == 1:
-            return np.diag(np.broadcast_to(K, (n,)))
-        return K
-
-    KP, KD = as_matrix(KP), as_matrix(KD)
-    if np.allclose(KP, np.diag(np.diag(KP))) and np.allclose(KD, np.diag(np.diag(KD))):
-        V = np.eye(n)
-        kp, kd = np.diag(KP), np.diag(KD)
-    else:
-        scale = max(1.0, float(np.abs(KP).max()), float(np.abs(KD).max()))
-        if not (np.allclose(KP, KP.T) and np.allclose(KD, KD.T)
-                and np.allclose(KP @ KD, KD @ KP, atol=1e-9 * scale * scale)):
-            raise ValueError("error_ode_solution: K_P and K_D must be diagonal, or symmetric and commuting")
-        _, V = np.linalg.eigh(KP + math.sqrt(2.0) * KD)  # a generic combination: diagonalises both
-        kp, kd = np.diag(V.T @ KP @ V), np.diag(V.T @ KD @ V)
-    a0, ad0 = V.T @ e0, V.T @ ed0
-    e = np.empty((t.size, n))
-    ed = np.empty((t.size, n))
-    for i in range(n):
-        e[:, i], ed[:, i] = _axis_solution(t, float(a0[i]), float(ad0[i]), float(kp[i]), float(kd[i]))
-    return e @ V.T, ed @ V.T
 
 
 # --- the admittance ODE (section 5.4) ------------------------------------------------------------

@@ -18,7 +18,8 @@ import pytest
 
 from rpr_controllers.adaptive import Adaptive
 from rpr_controllers.base import Controller, ParameterError, References, State, known_schemes, load_law
-from rpr_controllers.joint_inverse_dynamics import JointInverseDynamics, error_ode_solution
+from rpr_controllers.error_dynamics import damping_cases, error_ode_solution
+from rpr_controllers.joint_inverse_dynamics import JointInverseDynamics
 from rpr_controllers.joint_pd_gravity import JointPDGravity
 from rpr_controllers.mismatch import model_from_parameters, scaled_model, scaled_parameters
 from rpr_sim.model import RobotModel, load_robot
@@ -102,6 +103,13 @@ def test_error_ode_solution_matches_numerical_integration(KP: float, KD: float, 
     e, ed = error_ode_solution(t, 0.3, -1.2, KP, KD)
     np.testing.assert_allclose(e, num[:, 0], atol=1e-10, err_msg=case)
     np.testing.assert_allclose(ed, num[:, 1], atol=1e-9, err_msg=case)
+
+
+def test_damping_cases_by_the_sign_of_the_discriminant() -> None:
+    # Δ = (K_D/2)² − K_P: 0, −91, 406.25, ≈ +1e-6 (outside the 1e-12 relative band), −25
+    assert damping_cases([100.0, 100.0, 100.0, 100.0, 25.0], [20.0, 6.0, 45.0, 20.0 + 1e-7, 0.0]) == [
+        "critical", "under", "over", "over", "under"]
+    assert damping_cases(100.0, [20.0, 20.0 * (1 + 1e-14)]) == ["critical", "critical"]
 
 
 def test_error_ode_solution_shapes_and_initial_values() -> None:

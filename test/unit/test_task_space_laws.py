@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from rpr_controllers.base import Controller, ParameterError, References, State, known_schemes, load_law
+from rpr_controllers.error_dynamics import error_ode_solution
 from rpr_controllers.op_inverse_dynamics import OpInverseDynamics
 from rpr_controllers.op_pd_gravity import OpPDGravity, linearised_modes
 from rpr_controllers.task_space import (
     damping_schedule,
     dls_gain_bound,
     dls_inverse,
-    error_ode_solution,
     rotation_zyz,
 )
 from rpr_sim.model import load_robot

@@ -204,7 +204,7 @@ def inverse_dynamics_ode(data: Any, scenario: Any, options: dict[str, Any]) -> d
     ``late_max_abs``. The deviation from eq 3.3 with a perfect model is the sampled-data effect: τ is
     computed at t_k and held over the period (zero-order hold), about half a period of delay.
     """
-    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+    from rpr_controllers.error_dynamics import damping_cases, error_ode_solution
 
     law = _law(scenario)
     p = law.p
@@ -214,9 +214,7 @@ def inverse_dynamics_ode(data: Any, scenario: Any, options: dict[str, Any]) -> d
     dev = np.abs(e - e_ode)
     dev_rate = np.abs(ed - ed_ode)
     late = t >= float(options.get("late_after", 2.0))
-    disc = (KD / 2.0) ** 2 - KP
-    damping = ["critical" if abs(d) <= 1e-12 * ((KD / 2) ** 2 + KP)[i] else ("under" if d < 0 else "over")
-               for i, d in enumerate(disc)]
+    damping = damping_cases(KP, KD)
     perfect = all(np.all(np.asarray(p[k]) == 1.0) for k in ("B_scale", "C_scale", "g_scale", "friction_scale",
                                                               "mass_scale"))
     joints = _per_joint(data.joint_names, initial_error=e[0], initial_error_rate=ed[0],

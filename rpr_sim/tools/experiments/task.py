@@ -188,12 +188,12 @@ def op_tracking_ode(data, sc, options: dict[str, Any]) -> dict[str, Any]:
     """Tracking against the equivalent double integrator (figure 4.5) and the lag check (figure 4.4).
 
     The closed-form error e(t) of ë + K_D ė + K_P e = 0 from the measured x̃(0), x̃̇(0)
-    (``error_ode_solution`` of joint_inverse_dynamics, per axis) is compared with the recorded
+    (``rpr_controllers.error_dynamics.error_ode_solution``, per axis) is compared with the recorded
     x_d − x_e up to ``ode_window`` (s). After ``transient`` (s): the residual |x_d − x_e| and the time lag
     τ of the actual curve behind the reference, the least-squares fit of x_e(t) ≈ x_d(t − τ),
     τ = Σ (x_d − x_e)·ẋ_d / Σ |ẋ_d|² (ẋ_d analytic). The report saw a visible lag; here τ ≈ 0.
     """
-    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+    from rpr_controllers.error_dynamics import error_ode_solution
 
     t = data.t
     e = data.cart_ref - data.ee
