@@ -9,16 +9,14 @@ the parameter services, validated by the law (a negative gain is refused with th
 
 from __future__ import annotations
 
-import math
 import sys
-import time
 from math import isfinite
 from typing import Any
 
 import numpy as np
 
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, make_node_class, raw_publisher, run_node
+from rpr_sim.nodes.common import Param, WarningThrottle, make_node_class, raw_publisher, run_node
 
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
@@ -117,7 +115,7 @@ def build_node(scheme: str):
             self.refused = 0
             self.states_before_ready = 0  # states not answered because a subscriber was not matched yet
             self.refused_by: dict[str, int] = {}  # what -> count, for the summary
-            self.last_warning: dict[str, float] = {}
+            self.warnings = WarningThrottle()  # by what is refused
             self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
             self.gain_names = {s.name for s in law_cls.PARAMS}
             self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -178,17 +176,14 @@ def build_node(scheme: str):
         def refuse(self, what: str, message: str, t: int | None = None) -> None:
             self.refused += 1
             self.refused_by[what] = self.refused_by.get(what, 0) + 1
-            n = self.refused_by[what]
             counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
             msg = W.diagnostics(t if t is not None else self.last_t, scheme, counts, f"{what} refused", level=1)
             msg["status"][0]["name"] = scheme
             self.diag_pub.publish(W.encode(DIAG_T, msg))  # the counter on a diagnostics topic (issue 9)
             self.published[T.CONTROLLER_DIAGNOSTICS] += 1
-            now = time.monotonic()
-            if n <= 10 or now - self.last_warning.get(what, -math.inf) >= 1.0:  # the first 10, then 1 a second
-                self.last_warning[what] = now
-                at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
-                self.get_logger().warning(f"{what} refused{at}: {message}" + (f" ({n} so far)" if n > 10 else ""))
+            at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
+            if (line := self.warnings.message(what, f"{what} refused{at}: {message}")) is not None:
+                self.get_logger().warning(line)
 
         def hold_last(self, kind: str, table: dict, t: int) -> None:
             """Lockstep: answer step t with the last valid input of this kind, so that one bad message

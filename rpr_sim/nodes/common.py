@@ -64,6 +64,26 @@ COMMON_PARAMS = (
 )
 
 
+class WarningThrottle:
+    """Warnings by kind: the first ``first`` of each kind, then at most one every ``period`` s (wall
+    clock) with the count so far. rclpy's ``throttle_duration_sec`` is per call site and counts
+    nothing, so one call site that logs several kinds would hide every kind but the first."""
+
+    def __init__(self, first: int = 10, period: float = 1.0, clock: Callable[[], float] = time.monotonic):
+        self.first, self.period, self.clock = first, period, clock
+        self.counts: dict[str, int] = {}  # kind -> how many, logged or not
+        self.last: dict[str, float] = {}  # kind -> clock() when it was last logged
+
+    def message(self, kind: str, text: str) -> str | None:
+        """Count one warning of this kind: the line to log, or None while it is throttled."""
+        n = self.counts[kind] = self.counts.get(kind, 0) + 1
+        now = self.clock()
+        if n > self.first and now - self.last.get(kind, -math.inf) < self.period:
+            return None
+        self.last[kind] = now
+        return text if n <= self.first else f"{text} ({n} so far)"
+
+
 class NodeExit(Exception):
     """Stop the node with an exit code and a one-line message."""
 

@@ -17,7 +17,15 @@ import numpy as np
 
 from rpr_interfaces import topics as T
 from rpr_interfaces.process import EXIT_FAILED
-from rpr_sim.nodes.common import NodeExit, Param, make_node_class, raw_publisher, read_stamped, run_node
+from rpr_sim.nodes.common import (
+    NodeExit,
+    Param,
+    WarningThrottle,
+    make_node_class,
+    raw_publisher,
+    read_stamped,
+    run_node,
+)
 
 PROG = "plant"
 STATE_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)  # one message each per step
@@ -135,8 +143,7 @@ def build_node():
             self.watchdog_command_step = -1  # at the latest trip: the newest command's step (-1: no trip yet)
             self.in_safe_hold = False
             self.status_text = "starting"
-            self.warnings: dict[str, int] = {}  # warning kind -> how many
-            self.last_warning: dict[str, float] = {}  # warning kind -> wall time it was last logged
+            self.warnings = WarningThrottle()  # by kind: "command.<reason>", "contact.<what>"
 
         # --- topics ---------------------------------------------------------------------------
         def start(self, executor) -> None:
@@ -255,13 +262,9 @@ def build_node():
 
         # --- inputs ---------------------------------------------------------------------------
         def warn(self, kind: str, message: str) -> None:
-            """A warning: the first 10 of each kind, then at most one a second with the count so far
-            (rclpy's own throttle is per call site, so it would hide every other kind)."""
-            n = self.warnings[kind] = self.warnings.get(kind, 0) + 1
-            now = time.monotonic()
-            if n <= 10 or now - self.last_warning.get(kind, -math.inf) >= 1.0:
-                self.last_warning[kind] = now
-                self.get_logger().warning(message if n <= 10 else f"{message} ({n} so far)")
+            """A warning, throttled by kind (WarningThrottle)."""
+            if (line := self.warnings.message(kind, message)) is not None:
+                self.get_logger().warning(line)
 
         def reject(self, reason: str, message: str) -> None:
             self.plant.counters.reject_command(reason)
