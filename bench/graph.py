@@ -57,14 +57,13 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 def _templates() -> dict[str, tuple[str, bytes]]:
     """topic -> (type, CDR bytes) with the sizes the real graph publishes (3 joints, real names)."""
-    from rpr_interfaces.bag import encode_cdr
+    from rpr_interfaces.bag import encode_cdr, header
+    from rpr_interfaces.topics import BASE_FRAME
 
     names = ["joint1", "joint2", "joint3"]
     q = [0.1234567, 0.1500001, -0.2345678]
 
-    def hdr(frame: str = "base_link") -> dict:
-        return {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame}
-
+    framed, bare = header(0, BASE_FRAME), header(0, "")  # a stamped pose names its frame, a JointState not
     v3 = {"x": 0.1, "y": -0.2, "z": 0.3}
     diag_values = [{"key": k, "value": "0"} for k in (
         "step", "rejected_commands", "rejected_wrenches", "clamped_wrenches", "saturation_events",
@@ -72,24 +71,24 @@ def _templates() -> dict[str, tuple[str, bytes]]:
     msgs = {
         "/clock": ("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": 0}}),
         "/joint_states": ("sensor_msgs/msg/JointState",
-                          {"header": hdr(""), "name": names, "position": q, "velocity": q, "effort": q}),
+                          {"header": bare, "name": names, "position": q, "velocity": q, "effort": q}),
         "/ee_pose": ("geometry_msgs/msg/PoseStamped",
-                     {"header": hdr(), "pose": {"position": v3, "orientation": (0.1, 0.2, 0.3, 0.9)}}),
-        "/ee_twist": ("geometry_msgs/msg/TwistStamped", {"header": hdr(), "twist": {"linear": v3, "angular": v3}}),
-        "/ee_wrench": ("geometry_msgs/msg/WrenchStamped", {"header": hdr(), "wrench": {"force": v3, "torque": v3}}),
+                     {"header": framed, "pose": {"position": v3, "orientation": (0.1, 0.2, 0.3, 0.9)}}),
+        "/ee_twist": ("geometry_msgs/msg/TwistStamped", {"header": framed, "twist": {"linear": v3, "angular": v3}}),
+        "/ee_wrench": ("geometry_msgs/msg/WrenchStamped", {"header": framed, "wrench": {"force": v3, "torque": v3}}),
         "/contact_wrench": ("geometry_msgs/msg/WrenchStamped",
-                            {"header": hdr(), "wrench": {"force": v3, "torque": v3}}),
-        "/plant/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", {"header": hdr(""), "status": [{
+                            {"header": framed, "wrench": {"force": v3, "torque": v3}}),
+        "/plant/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", {"header": bare, "status": [{
             "level": 0, "name": "plant", "message": "running", "hardware_id": "rpr", "values": diag_values}]}),
         "/joint_reference": ("trajectory_msgs/msg/JointTrajectory", {
-            "header": hdr(""), "joint_names": names,
+            "header": bare, "joint_names": names,
             "points": [{"positions": q, "velocities": q, "accelerations": q}]}),
-        "/effort_command": ("sensor_msgs/msg/JointState", {"header": hdr(""), "name": names, "effort": q}),
+        "/effort_command": ("sensor_msgs/msg/JointState", {"header": bare, "name": names, "effort": q}),
         "/controller/state": ("sensor_msgs/msg/JointState", {
-            "header": hdr(""), "name": [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names],
+            "header": bare, "name": [f"error_{n}" for n in names] + [f"error_rate_{n}" for n in names],
             "position": q + q}),
         "/bench/tick": ("sensor_msgs/msg/JointState",
-                        {"header": hdr(""), "name": names, "position": q, "velocity": q, "effort": q}),
+                        {"header": bare, "name": names, "position": q, "velocity": q, "effort": q}),
     }
     return {topic: (type_name, bytes(encode_cdr(type_name, m))) for topic, (type_name, m) in msgs.items()}
 

@@ -338,8 +338,10 @@ def stamp(t_ns: int) -> dict[str, int]:
     return {"sec": sec, "nanosec": nanosec}
 
 
-def header(t_ns: int, frame_id: str = "") -> dict[str, Any]:
-    """A ``std_msgs/Header`` dict."""
+def header(t_ns: int, frame_id: str) -> dict[str, Any]:
+    """A ``std_msgs/Header`` dict. The frame has no default: a stamped pose, twist or wrench names its
+    frame (``base_link``), a JointState, a trajectory or a diagnostics array leaves it empty (ROS
+    convention), and each caller says which."""
     return {"stamp": stamp(t_ns), "frame_id": frame_id}
 
 

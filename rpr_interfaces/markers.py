@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
+from rpr_interfaces.bag import header
+from rpr_interfaces.topics import BASE_FRAME
 
 __all__ = [
     "FORCE_SCALE", "MARKERS_EVERY", "MARKER_ARRAY_TYPE", "controller_markers", "encode",
@@ -84,7 +85,7 @@ def marker(ns: str, id: int, type: int, t_ns: int = 0, *, position=(0.0, 0.0, 0.
     """One visualization_msgs/Marker dict (lifetime 0: it stays until replaced or deleted)."""
     x, y, z, w = (float(v) for v in orientation)
     return {
-        "header": {"stamp": {"sec": t_ns // NS_PER_S, "nanosec": t_ns % NS_PER_S}, "frame_id": frame_id},
+        "header": header(t_ns, frame_id),
         "ns": ns, "id": int(id), "type": int(type), "action": int(action),
         "pose": {"position": _xyz(position), "orientation": {"x": x, "y": y, "z": z, "w": w}},
         "scale": _xyz(scale),

@@ -16,18 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from rpr_interfaces.bag import encode_cdr, f64_sequences_format, header_and_names_bytes
+from rpr_interfaces.bag import encode_cdr, f64_sequences_format, header, header_and_names_bytes, stamp
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
 
 _ZERO3 = {"x": 0.0, "y": 0.0, "z": 0.0}
-
-
-def stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": t_ns // NS_PER_S, "nanosec": t_ns % NS_PER_S}
-
-
-def header(t_ns: int, frame: str = BASE_FRAME) -> dict[str, Any]:
-    return {"stamp": {"sec": t_ns // NS_PER_S, "nanosec": t_ns % NS_PER_S}, "frame_id": frame}
 
 
 def vec3(v: Sequence[float]) -> dict[str, float]:
@@ -50,17 +42,17 @@ def joint_state(t_ns: int, names: list[str], q=None, qd=None, effort=None) -> di
 
 
 def pose_stamped(t_ns: int, p, quat_xyzw) -> dict[str, Any]:
-    return {"header": header(t_ns), "pose": {"position": vec3(p),
-                                             "orientation": tuple(float(x) for x in quat_xyzw)}}
+    return {"header": header(t_ns, BASE_FRAME), "pose": {"position": vec3(p),
+                                                         "orientation": tuple(float(x) for x in quat_xyzw)}}
 
 
 def twist_stamped(t_ns: int, twist) -> dict[str, Any]:
-    return {"header": header(t_ns), "twist": {"linear": vec3(twist[:3]), "angular": vec3(twist[3:6])}}
+    return {"header": header(t_ns, BASE_FRAME), "twist": {"linear": vec3(twist[:3]), "angular": vec3(twist[3:6])}}
 
 
 def wrench_stamped(t_ns: int, w) -> dict[str, Any]:
-    return {"header": header(t_ns), "wrench": {"force": vec3(w[:3]),
-                                               "torque": vec3(w[3:6]) if len(w) >= 6 else _ZERO3}}
+    return {"header": header(t_ns, BASE_FRAME), "wrench": {"force": vec3(w[:3]),
+                                                           "torque": vec3(w[3:6]) if len(w) >= 6 else _ZERO3}}
 
 
 def joint_reference(t_ns: int, names: list[str], q, qd, qdd) -> dict[str, Any]:
@@ -69,7 +61,7 @@ def joint_reference(t_ns: int, names: list[str], q, qd, qdd) -> dict[str, Any]:
 
 
 def cartesian_reference(t_ns: int, p, v, a) -> dict[str, Any]:
-    return {"header": header(t_ns), "joint_names": ["ee"], "points": [{
+    return {"header": header(t_ns, BASE_FRAME), "joint_names": ["ee"], "points": [{
         "transforms": [{"translation": vec3(p), "rotation": (0.0, 0.0, 0.0, 1.0)}],
         "velocities": [{"linear": vec3(v)}], "accelerations": [{"linear": vec3(a)}]}]}
 

@@ -853,7 +853,7 @@ def make_killed_copy(tmp_path: Path, compression: str | None) -> tuple[Path, Pat
     w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
     w.add_topic("/status", "std_msgs/msg/String", bag.qos_profile_yaml(reliability="best_effort"))
     for i in range(400):
-        w.write_message("/joint_states", {"header": header(i), "name": ["a", "b"], "position": [i, -i]}, i)
+        w.write_message("/joint_states", {"header": header(i, ""), "name": ["a", "b"], "position": [i, -i]}, i)
         if i % 7 == 0:
             w.write_message("/status", {"data": f"status {i} ✓"}, i)
     w.flush()
