@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rpr_interfaces.bag import qos_profile_yaml
+
 
 @dataclass(frozen=True)
 class Topic:
@@ -104,17 +106,11 @@ LATCHED_QOS = QosSpec(depth=100, transient_local=True)
 
 
 def offered_qos_yaml(spec: QosSpec = DATA_QOS) -> str:
-    """The offered_qos_profiles text rosbag2 writes in metadata.yaml for a publisher with this QoS."""
-    return (
-        f"- history: keep_last\n  depth: {spec.depth}\n"
-        f"  reliability: {'reliable' if spec.reliable else 'best_effort'}\n"
-        f"  durability: {'transient_local' if spec.transient_local else 'volatile'}\n"
-        "  deadline:\n    sec: 9223372036\n    nsec: 854775807\n"
-        "  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n"
-        "  liveliness: automatic\n"
-        "  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
-        "  avoid_ros_namespace_conventions: false"
-    )
+    """The offered_qos_profiles text rosbag2 writes in metadata.yaml for a publisher with this QoS
+    (the YAML itself is bag.qos_profile_yaml's)."""
+    return qos_profile_yaml(reliability="reliable" if spec.reliable else "best_effort",
+                            durability="transient_local" if spec.transient_local else "volatile",
+                            history="keep_last", depth=spec.depth)
 
 
 NS_PER_S = 1_000_000_000

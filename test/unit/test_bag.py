@@ -1113,3 +1113,17 @@ def test_write_steps_refuses_a_bad_block_and_writes_nothing(tmp_path: Path, item
         w.write_steps(t[:1], [("/a", np.tile(good, (1, 1)))])
     bag = read_bag(tmp_path / "b")
     assert len(bag["/a"]) == 1 and not bag.get("/b")
+
+
+def test_offered_qos_yaml_of_the_graph_specs_is_the_profile_rosbag2_writes():
+    from rpr_interfaces import topics as T
+
+    infinite = {"sec": 9223372036, "nsec": 854775807}
+    rest = {"deadline": infinite, "lifespan": infinite, "liveliness": "automatic",
+            "liveliness_lease_duration": infinite, "avoid_ros_namespace_conventions": False}
+    assert yaml.safe_load(T.offered_qos_yaml(T.DATA_QOS)) == [
+        {"history": "keep_last", "depth": 50000, "reliability": "reliable", "durability": "volatile", **rest}]
+    assert yaml.safe_load(T.offered_qos_yaml(T.LATCHED_QOS)) == [
+        {"history": "keep_last", "depth": 100, "reliability": "reliable", "durability": "transient_local", **rest}]
+    best_effort = yaml.safe_load(T.offered_qos_yaml(T.QosSpec(reliable=False, depth=1)))[0]
+    assert (best_effort["reliability"], best_effort["depth"]) == ("best_effort", 1)
