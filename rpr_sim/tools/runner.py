@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
@@ -316,33 +317,68 @@ def child_env(domain_id: int) -> dict[str, str]:
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env
 
-class Progress:
-    """One progress line with an ETA (rewritten in place on a terminal)."""
+class _Lines:
+    """stderr off a terminal, for tqdm: each redraw ("\\r" + the bar) becomes a line of its own."""
 
-    def __init__(self, label: str, total: int, stream=sys.stderr):
-        self.label, self.total, self.stream = label, max(total, 1), stream
-        self.start = time.monotonic()
-        self.last = -1.0
-        self.tty = stream.isatty()
+    def __init__(self, stream: Any):
+        self.stream, self.last = stream, ""
 
-    def update(self, done: int, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now - self.last < (0.2 if self.tty else 5.0):
-            return
-        self.last = now
-        frac = min(done / self.total, 1.0)
-        elapsed = now - self.start
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * int(frac * 24)
-        line = (f"{self.label} [{bar:<24}] {frac * 100:5.1f}%  step {done}/{self.total}  "
-                f"{elapsed:5.1f} s elapsed, ETA {eta:5.1f} s")
-        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+    def write(self, text: str) -> None:
+        for part in text.split("\r"):
+            line = part.rstrip()
+            if line.strip() and line != self.last:  # closing redraws the last state: once is enough
+                self.stream.write(line + "\n")
+                self.last = line
+
+    def flush(self) -> None:
         self.stream.flush()
 
-    def close(self) -> None:
-        self.update(self.total, force=True)
-        if self.tty:
-            self.stream.write("\n")
+
+def bar_options() -> dict[str, Any]:
+    """tqdm's stream and pace: on a terminal redrawn in place, 5 times a second; elsewhere a line
+    every 5 s, in ASCII (#)."""
+    tty = sys.stderr.isatty()
+    return {"file": sys.stderr if tty else _Lines(sys.stderr), "mininterval": 0.2 if tty else 5.0,
+            "ascii": False if tty else " #", "dynamic_ncols": tty}
+
+
+class _RunBar(tqdm):
+    """tqdm with the real-time factor of the run: {rtf} = steps/s × the control period (? until known)."""
+
+    period = 0.0
+
+    @property
+    def format_dict(self) -> dict[str, Any]:
+        d = super().format_dict
+        n, elapsed = d.get("n") or 0, d.get("elapsed") or 0.0
+        rate = d.get("rate") or (n / elapsed if n > 0 and elapsed > 0 else None)
+        return {**d, "rtf": "?" if rate is None else f"{rate * self.period:.2f}"}
+
+
+class Progress:
+    """The run's progress bar on stderr (tqdm): the scenario, steps done, steps/s, the real-time
+    factor and the ETA (? until the first steps are done), timed from the first update (the run's
+    start). Silent when quiet."""
+
+    def __init__(self, label: str, total: int, period: float, quiet: bool = False):
+        self.label, self.total, self.period, self.quiet = label, max(total, 1), period, quiet
+        self.bar: _RunBar | None = None  # made at the first update
+
+    def update(self, done: int) -> None:
+        if self.bar is None:
+            self.bar = _RunBar(total=self.total, desc=self.label, unit="step", disable=self.quiet, smoothing=0.0,
+                               bar_format="{desc} {percentage:5.1f}%|{bar:24}| step {n}/{total} "
+                                          "[{elapsed}<{remaining}, {rate_fmt}, RTF {rtf}]", **bar_options())
+            self.bar.period = self.period
+        done = min(done, self.total)
+        if done > self.bar.n:
+            self.bar.update(done - self.bar.n)
+
+    def close(self, done: int | None = None) -> None:
+        """End the bar: at ``done`` steps (the run stopped there), or at the end of the run."""
+        self.update(self.total if done is None else done)
+        self.bar.close()
+
 
 def _tail(path: Path | None, lines: int = 6) -> str:
     if path is None or not path.exists():
@@ -396,7 +432,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
 
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(watcher)
-    progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps)
+    progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps, sc.period, quiet=quiet)
     wall0 = time.monotonic()
     interrupted = False
     failure = None
@@ -439,14 +475,12 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
             elif time.monotonic() - last_change > timeout:
                 failure = f"no progress for {timeout:g} s at step {last_step} (see {out / 'logs'})"
                 break
-            if not quiet:
-                progress.update(max(status["step"], 0))
+            progress.update(max(status["step"], 0))
     except KeyboardInterrupt:
         interrupted = True
     finally:
         wall = time.monotonic() - wall0
-        if not quiet and failure is None and not interrupted:
-            progress.close()
+        progress.close(None if failure is None and not interrupted else max(status["step"], 0))
         # stop the data producers first, the recorder last so that it drains everything
         codes = {}
         for n in nodes:
@@ -510,11 +544,14 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
 
         if mode != "lockstep":
             raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
-        progress = Progress(f"{sc.name} (in-process)", sc.steps)
-        res = core_loop.run(sc, out / "bag" if record else None,
-                            progress=None if quiet else (lambda k, n: progress.update(k)))
-        if not quiet:
-            progress.close()
+        progress = Progress(f"{sc.name} (in-process)", sc.steps, sc.period, quiet=quiet)
+        try:
+            res = core_loop.run(sc, out / "bag" if record else None,
+                                progress=None if quiet else (lambda k, n: progress.update(k)))
+        except BaseException:
+            progress.close(progress.bar.n if progress.bar is not None else 0)
+            raise
+        progress.close()
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
         info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement)
@@ -539,12 +576,9 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
              if load_yaml(p).get("figure")]
     results: dict[str, Any] = {}
     failed: dict[str, str] = {}
-    done = 0
-
-    def show():
-        bar = "#" * int(24 * done / max(len(names), 1))
-        print(f"[{bar:<24}] {done}/{len(names)} scenarios", file=sys.stderr, flush=True)
-
+    bar = tqdm(total=len(names), desc="rpr-run --all", unit="scenario", smoothing=0.0,
+               bar_format="{desc} |{bar:24}| {n}/{total} scenarios [{elapsed}<{remaining}]{postfix}",
+               **{**bar_options(), "mininterval": 0.0})  # every scenario done shows
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
                                placement=placement if jobs <= 1 else "off"): n for n in names}
@@ -553,8 +587,9 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
                 results[n] = fut.result()
             except Exception as exc:
                 failed[n] = str(exc).splitlines()[0]
-            done += 1
-            show()
+            bar.set_postfix_str(n + (" FAILED" if n in failed else ""), refresh=False)
+            bar.update(1)
+    bar.close()
     print("\n| scenario | figure | mode | wall [s] | RTF | status |\n|---|---|---|---|---|---|")
     for n in names:
         fig = load_yaml(config_dir() / "scenarios" / f"{n}.yaml").get("figure", "")
