@@ -223,6 +223,20 @@ _stamp = struct.Struct("<iI").unpack_from
 _f64s: dict[int, Any] = {}
 
 
+def _position_count_at(data: bytes) -> int:
+    """The offset of the position count in a little-endian JointState CDR buffer: past the stamp, the
+    frame_id and the names (each a u32 length and its bytes, 4-aligned)."""
+    o = 12
+    o += 4 + _u32(data, o)[0]  # frame_id
+    o += -o & 3
+    n_names = _u32(data, o)[0]
+    o += 4
+    for _ in range(n_names):
+        o += -o & 3
+        o += 4 + _u32(data, o)[0]
+    return o + (-o & 3)
+
+
 def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
     """(header stamp in ns, position) of a CDR ``sensor_msgs/msg/JointState`` (little endian), reading
     only the header, the names' lengths and the positions. Raises ValueError on a malformed buffer."""
@@ -230,15 +244,7 @@ def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
         if data[1] != 1:
             raise ValueError("JointState CDR: only little-endian plain CDR is supported")
         sec, nsec = _stamp(data, 4)
-        o = 12
-        o += 4 + _u32(data, o)[0]  # frame_id
-        o += -o & 3
-        n_names = _u32(data, o)[0]
-        o += 4
-        for _ in range(n_names):
-            o += -o & 3
-            o += 4 + _u32(data, o)[0]
-        o += -o & 3
+        o = _position_count_at(data)
         n = _u32(data, o)[0]
         o += 4
         if not n:
@@ -273,15 +279,7 @@ class JointStateReader:
         return t_ns, q
 
     def _learn(self, data: bytes, n: int) -> None:
-        o = 12
-        o += 4 + _u32(data, o)[0]
-        o += -o & 3
-        n_names = _u32(data, o)[0]
-        o += 4
-        for _ in range(n_names):
-            o += -o & 3
-            o += 4 + _u32(data, o)[0]
-        o += -o & 3  # the position count is at o
+        o = _position_count_at(data)
         self._prefix = bytes(data[12:o])
         pad = (4 - (o + 4)) & 7 if n else 0
         fmt = f"<4xiI{o - 12}xI{pad}x{n}d"
