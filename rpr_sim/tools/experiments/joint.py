@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from rpr_sim.tools.experiments.metrics import settling_time
+
 __all__ = ["EXPERIMENTS", "adaptive", "inverse_dynamics_ode", "mismatch_bounded", "pd_steady_state"]
 
 
@@ -90,15 +92,6 @@ def _saturation(data: Any, scenario: Any) -> dict[str, Any]:
     peak = np.nanmax(np.abs(data.command), axis=0) if data.command is not None else np.zeros(limit.size)
     return {"max_abs_effort": _floats(peak), "effort_limit": _floats(limit),
             "saturated": bool(np.any(peak >= limit * (1.0 - 1e-12)))}
-
-
-def _settling_time(t: np.ndarray, x: np.ndarray, band: float) -> float:
-    """First time after which |x| stays within band (NaN if it is outside at the last sample)."""
-    outside = np.nonzero(np.abs(x) > band)[0]
-    if outside.size == 0:
-        return 0.0
-    last = outside[-1]
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
 
 
 def _controller_columns(data: Any, labels: list[str]) -> np.ndarray:
@@ -181,8 +174,8 @@ def pd_steady_state(data: Any, scenario: Any, options: dict[str, Any]) -> dict[s
         at_final = residual(q[-1]) / KP
     overshoot = np.maximum(((q - target) * np.sign(step)).max(axis=0), 0.0) / np.maximum(np.abs(step), 1e-12)
     overshoot = np.where(np.abs(step) < 1e-9, 0.0, overshoot)
-    settle = np.array([_settling_time(t, e[:, i], band[i]) for i in range(e.shape[1])])
-    settle_final = np.array([_settling_time(t, e[:, i] - e_ss[i], band[i]) for i in range(e.shape[1])])
+    settle = np.array([settling_time(t, e[:, i], band[i]) for i in range(e.shape[1])])
+    settle_final = np.array([settling_time(t, e[:, i] - e_ss[i], band[i]) for i in range(e.shape[1])])
     qd_tail = np.abs(data.qd[tail]).max(axis=0)
     joints = _per_joint(
         data.joint_names, start=start, target=target, step=step, settle_band=band, settling_time=settle,
@@ -211,7 +204,7 @@ def inverse_dynamics_ode(data: Any, scenario: Any, options: dict[str, Any]) -> d
     ``late_max_abs``. The deviation from eq 3.3 with a perfect model is the sampled-data effect: τ is
     computed at t_k and held over the period (zero-order hold), about half a period of delay.
     """
-    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+    from rpr_controllers.error_dynamics import damping_cases, error_ode_solution
 
     law = _law(scenario)
     p = law.p
@@ -221,9 +214,7 @@ def inverse_dynamics_ode(data: Any, scenario: Any, options: dict[str, Any]) -> d
     dev = np.abs(e - e_ode)
     dev_rate = np.abs(ed - ed_ode)
     late = t >= float(options.get("late_after", 2.0))
-    disc = (KD / 2.0) ** 2 - KP
-    damping = ["critical" if abs(d) <= 1e-12 * ((KD / 2) ** 2 + KP)[i] else ("under" if d < 0 else "over")
-               for i, d in enumerate(disc)]
+    damping = damping_cases(KP, KD)
     perfect = all(np.all(np.asarray(p[k]) == 1.0) for k in ("B_scale", "C_scale", "g_scale", "friction_scale",
                                                               "mass_scale"))
     joints = _per_joint(data.joint_names, initial_error=e[0], initial_error_rate=ed[0],

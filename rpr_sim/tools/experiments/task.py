@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from rpr_sim.tools.experiments.metrics import settling_time
+
 AXES = ("x", "y", "z")
 
 
@@ -118,14 +120,6 @@ def rise_time(t: np.ndarray, s: np.ndarray, lo: float = 0.1, hi: float = 0.9) ->
     return float(t[i_hi] - t[i_lo])
 
 
-def settling_time(t: np.ndarray, e: np.ndarray, tol: float) -> float:
-    """First time after which |e| stays within tol (NaN if it never settles)."""
-    out = np.nonzero(np.abs(e) > tol)[0]
-    if out.size == 0:
-        return 0.0
-    return float(t[out[-1] + 1]) if out[-1] + 1 < t.size else math.nan
-
-
 def _finite(*arrays: np.ndarray | None) -> bool:
     return all(a is None or bool(np.all(np.isfinite(a[~np.isnan(a).all(axis=-1)] if a.ndim > 1 else a)))
                for a in arrays)
@@ -194,12 +188,12 @@ def op_tracking_ode(data, sc, options: dict[str, Any]) -> dict[str, Any]:
     """Tracking against the equivalent double integrator (figure 4.5) and the lag check (figure 4.4).
 
     The closed-form error e(t) of ë + K_D ė + K_P e = 0 from the measured x̃(0), x̃̇(0)
-    (``error_ode_solution`` of joint_inverse_dynamics, per axis) is compared with the recorded
+    (``rpr_controllers.error_dynamics.error_ode_solution``, per axis) is compared with the recorded
     x_d − x_e up to ``ode_window`` (s). After ``transient`` (s): the residual |x_d − x_e| and the time lag
     τ of the actual curve behind the reference, the least-squares fit of x_e(t) ≈ x_d(t − τ),
     τ = Σ (x_d − x_e)·ẋ_d / Σ |ẋ_d|² (ẋ_d analytic). The report saw a visible lag; here τ ≈ 0.
     """
-    from rpr_controllers.joint_inverse_dynamics import error_ode_solution
+    from rpr_controllers.error_dynamics import error_ode_solution
 
     t = data.t
     e = data.cart_ref - data.ee
