@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-<<<<<<< HEAD
+from rpr_interfaces.bag import qos_profile_yaml
+
 #: The conditions a row of TOPICS may name (``when``), each true or false for one run (rpr_sim.tools.plan
 #: evaluates them from the scenario, without building the plant).
 CONDITIONS: dict[str, str] = {
@@ -50,9 +51,6 @@ class Subscriber:
 
 
 RECORDER = Subscriber("recorder")  # the recorder subscribes to every topic on the graph
-=======
-from rpr_interfaces.bag import qos_profile_yaml
->>>>>>> wt-once
 
 
 @dataclass(frozen=True)
