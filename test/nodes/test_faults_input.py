@@ -79,7 +79,7 @@ def test_plant_rejects_bad_effort_commands_counts_logs_them_and_applies_the_safe
     def answer(msg) -> None:
         t = C.stamp_ns(msg.header.stamp)
         k = t // PERIOD
-        if k >= steps:
+        if k > steps:  # a controller answers every state, the last (k = steps) too
             return
         if k in content:
             _, nm, effort = content[k]
@@ -126,7 +126,7 @@ def test_plant_rejects_bad_effort_commands_counts_logs_them_and_applies_the_safe
         else:
             np.testing.assert_array_equal(applied, good[k], err_msg=f"step {k}")
     cmds = bag[T.EFFORT_COMMAND]
-    assert len(cmds) == steps + len(stamps)
+    assert len(cmds) == steps + 1 + len(stamps)
     nan_cmd = [m for t, m in cmds if t == 10 * PERIOD]
     assert len(nan_cmd) == 1 and math.isnan(nan_cmd[0].effort[0])
     diags = {t // PERIOD: diagnostic_values(m) for t, m in bag[T.PLANT_DIAGNOSTICS]}
@@ -147,7 +147,7 @@ def test_plant_counts_and_drops_a_malformed_effort_command(ros):
 
     def answer(msg) -> None:
         t = C.stamp_ns(msg.header.stamp)
-        if t // PERIOD >= steps:
+        if t // PERIOD > steps:
             return
         if t // PERIOD == 5:
             pub.publish(b"\x00\x01\x00\x00\x07\x00")  # serialised bytes: a JointState cut after 2 bytes
@@ -207,7 +207,7 @@ def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_abs
     def answer(msg) -> None:
         t = C.stamp_ns(msg.header.stamp)
         k = t // PERIOD
-        if k >= steps:
+        if k > steps:
             return
         if k == 40:  # stamped with the previous step: refused, then the right one arrives
             contact_pub.publish(C.wrench_stamped(t - PERIOD, normal))
@@ -230,8 +230,8 @@ def test_plant_refuses_non_finite_and_misstamped_contact_wrenches_and_clamps_abs
     assert c["rejected_wrenches.non_finite"] == 2 and c["rejected_wrenches.wrong_stamp"] == 1, c
     assert c["rejected_wrenches.malformed"] == 1, c
     assert c["rejected_wrenches"] == 4 and c["clamped_wrenches"] == 1, c
-    # the even steps and the misstamped one (k = 40) came in the environment node's layout
-    assert summary["fixed_layout_reads"][T.CONTACT_WRENCH] == steps // 2 + 1
+    # the even steps 0..steps and the misstamped one (k = 40) came in the environment node's layout
+    assert summary["fixed_layout_reads"][T.CONTACT_WRENCH] == steps // 2 + 2
     log = plant.output()
     assert "contact wrench refused: [nan, 0.0, 0.0, 0.0, 0.0, 0.0] at step 10: zero wrench applied" in log, log
     assert "contact wrench refused: [0.0, 0.0, 0.0, 0.0, inf, 0.0] at step 20" in log, log

@@ -48,7 +48,7 @@ def drive_plant(ros, q0, steps: int, torque) -> tuple:
         if not answering:
             return
         t = C.stamp_ns(msg.header.stamp)
-        if t // PERIOD < steps:
+        if t // PERIOD <= steps:  # every state, the last too: the plant is done once it has that answer
             tau = torque(t // PERIOD, np.array(msg.position), np.array(msg.velocity))
             cmd_pub.publish(C.joint_state(t, names, None, None, tau))
 
