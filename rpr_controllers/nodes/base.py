@@ -14,10 +14,25 @@ from math import isfinite
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
+from rpr_controllers.base import Controller, ParameterError, References, State, load_law
+from rpr_controllers.nodes import markers as CM
+from rpr_interfaces import convert as C
+from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, WarningThrottle, make_node_class, raw_publisher, run_node
+from rpr_interfaces import wire as W
+from rpr_interfaces.topics import QosSpec
+from rpr_sim.model import load_robot
+from rpr_sim.model.config import ConfigError
+from rpr_sim.nodes.common import Param, RprNode, WarningThrottle, raw_publisher, run_node
 
+DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
     Param("mode", "lockstep", "lockstep: wait for every input of step k; realtime: answer each state at once",
@@ -54,293 +69,274 @@ def law_params(law_cls) -> tuple[Param, ...]:
     return tuple(out)
 
 
-def build_node(scheme: str):
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import WrenchStamped
-    from rcl_interfaces.msg import SetParametersResult
-    from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
-    from visualization_msgs.msg import MarkerArray
+class ControllerNode(RprNode):
+    """The controller node of one control law (``scheme``, a module of rpr_controllers): its PARAMS are
+    the node's parameters, declared with descriptors, after NODE_PARAMS."""
 
-    from rpr_controllers.base import Controller, ParameterError, References, State, load_law
-    from rpr_controllers.nodes import markers as CM
-    from rpr_interfaces import convert as C
-    from rpr_interfaces import markers as MK
-    from rpr_interfaces import wire as W
-    from rpr_interfaces.topics import QosSpec
-    from rpr_sim.model import load_robot
-    from rpr_sim.model.config import ConfigError
+    SIM_TIME_SOURCE = T.JOINT_STATES  # the stamps of the states it answers drive its clock
 
-    DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
+    def __init__(self, scheme: str):
+        self.scheme = scheme
+        self.law_cls = law_cls = load_law(scheme)
+        self.PARAMS = (*NODE_PARAMS, *law_params(law_cls))  # declared by RprNode.__init__
+        super().__init__(scheme)
+        try:
+            self.model = load_robot(self.param("robot"))
+        except ConfigError as exc:
+            raise ConfigError(f"parameter 'robot': {exc}", file=f"node {scheme}") from None
+        gains = {s.name: self.param(s.name) for s in law_cls.PARAMS}
+        try:
+            self.law = law_cls(self.model, gains)
+        except ParameterError as exc:
+            raise ConfigError(str(exc), file=f"node {scheme}") from None
+        self.controller = Controller(self.law)
+        self.lockstep = self.param("mode") == "lockstep"
+        self.needs = law_cls.NEEDS
+        self.states: dict[int, State] = {}
+        self.joint: dict[int, tuple] = {}
+        self.cart: dict[int, tuple] = {}
+        self.force: dict[int, np.ndarray] = {}
+        self.wrench: dict[int, np.ndarray] = {}
+        self.latest: dict[str, Any] = {}
+        self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
+        tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
+        self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
+        names = self.model.joint_names
+        self.read_state = W.joint_state_reader(names, len(names), len(names), len(names))
+        self.read_reference = W.joint_reference_reader(names)
+        self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0, T.CONTROLLER_DIAGNOSTICS: 0}
+        self.last_t = 0  # the newest state stamp seen (stamps a refusal of an unstamped input)
+        self.markers = MK.has_markers(self.needs)  # /controller/markers every MK.MARKERS_EVERY answers
+        if self.markers:
+            self.published[T.CONTROLLER_MARKERS] = 0
+            self.marker_model = load_robot(self.param("robot"))  # its own fk data, apart from the law's
+        self.refused = 0
+        self.states_before_ready = 0  # states not answered because a subscriber was not matched yet
+        self.refused_by: dict[str, int] = {}  # what -> count, for the summary
+        self.warnings = WarningThrottle()  # by what is refused
+        self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
+        self.gain_names = {s.name for s in self.law_cls.PARAMS}
+        self.add_on_set_parameters_callback(self.on_set_parameters)
 
-    law_cls = load_law(scheme)
-    RprNode = make_node_class()
-
-    class ControllerNode(RprNode):
-        PARAMS = (*NODE_PARAMS, *law_params(law_cls))
-        SIM_TIME_SOURCE = T.JOINT_STATES  # the stamps of the states it answers drive its clock
-
-        def __init__(self):
-            super().__init__(scheme)
-            try:
-                self.model = load_robot(self.param("robot"))
-            except ConfigError as exc:
-                raise ConfigError(f"parameter 'robot': {exc}", file=f"node {scheme}") from None
-            gains = {s.name: self.param(s.name) for s in law_cls.PARAMS}
-            try:
-                self.law = law_cls(self.model, gains)
-            except ParameterError as exc:
-                raise ConfigError(str(exc), file=f"node {scheme}") from None
-            self.controller = Controller(self.law)
-            self.lockstep = self.param("mode") == "lockstep"
-            self.needs = law_cls.NEEDS
-            self.states: dict[int, State] = {}
-            self.joint: dict[int, tuple] = {}
-            self.cart: dict[int, tuple] = {}
-            self.force: dict[int, np.ndarray] = {}
-            self.wrench: dict[int, np.ndarray] = {}
-            self.latest: dict[str, Any] = {}
-            self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
-            tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
-            self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
-            names = self.model.joint_names
-            self.read_state = W.joint_state_reader(names, len(names), len(names), len(names))
-            self.read_reference = W.joint_reference_reader(names)
-            self.published = {T.EFFORT_COMMAND: 0, T.CONTROLLER_STATE: 0, T.CONTROLLER_DIAGNOSTICS: 0}
-            self.last_t = 0  # the newest state stamp seen (stamps a refusal of an unstamped input)
-            self.markers = MK.has_markers(self.needs)  # /controller/markers every MK.MARKERS_EVERY answers
-            if self.markers:
-                self.published[T.CONTROLLER_MARKERS] = 0
-                self.marker_model = load_robot(self.param("robot"))  # its own fk data, apart from the law's
-            self.refused = 0
-            self.states_before_ready = 0  # states not answered because a subscriber was not matched yet
-            self.refused_by: dict[str, int] = {}  # what -> count, for the summary
-            self.warnings = WarningThrottle()  # by what is refused
-            self.saturation_reported = np.zeros(self.model.nq, dtype=bool)
-            self.gain_names = {s.name for s in law_cls.PARAMS}
-            self.add_on_set_parameters_callback(self.on_set_parameters)
-
-        def on_set_parameters(self, params) -> SetParametersResult:
-            """Validate every gain change with the law's own rules before applying any of them."""
-            mine = [p for p in params if p.name in self.gain_names]
-            try:
-                for p in mine:
-                    self.law.check_param(p.name, p.value)
-            except ParameterError as exc:
-                self.get_logger().warning(f"parameter change refused: {exc}")
-                return SetParametersResult(successful=False, reason=str(exc))
+    def on_set_parameters(self, params) -> SetParametersResult:
+        """Validate every gain change with the law's own rules before applying any of them."""
+        mine = [p for p in params if p.name in self.gain_names]
+        try:
             for p in mine:
-                self.law.set_param(p.name, p.value)
-                self.get_logger().info(f"parameter {p.name} set to {p.value}")
-            return SetParametersResult(successful=True)
+                self.law.check_param(p.name, p.value)
+        except ParameterError as exc:
+            self.get_logger().warning(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        for p in mine:
+            self.law.set_param(p.name, p.value)
+            self.get_logger().info(f"parameter {p.name} set to {p.value}")
+        return SetParametersResult(successful=True)
 
-        def start(self, executor) -> None:
-            q = C.qos()
-            self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
-            self.cmd_bytes = W.JointStateBytes(self.model.joint_names, 0, 0, self.model.nq)
-            self.state_bytes = W.LabelledValuesBytes()
-            self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
-            self.publish_command, self.publish_state = raw_publisher(self.cmd_pub), raw_publisher(self.state_pub)
-            # realtime: keep only the newest input, so a controller that fell behind answers the newest state
-            # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
-            q_in = q if self.lockstep else C.qos(QosSpec(depth=1))
-            # the two inputs of every step are read straight from their CDR bytes (wire.read_*)
-            subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q_in,
-                                                             raw=True)}
-            if "joint" in self.needs:
-                subs[T.JOINT_REFERENCE] = self.create_subscription(JointTrajectory, T.JOINT_REFERENCE,
-                                                                   self.on_joint, q_in, raw=True)
-            if "cartesian" in self.needs:
-                subs[T.CARTESIAN_REFERENCE] = self.create_subscription(
-                    MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q_in)
-            if "force" in self.needs:
-                subs[T.FORCE_REFERENCE] = self.create_subscription(WrenchStamped, T.FORCE_REFERENCE,
-                                                                   self.on_force, q_in)
-            if "wrench" in self.needs:
-                subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q_in)
-            self.diag_pub = self.create_publisher(DiagnosticArray, T.CONTROLLER_DIAGNOSTICS, q)
-            pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub,
-                    T.CONTROLLER_DIAGNOSTICS: self.diag_pub}
-            if self.markers:
-                self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
-                    MarkerArray, T.CONTROLLER_MARKERS, q)
-            self.wait_until_matched(executor, pubs, subs)
-            doc = (sys.modules[law_cls.__module__].__doc__ or "").strip().splitlines()
-            self.get_logger().info(f"{scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
-            self.announce_ready()
-            if self.states_before_ready:
-                self.get_logger().info(f"{self.states_before_ready} states arrived before every subscriber was "
-                                       "matched; answering from the next one" + (
-                                           " (lockstep: the plant sends its current state again when a node "
-                                           "announces ready)" if self.lockstep else ""))
+    def start(self, executor) -> None:
+        q = C.qos()
+        self.cmd_pub = self.create_publisher(JointState, T.EFFORT_COMMAND, q)
+        self.cmd_bytes = W.JointStateBytes(self.model.joint_names, 0, 0, self.model.nq)
+        self.state_bytes = W.LabelledValuesBytes()
+        self.state_pub = self.create_publisher(JointState, T.CONTROLLER_STATE, q)
+        self.publish_command, self.publish_state = raw_publisher(self.cmd_pub), raw_publisher(self.state_pub)
+        # realtime: keep only the newest input, so a controller that fell behind answers the newest state
+        # instead of working through a backlog of stale ones (lockstep needs every one: deep history)
+        q_in = q if self.lockstep else C.qos(QosSpec(depth=1))
+        # the two inputs of every step are read straight from their CDR bytes (wire.read_*)
+        subs = {T.JOINT_STATES: self.create_subscription(JointState, T.JOINT_STATES, self.on_state, q_in,
+                                                         raw=True)}
+        if "joint" in self.needs:
+            subs[T.JOINT_REFERENCE] = self.create_subscription(JointTrajectory, T.JOINT_REFERENCE,
+                                                               self.on_joint, q_in, raw=True)
+        if "cartesian" in self.needs:
+            subs[T.CARTESIAN_REFERENCE] = self.create_subscription(
+                MultiDOFJointTrajectory, T.CARTESIAN_REFERENCE, self.on_cartesian, q_in)
+        if "force" in self.needs:
+            subs[T.FORCE_REFERENCE] = self.create_subscription(WrenchStamped, T.FORCE_REFERENCE,
+                                                               self.on_force, q_in)
+        if "wrench" in self.needs:
+            subs[T.EE_WRENCH] = self.create_subscription(WrenchStamped, T.EE_WRENCH, self.on_wrench, q_in)
+        self.diag_pub = self.create_publisher(DiagnosticArray, T.CONTROLLER_DIAGNOSTICS, q)
+        pubs = {T.EFFORT_COMMAND: self.cmd_pub, T.CONTROLLER_STATE: self.state_pub,
+                T.CONTROLLER_DIAGNOSTICS: self.diag_pub}
+        if self.markers:
+            self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
+                MarkerArray, T.CONTROLLER_MARKERS, q)
+        self.wait_until_matched(executor, pubs, subs)
+        doc = (sys.modules[self.law_cls.__module__].__doc__ or "").strip().splitlines()
+        self.get_logger().info(f"{self.scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
+        self.announce_ready()
+        if self.states_before_ready:
+            self.get_logger().info(f"{self.states_before_ready} states arrived before every subscriber was "
+                                   "matched; answering from the next one" + (
+                                       " (lockstep: the plant sends its current state again when a node "
+                                       "announces ready)" if self.lockstep else ""))
 
-        # --- inputs: each is checked, then the step is tried --------------------------------
-        def refuse(self, what: str, message: str, t: int | None = None) -> None:
-            self.refused += 1
-            self.refused_by[what] = self.refused_by.get(what, 0) + 1
-            counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
-            msg = W.diagnostics(t if t is not None else self.last_t, scheme, counts, f"{what} refused", level=1)
-            msg["status"][0]["name"] = scheme
-            self.diag_pub.publish(W.encode(DIAG_T, msg))  # the counter on a diagnostics topic (issue 9)
-            self.published[T.CONTROLLER_DIAGNOSTICS] += 1
-            at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
-            if (line := self.warnings.message(what, f"{what} refused{at}: {message}")) is not None:
-                self.get_logger().warning(line)
+    # --- inputs: each is checked, then the step is tried --------------------------------
+    def refuse(self, what: str, message: str, t: int | None = None) -> None:
+        self.refused += 1
+        self.refused_by[what] = self.refused_by.get(what, 0) + 1
+        counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
+        msg = W.diagnostics(t if t is not None else self.last_t, self.scheme, counts, f"{what} refused", level=1)
+        msg["status"][0]["name"] = self.scheme
+        self.diag_pub.publish(W.encode(DIAG_T, msg))  # the counter on a diagnostics topic (issue 9)
+        self.published[T.CONTROLLER_DIAGNOSTICS] += 1
+        at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
+        if (line := self.warnings.message(what, f"{what} refused{at}: {message}")) is not None:
+            self.get_logger().warning(line)
 
-        def hold_last(self, kind: str, table: dict, t: int) -> None:
-            """Lockstep: answer step t with the last valid input of this kind, so that one bad message
-            does not stall the loop (before any valid one, nothing is answered)."""
-            if self.lockstep and kind in self.latest:
-                table[t] = self.latest[kind]
-                self.try_compute(t, kind)
+    def hold_last(self, kind: str, table: dict, t: int) -> None:
+        """Lockstep: answer step t with the last valid input of this kind, so that one bad message
+        does not stall the loop (before any valid one, nothing is answered)."""
+        if self.lockstep and kind in self.latest:
+            table[t] = self.latest[kind]
+            self.try_compute(t, kind)
 
-        def on_state(self, data: bytes) -> None:
-            fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
-            if fast is not None and isfinite(sum(fast[1][0]) + sum(fast[1][1])):  # finite sum: all finite
-                t, (q, qd, _effort) = fast
-            else:
-                try:
-                    t, _names, q, qd, _effort = W.read_joint_state(data)
-                except ValueError as exc:
-                    self.refuse("joint state", str(exc))
-                    return
-                n = self.model.nq
-                if len(q) != n or len(qd) != n or not all(map(isfinite, q + qd)):
-                    self.refuse("joint state", f"expected {n} finite positions and velocities", t)
-                    return
-            if t > self.last_t:
-                self.last_t = t
-                self.set_sim_time(t)
-            if not self.live:  # a restart in realtime: no command before the recorder is matched too
-                self.states_before_ready += 1
-                return
-            q, qd = np.array(q), np.array(qd)
-            if self.lockstep:
-                self.states[t] = State(q, qd)
-            else:  # only the newest: no backlog while a reference is missing
-                self.states = {t: State(q, qd)}
-            self.try_compute(t, "state")
-
-        def on_joint(self, data: bytes) -> None:
-            fast = self.read_reference(data)  # the trajectory node's layout (one point, no effort)
-            if fast is not None:
-                t, (p, v, a) = fast
-                if isfinite(sum(p) + sum(v) + sum(a)):
-                    self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
-                    return
+    def on_state(self, data: bytes) -> None:
+        fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
+        if fast is not None and isfinite(sum(fast[1][0]) + sum(fast[1][1])):  # finite sum: all finite
+            t, (q, qd, _effort) = fast
+        else:
             try:
-                t, _names, points = W.read_joint_trajectory(data)
+                t, _names, q, qd, _effort = W.read_joint_state(data)
             except ValueError as exc:
-                t = W.stamp_of(data)  # lockstep: a readable stamp still gets its step answered
-                self.refuse("joint reference", str(exc), t)
-                if t is not None:
-                    self.hold_last("joint", self.joint, t)
+                self.refuse("joint state", str(exc))
                 return
             n = self.model.nq
-            if not points:
-                problem = "no trajectory point"
-            else:
-                p, v, a, _effort = points[0]
-                problem = ""
-                if len(p) != n or len(v) != n or len(a) != n or not all(map(isfinite, p + v + a)):
-                    problem = (f"expected {n} finite positions, velocities and accelerations, got "
-                               f"{[list(p), list(v), list(a)]}")
-            if problem:
-                self.refuse("joint reference", problem, t)
+            if len(q) != n or len(qd) != n or not all(map(isfinite, q + qd)):
+                self.refuse("joint state", f"expected {n} finite positions and velocities", t)
+                return
+        if t > self.last_t:
+            self.last_t = t
+            self.set_sim_time(t)
+        if not self.live:  # a restart in realtime: no command before the recorder is matched too
+            self.states_before_ready += 1
+            return
+        q, qd = np.array(q), np.array(qd)
+        if self.lockstep:
+            self.states[t] = State(q, qd)
+        else:  # only the newest: no backlog while a reference is missing
+            self.states = {t: State(q, qd)}
+        self.try_compute(t, "state")
+
+    def on_joint(self, data: bytes) -> None:
+        fast = self.read_reference(data)  # the trajectory node's layout (one point, no effort)
+        if fast is not None:
+            t, (p, v, a) = fast
+            if isfinite(sum(p) + sum(v) + sum(a)):
+                self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
+                return
+        try:
+            t, _names, points = W.read_joint_trajectory(data)
+        except ValueError as exc:
+            t = W.stamp_of(data)  # lockstep: a readable stamp still gets its step answered
+            self.refuse("joint reference", str(exc), t)
+            if t is not None:
                 self.hold_last("joint", self.joint, t)
-                return
-            self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
+            return
+        n = self.model.nq
+        if not points:
+            problem = "no trajectory point"
+        else:
+            p, v, a, _effort = points[0]
+            problem = ""
+            if len(p) != n or len(v) != n or len(a) != n or not all(map(isfinite, p + v + a)):
+                problem = (f"expected {n} finite positions, velocities and accelerations, got "
+                           f"{[list(p), list(v), list(a)]}")
+        if problem:
+            self.refuse("joint reference", problem, t)
+            self.hold_last("joint", self.joint, t)
+            return
+        self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
 
-        def on_cartesian(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            try:
-                ref = C.cartesian_reference_arrays(msg)
-                if not all(np.all(np.isfinite(r)) for r in ref):
-                    raise ValueError("non-finite values")
-            except (IndexError, ValueError) as exc:
-                self.refuse("cartesian reference",
-                            "no trajectory point" if isinstance(exc, IndexError) else str(exc), t)
-                self.hold_last("cartesian", self.cart, t)
-                return
-            self.store("cartesian", self.cart, t, ref)
+    def on_cartesian(self, msg) -> None:
+        t = C.stamp_ns(msg.header.stamp)
+        try:
+            ref = C.cartesian_reference_arrays(msg)
+            if not all(np.all(np.isfinite(r)) for r in ref):
+                raise ValueError("non-finite values")
+        except (IndexError, ValueError) as exc:
+            self.refuse("cartesian reference",
+                        "no trajectory point" if isinstance(exc, IndexError) else str(exc), t)
+            self.hold_last("cartesian", self.cart, t)
+            return
+        self.store("cartesian", self.cart, t, ref)
 
-        def on_force(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            f = C.wrench_array(msg)[:3]
-            if not np.all(np.isfinite(f)):
-                self.refuse("force reference", "non-finite values", t)
-                self.hold_last("force", self.force, t)
-                return
-            self.store("force", self.force, t, f)
+    def on_force(self, msg) -> None:
+        t = C.stamp_ns(msg.header.stamp)
+        f = C.wrench_array(msg)[:3]
+        if not np.all(np.isfinite(f)):
+            self.refuse("force reference", "non-finite values", t)
+            self.hold_last("force", self.force, t)
+            return
+        self.store("force", self.force, t, f)
 
-        def on_wrench(self, msg) -> None:
-            t = C.stamp_ns(msg.header.stamp)
-            w = C.wrench_array(msg)
-            if not np.all(np.isfinite(w)):
-                self.refuse("wrench", "non-finite values", t)
-                self.hold_last("wrench", self.wrench, t)
-                return
-            self.store("wrench", self.wrench, t, w)
+    def on_wrench(self, msg) -> None:
+        t = C.stamp_ns(msg.header.stamp)
+        w = C.wrench_array(msg)
+        if not np.all(np.isfinite(w)):
+            self.refuse("wrench", "non-finite values", t)
+            self.hold_last("wrench", self.wrench, t)
+            return
+        self.store("wrench", self.wrench, t, w)
 
-        def store(self, kind: str, table: dict, t: int, value) -> None:
-            self.latest[kind] = value
-            if self.lockstep:
-                table[t] = value
-                self.try_compute(t, kind)
+    def store(self, kind: str, table: dict, t: int, value) -> None:
+        self.latest[kind] = value
+        if self.lockstep:
+            table[t] = value
+            self.try_compute(t, kind)
 
-        def try_compute(self, t: int, by: str) -> None:
-            """Answer state t once every input of step t is in (lockstep) or at once (realtime); ``by``: the
-            input that just arrived (counted when it completes a step: what the loop waited for)."""
-            if t not in self.states:
-                return
-            if self.lockstep:
-                for table in self.needed:
-                    if t not in table:
-                        return
-                refs = References(joint=self.joint.pop(t, None), cartesian=self.cart.pop(t, None),
-                                  force=self.force.pop(t, None))
-                wrench = self.wrench.pop(t, None)
-            else:
-                if any(k not in self.latest for k in self.needs):
-                    return  # realtime: no reference yet, the plant's watchdog holds the arm
-                refs = References(joint=self.latest.get("joint"), cartesian=self.latest.get("cartesian"),
-                                  force=self.latest.get("force"))
-                wrench = self.latest.get("wrench")
-            state = self.states.pop(t)
-            self.completed_by[by] = self.completed_by.get(by, 0) + 1
-            try:
-                tau = self.controller.step(T.seconds(t), state, refs, wrench)
-            except FloatingPointError as exc:
-                self.refuse("command", str(exc))
-                return
-            self.publish_command(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
-            labels, values = self.law.diagnostics()
-            self.publish_state(self.state_bytes(t, labels, values))
-            self.published[T.EFFORT_COMMAND] += 1
-            self.published[T.CONTROLLER_STATE] += 1
-            if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
-                self.markers_pub.publish(MK.encode(CM.controller_markers_for(
-                    t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
-                    labels=labels, values=values)))
-                self.published[T.CONTROLLER_MARKERS] += 1
-            if self.controller.saturation.last:  # a joint clamped this step: warn once per joint
-                newly = self.law.saturated & ~self.saturation_reported
-                if newly.any():
-                    self.saturation_reported |= newly
-                    joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
-                    self.get_logger().warning(f"effort saturated on {joints} at t = {T.seconds(t):.3f} s "
-                                              f"(limits {self.model.effort_limit.tolist()})")
+    def try_compute(self, t: int, by: str) -> None:
+        """Answer state t once every input of step t is in (lockstep) or at once (realtime); ``by``: the
+        input that just arrived (counted when it completes a step: what the loop waited for)."""
+        if t not in self.states:
+            return
+        if self.lockstep:
+            for table in self.needed:
+                if t not in table:
+                    return
+            refs = References(joint=self.joint.pop(t, None), cartesian=self.cart.pop(t, None),
+                              force=self.force.pop(t, None))
+            wrench = self.wrench.pop(t, None)
+        else:
+            if any(k not in self.latest for k in self.needs):
+                return  # realtime: no reference yet, the plant's watchdog holds the arm
+            refs = References(joint=self.latest.get("joint"), cartesian=self.latest.get("cartesian"),
+                              force=self.latest.get("force"))
+            wrench = self.latest.get("wrench")
+        state = self.states.pop(t)
+        self.completed_by[by] = self.completed_by.get(by, 0) + 1
+        try:
+            tau = self.controller.step(T.seconds(t), state, refs, wrench)
+        except FloatingPointError as exc:
+            self.refuse("command", str(exc))
+            return
+        self.publish_command(self.cmd_bytes(t, tau))  # serialised bytes (wire.py), as core_loop records
+        labels, values = self.law.diagnostics()
+        self.publish_state(self.state_bytes(t, labels, values))
+        self.published[T.EFFORT_COMMAND] += 1
+        self.published[T.CONTROLLER_STATE] += 1
+        if self.markers and (self.controller.steps - 1) % MK.MARKERS_EVERY == 0:  # as core_loop does
+            self.markers_pub.publish(MK.encode(CM.controller_markers_for(
+                t, law=self.law, model=self.marker_model, q=state.q, reference=refs, wrench=wrench,
+                labels=labels, values=values)))
+            self.published[T.CONTROLLER_MARKERS] += 1
+        if self.controller.saturation.last:  # a joint clamped this step: warn once per joint
+            newly = self.law.saturated & ~self.saturation_reported
+            if newly.any():
+                self.saturation_reported |= newly
+                joints = [self.model.joint_names[i] for i in np.nonzero(newly)[0]]
+                self.get_logger().warning(f"effort saturated on {joints} at t = {T.seconds(t):.3f} s "
+                                          f"(limits {self.model.effort_limit.tolist()})")
 
-        def finish(self) -> None:
-            self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
-                                 "refused_by_input": dict(self.refused_by),
-                                 "states_before_ready": self.states_before_ready,
-                                 "completed_by": dict(self.completed_by),
-                                 "fixed_layout_reads": {T.JOINT_STATES: self.read_state.hits,
-                                                        T.JOINT_REFERENCE: self.read_reference.hits},
-                                 "saturation_events": self.controller.saturation.events.tolist()})
-
-    return ControllerNode()
+    def finish(self) -> None:
+        self.summary.update({"published": dict(self.published), "refused_inputs": self.refused,
+                             "refused_by_input": dict(self.refused_by),
+                             "states_before_ready": self.states_before_ready,
+                             "completed_by": dict(self.completed_by),
+                             "fixed_layout_reads": {T.JOINT_STATES: self.read_state.hits,
+                                                    T.JOINT_REFERENCE: self.read_reference.hits},
+                             "saturation_events": self.controller.saturation.events.tolist()})
 
 
 def run_controller(scheme: str, argv: list[str] | None = None) -> None:
@@ -364,5 +360,5 @@ def run_controller(scheme: str, argv: list[str] | None = None) -> None:
     if scenario is not None:
         examples.append(f"rpr-run {scenario} --emit runs/{scenario}_graph && {scheme} --ros-args --params-file "
                         f"runs/{scenario}_graph/params/{scheme}.yaml")
-    sys.exit(run_node(lambda: build_node(scheme), scheme, description, (*NODE_PARAMS, *law_params(law_cls)),
+    sys.exit(run_node(lambda: ControllerNode(scheme), scheme, description, (*NODE_PARAMS, *law_params(law_cls)),
                       "\n".join(topics), argv, examples))

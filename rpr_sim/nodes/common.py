@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rclpy.node import Node
+
 from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
 from rpr_interfaces.topics import READY, STATUS
 from rpr_sim.model.config import ConfigError, load_yaml
@@ -132,173 +134,168 @@ def _descriptor(p: Param):
     return d
 
 
-def make_node_class():
-    """The RprNode base class (built lazily so that importing this module does not import rclpy)."""
-    from rclpy.node import Node
+class RprNode(Node):
+    PROG = "node"
+    DESCRIPTION = ""
+    TOPICS = ""
+    PARAMS: tuple[Param, ...] = ()
+    #: use_sim_time: the input whose stamps (sim time t_k, the value /clock carries at step k) drive this
+    #: node's ROS clock, in place of rclpy's own /clock subscription (one delivery less per step)
+    SIM_TIME_SOURCE: str | None = None
 
-    class RprNode(Node):
-        PROG = "node"
-        DESCRIPTION = ""
-        TOPICS = ""
-        PARAMS: tuple[Param, ...] = ()
-        #: use_sim_time: the input whose stamps (sim time t_k, the value /clock carries at step k) drive this
-        #: node's ROS clock, in place of rclpy's own /clock subscription (one delivery less per step)
-        SIM_TIME_SOURCE: str | None = None
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.values: dict[str, Any] = {}
+        self.stop_requested = False
+        from rclpy.task import Future
 
-        def __init__(self, name: str):
-            super().__init__(name)
-            self.values: dict[str, Any] = {}
-            self.stop_requested = False
-            from rclpy.task import Future
+        self.stop_future = Future()  # completed by request_stop: run_node spins until it
+        self.failure: str | None = None
+        self.summary: dict[str, Any] = {"node": name}
+        self.live = False  # set by announce_ready: a node answers no input before every peer is matched
+        self.sim_time_from_input = False
+        self._declare_all()
+        self._take_sim_time_from_input()
 
-            self.stop_future = Future()  # completed by request_stop: run_node spins until it
-            self.failure: str | None = None
-            self.summary: dict[str, Any] = {"node": name}
-            self.live = False  # set by announce_ready: a node answers no input before every peer is matched
-            self.sim_time_from_input = False
-            self._declare_all()
-            self._take_sim_time_from_input()
+    # --- sim time ---------------------------------------------------------------------
+    def _take_sim_time_from_input(self) -> None:
+        """With use_sim_time, rclpy's TimeSource subscribes to /clock (best effort) on top of the node's
+        own input of the same step: drop that subscription; set_sim_time() feeds the clock instead."""
+        if self.SIM_TIME_SOURCE is None or not self.get_parameter("use_sim_time").value:
+            return
+        from rpr_interfaces import shim
 
-        # --- sim time ---------------------------------------------------------------------
-        def _take_sim_time_from_input(self) -> None:
-            """With use_sim_time, rclpy's TimeSource subscribes to /clock (best effort) on top of the node's
-            own input of the same step: drop that subscription; set_sim_time() feeds the clock instead."""
-            if self.SIM_TIME_SOURCE is None or not self.get_parameter("use_sim_time").value:
+        shim.drop_clock_subscription(self)
+        self.sim_time_from_input = True
+        self._set_override = shim.clock_override(self)  # once a step (the clock lives as long as the node)
+
+    def set_sim_time(self, t_ns: int) -> None:
+        """The node's clock reads t_ns from now on (use_sim_time, with SIM_TIME_SOURCE)."""
+        if self.sim_time_from_input:
+            self._set_override(t_ns)
+
+    def sim_time_summary(self) -> dict[str, Any]:
+        """What the node's clock reads, and where it comes from (for the summary)."""
+        use = bool(self.get_parameter("use_sim_time").value)
+        source = (self.SIM_TIME_SOURCE if self.sim_time_from_input else "/clock") if use else None
+        return {"use_sim_time": use, "sim_time_source": source,
+                "clock_ns": self.get_clock().now().nanoseconds}
+
+    # --- parameters -------------------------------------------------------------------
+    def _declare_all(self) -> None:
+        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+        from rpr_interfaces import shim
+
+        params = (*self.PARAMS, *COMMON_PARAMS)
+        known = {p.name for p in params} | {"use_sim_time"}
+        unknown = sorted(k for k in shim.parameter_overrides(self) if k not in known)
+        if unknown:
+            raise ConfigError(f"unknown parameter '{unknown[0]}' (known: {', '.join(sorted(known))})",
+                              file=f"node {self.get_name()}")
+        for p in params:
+            try:
+                value = self.declare_parameter(p.name, p.default, _descriptor(p)).value
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                raise ConfigError(f"parameter '{p.name}': {exc} (expected {p.type_name()}"
+                                  + (f" in [{p.min}, {p.max}]" if p.min is not None or p.max is not None
+                                     else "") + ")", file=f"node {self.get_name()}") from None
+            if p.choices and value not in p.choices:
+                raise ConfigError(f"parameter '{p.name}': expected one of {', '.join(p.choices)}, "
+                                  f"got {value!r}", file=f"node {self.get_name()}")
+            self.values[p.name] = value
+
+    def request_stop(self) -> None:
+        self.stop_requested = True
+        if not self.stop_future.done():
+            self.stop_future.set_result(True)
+
+    def param(self, name: str) -> Any:
+        return self.values[name]
+
+    # --- readiness --------------------------------------------------------------------
+    def expected_subscriber_counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for item in self.param("expected_subscribers"):
+            if not item:
+                continue
+            topic, _, count = item.partition("=")
+            try:
+                out[topic] = int(count or 1)
+            except ValueError:
+                raise ConfigError(f"parameter 'expected_subscribers': '{item}' is not topic=count",
+                                  file=f"node {self.get_name()}") from None
+        return out
+
+    def unmatched(self, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> list[str]:
+        """Human-readable list of what is not matched yet."""
+        missing = []
+        expected = self.expected_subscriber_counts()
+        for topic, pub in publishers.items():
+            want = expected.get(topic, 0)
+            have = pub.get_subscription_count()
+            if have < want:
+                missing.append(f"{topic} has {have} of {want} subscribers")
+        for topic, sub in subscriptions.items():
+            if sub.get_publisher_count() < 1:
+                missing.append(f"{topic} has no publisher")
+        return missing
+
+    def wait_until_matched(self, executor, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> None:
+        """Spin until every subscription has a publisher and every publisher its expected subscribers."""
+        deadline = time.monotonic() + self.param("ready_timeout")
+        while not self.stop_requested:
+            missing = self.unmatched(publishers, subscriptions)
+            if not missing:
                 return
-            from rpr_interfaces import shim
+            if time.monotonic() > deadline:
+                raise NodeExit(EXIT_FAILED, f"{self.get_name()}: peers missing after "
+                               f"{self.param('ready_timeout'):g} s: {'; '.join(missing)}")
+            executor.spin_once(timeout_sec=0.02)
 
-            shim.drop_clock_subscription(self)
-            self.sim_time_from_input = True
-            self._set_override = shim.clock_override(self)  # once a step (the clock lives as long as the node)
+    def latched_publisher(self, msg_type, topic: str):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        def set_sim_time(self, t_ns: int) -> None:
-            """The node's clock reads t_ns from now on (use_sim_time, with SIM_TIME_SOURCE)."""
-            if self.sim_time_from_input:
-                self._set_override(t_ns)
+        qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        return self.create_publisher(msg_type, topic, qos)
 
-        def sim_time_summary(self) -> dict[str, Any]:
-            """What the node's clock reads, and where it comes from (for the summary)."""
-            use = bool(self.get_parameter("use_sim_time").value)
-            source = (self.SIM_TIME_SOURCE if self.sim_time_from_input else "/clock") if use else None
-            return {"use_sim_time": use, "sim_time_source": source,
-                    "clock_ns": self.get_clock().now().nanoseconds}
+    def announce_ready(self) -> None:
+        from std_msgs.msg import String
 
-        # --- parameters -------------------------------------------------------------------
-        def _declare_all(self) -> None:
-            from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+        if not hasattr(self, "_ready_pub"):
+            self._ready_pub = self.latched_publisher(String, READY)
+        self._ready_pub.publish(String(data=self.get_name()))
+        self.live = True
+        self.get_logger().info("ready: every topic matched")
 
-            from rpr_interfaces import shim
+    # --- lifecycle hooks --------------------------------------------------------------
+    def start(self, executor) -> None:
+        """Create topics, wait for peers, announce ready. Subclasses override."""
 
-            params = (*self.PARAMS, *COMMON_PARAMS)
-            known = {p.name for p in params} | {"use_sim_time"}
-            unknown = sorted(k for k in shim.parameter_overrides(self) if k not in known)
-            if unknown:
-                raise ConfigError(f"unknown parameter '{unknown[0]}' (known: {', '.join(sorted(known))})",
-                                  file=f"node {self.get_name()}")
-            for p in params:
-                try:
-                    value = self.declare_parameter(p.name, p.default, _descriptor(p)).value
-                except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                    raise ConfigError(f"parameter '{p.name}': {exc} (expected {p.type_name()}"
-                                      + (f" in [{p.min}, {p.max}]" if p.min is not None or p.max is not None
-                                         else "") + ")", file=f"node {self.get_name()}") from None
-                if p.choices and value not in p.choices:
-                    raise ConfigError(f"parameter '{p.name}': expected one of {', '.join(p.choices)}, "
-                                      f"got {value!r}", file=f"node {self.get_name()}")
-                self.values[p.name] = value
+    def finish(self) -> None:
+        """Called once on shutdown (SIGINT/SIGTERM or done)."""
 
-        def request_stop(self) -> None:
-            self.stop_requested = True
-            if not self.stop_future.done():
-                self.stop_future.set_result(True)
+    def wait_for_acks(self, timeout: float) -> list[str]:
+        """Before the node goes: let every reliable subscriber acknowledge what was published.
+        Destroying a publisher drops the samples still in flight (the last state, which a recorder
+        slower than the probe would then miss). Returns the topics not acknowledged in time."""
+        from rclpy.duration import Duration
 
-        def param(self, name: str) -> Any:
-            return self.values[name]
+        deadline = time.monotonic() + timeout
+        missing = []
+        for pub in list(self.publishers):
+            left = max(deadline - time.monotonic(), 0.02)  # a zero timeout can report a false miss
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                missing.append(pub.topic_name)
+        return missing
 
-        # --- readiness --------------------------------------------------------------------
-        def expected_subscriber_counts(self) -> dict[str, int]:
-            out: dict[str, int] = {}
-            for item in self.param("expected_subscribers"):
-                if not item:
-                    continue
-                topic, _, count = item.partition("=")
-                try:
-                    out[topic] = int(count or 1)
-                except ValueError:
-                    raise ConfigError(f"parameter 'expected_subscribers': '{item}' is not topic=count",
-                                      file=f"node {self.get_name()}") from None
-            return out
+    def write_summary(self) -> None:
+        path = self.param("summary_file")
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            Path(path).write_text(json.dumps(self.summary, indent=2, default=_jsonable) + "\n")
 
-        def unmatched(self, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> list[str]:
-            """Human-readable list of what is not matched yet."""
-            missing = []
-            expected = self.expected_subscriber_counts()
-            for topic, pub in publishers.items():
-                want = expected.get(topic, 0)
-                have = pub.get_subscription_count()
-                if have < want:
-                    missing.append(f"{topic} has {have} of {want} subscribers")
-            for topic, sub in subscriptions.items():
-                if sub.get_publisher_count() < 1:
-                    missing.append(f"{topic} has no publisher")
-            return missing
-
-        def wait_until_matched(self, executor, publishers: dict[str, Any], subscriptions: dict[str, Any]) -> None:
-            """Spin until every subscription has a publisher and every publisher its expected subscribers."""
-            deadline = time.monotonic() + self.param("ready_timeout")
-            while not self.stop_requested:
-                missing = self.unmatched(publishers, subscriptions)
-                if not missing:
-                    return
-                if time.monotonic() > deadline:
-                    raise NodeExit(EXIT_FAILED, f"{self.get_name()}: peers missing after "
-                                   f"{self.param('ready_timeout'):g} s: {'; '.join(missing)}")
-                executor.spin_once(timeout_sec=0.02)
-
-        def latched_publisher(self, msg_type, topic: str):
-            from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-            qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            return self.create_publisher(msg_type, topic, qos)
-
-        def announce_ready(self) -> None:
-            from std_msgs.msg import String
-
-            if not hasattr(self, "_ready_pub"):
-                self._ready_pub = self.latched_publisher(String, READY)
-            self._ready_pub.publish(String(data=self.get_name()))
-            self.live = True
-            self.get_logger().info("ready: every topic matched")
-
-        # --- lifecycle hooks --------------------------------------------------------------
-        def start(self, executor) -> None:
-            """Create topics, wait for peers, announce ready. Subclasses override."""
-
-        def finish(self) -> None:
-            """Called once on shutdown (SIGINT/SIGTERM or done)."""
-
-        def wait_for_acks(self, timeout: float) -> list[str]:
-            """Before the node goes: let every reliable subscriber acknowledge what was published.
-            Destroying a publisher drops the samples still in flight (the last state, which a recorder
-            slower than the probe would then miss). Returns the topics not acknowledged in time."""
-            from rclpy.duration import Duration
-
-            deadline = time.monotonic() + timeout
-            missing = []
-            for pub in list(self.publishers):
-                left = max(deadline - time.monotonic(), 0.02)  # a zero timeout can report a false miss
-                if not pub.wait_for_all_acked(Duration(seconds=left)):
-                    missing.append(pub.topic_name)
-            return missing
-
-        def write_summary(self) -> None:
-            path = self.param("summary_file")
-            if path:
-                Path(path).parent.mkdir(parents=True, exist_ok=True)
-                Path(path).write_text(json.dumps(self.summary, indent=2, default=_jsonable) + "\n")
-
-    return RprNode
 
 
 def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
@@ -461,5 +458,5 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     return code
 
 
-__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "make_node_class", "raw_publisher", "run_node",
-           "spin_loop"]
+__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "RprNode", "WarningThrottle", "raw_publisher",
+           "read_stamped", "run_node", "spin_loop"]

@@ -17,8 +17,11 @@ import struct
 import sys
 import time
 
+from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, make_node_class, run_node
+from rpr_interfaces.bag import BagWriter
+from rpr_sim.model.config import ConfigError
+from rpr_sim.nodes.common import Param, RprNode, run_node
 
 PROG = "recorder"
 DESCRIPTION = __doc__
@@ -56,167 +59,158 @@ def _import_type(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-def build_node():
 
-    from rpr_interfaces import convert as C
-    from rpr_interfaces.bag import BagWriter
-    from rpr_sim.model.config import ConfigError
+class RecorderNode(RprNode):
+    PARAMS = PARAMS
+    SIM_TIME_SOURCE = T.CLOCK  # what it records of /clock drives its clock too
 
-    RprNode = make_node_class()
+    def __init__(self):
+        super().__init__("recorder")
+        if not self.param("bag_dir"):
+            raise ConfigError("parameter 'bag_dir' is required", file="node recorder")
+        self.topics: dict[str, str] = {}
+        for item in self.param("topics"):
+            if not item:
+                continue
+            name, _, type_name = item.partition("=")
+            if not type_name:
+                if name not in T.TOPICS:
+                    raise ConfigError(f"parameter 'topics': unknown topic '{name}' (give it as name=pkg/msg/Type)",
+                                      file="node recorder")
+                type_name = T.TOPICS[name].type
+            self.topics[name] = type_name
+        # no topics given: record the graph's topics as they are discovered (ros2 bag record -a)
+        self.discover = not self.topics
+        self.latched = {t for t in self.param("latched_topics") if t}
+        if self.discover and not self.latched:
+            self.latched = set(T.LATCHED_TOPICS)
+        compression = None if self.param("compression") == "none" else self.param("compression")
+        try:
+            self.writer = BagWriter(self.param("bag_dir"), compression=compression)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"parameter 'bag_dir': {exc}", file="node recorder") from None
+        self.counts = dict.fromkeys(self.topics, 0)
+        self.tf = None
+        if self.param("robot"):
+            from rpr_sim.model import load_robot
+            from rpr_sim.nodes.tf import TfTree
 
-    class RecorderNode(RprNode):
-        PARAMS = PARAMS
-        SIM_TIME_SOURCE = T.CLOCK  # what it records of /clock drives its clock too
-
-        def __init__(self):
-            super().__init__("recorder")
-            if not self.param("bag_dir"):
-                raise ConfigError("parameter 'bag_dir' is required", file="node recorder")
-            self.topics: dict[str, str] = {}
-            for item in self.param("topics"):
-                if not item:
-                    continue
-                name, _, type_name = item.partition("=")
-                if not type_name:
-                    if name not in T.TOPICS:
-                        raise ConfigError(f"parameter 'topics': unknown topic '{name}' (give it as name=pkg/msg/Type)",
-                                          file="node recorder")
-                    type_name = T.TOPICS[name].type
-                self.topics[name] = type_name
-            # no topics given: record the graph's topics as they are discovered (ros2 bag record -a)
-            self.discover = not self.topics
-            self.latched = {t for t in self.param("latched_topics") if t}
-            if self.discover and not self.latched:
-                self.latched = set(T.LATCHED_TOPICS)
-            compression = None if self.param("compression") == "none" else self.param("compression")
             try:
-                self.writer = BagWriter(self.param("bag_dir"), compression=compression)
-            except (OSError, ValueError) as exc:
-                raise ConfigError(f"parameter 'bag_dir': {exc}", file="node recorder") from None
-            self.counts = dict.fromkeys(self.topics, 0)
-            self.tf = None
-            if self.param("robot"):
-                from rpr_sim.model import load_robot
-                from rpr_sim.nodes.tf import TfTree
+                self.tf = TfTree(load_robot(self.param("robot")))
+            except (ConfigError, ValueError) as exc:
+                raise ConfigError(f"parameter 'robot': {exc}", file="node recorder") from None
+        self.tf_written = {T.TF: 0, T.TF_STATIC: 0}
+        self.tf_errors = 0
+        self.last_stamp = 0
+        self.last_receive = time.monotonic()
+        self.closed = False
 
+    def start(self, executor) -> None:
+        self.executor = executor
+        subs = {}
+
+        def subscribe(name: str, type_name: str) -> None:
+            spec = T.LATCHED_QOS if name in self.latched else T.DATA_QOS
+            qos = C.qos(spec)
+            try:
+                msg_type = _import_type(type_name)
+            except (ImportError, AttributeError, ValueError):
+                raise ConfigError(f"parameter 'topics': message type '{type_name}' of {name} is not installed",
+                                  file="node recorder") from None
+            self.writer.add_topic(name, type_name, T.offered_qos_yaml(spec))
+            stamped = 2 if type_name in _ARRAY_STAMPED else int(type_name.startswith(_STAMPED_PREFIXES))
+            subs[name] = self.create_subscription(msg_type, name, self._callback(name, stamped), qos, raw=True)
+
+        for name, type_name in self.topics.items():
+            subscribe(name, type_name)
+
+        def discover() -> None:
+            """Subscribe to every topic of the graph's table that some publisher offers now."""
+            offered = {name for name, _types in self.get_topic_names_and_types()}
+            for name, topic in T.TOPICS.items():
+                if (name in offered and name not in subs and topic.publisher != "bag"
+                        and self.count_publishers(name) > 0):
+                    self.topics[name] = topic.type
+                    self.counts[name] = 0
+                    subscribe(name, topic.type)
+                    self.get_logger().info(f"recording {name} (discovered)")
+
+        if self.tf is not None:
+            self.writer.add_topic(T.TF, T.TOPICS[T.TF].type, T.offered_qos_yaml(T.DATA_QOS))
+            self.writer.add_topic(T.TF_STATIC, T.TOPICS[T.TF_STATIC].type, T.offered_qos_yaml(T.LATCHED_QOS))
+            self.writer.write(T.TF_STATIC, self.tf.encode_static(0), 0, 0)
+            self.tf_written[T.TF_STATIC] += 1
+        # on the wall clock: a use_sim_time timer would stop with /clock (a paused, done or stalled run)
+        # and leave the last messages in memory, where a SIGKILL loses them
+        from rclpy.clock import Clock, ClockType
+
+        self.create_timer(self.param("flush_period"), self.writer.flush,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
+        if self.discover:
+            discover()
+            self.create_timer(0.1, discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.get_logger().info(f"recording every rpr_arm topic published, as discovered, to "
+                                   f"{self.param('bag_dir')}")
+        else:
+            self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
+        self.announce_ready()
+
+    def _callback(self, topic: str, stamped: int):
+        """stamped: 0 no stamp (log at the newest stamp seen), 1 a stamp at the start, 2 an array
+        whose first element starts with one."""
+        write = self.writer.write
+        counts = self.counts
+        unpack = _STAMP.unpack_from
+        tf = self.tf if topic == T.JOINT_STATES else None
+        tf_written = self.tf_written
+        latched = topic in self.latched
+        sim_time = self.set_sim_time if topic == T.CLOCK and self.sim_time_from_input else None
+
+        def on_message(data: bytes) -> None:
+            if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
+                sec, nsec = unpack(data, 4 if stamped == 1 else 8)
+                t = sec * 1_000_000_000 + nsec
+                if t > self.last_stamp:
+                    self.last_stamp = t
+                if sim_time is not None:
+                    sim_time(t)
+            else:  # latched descriptions belong to the start of the run: deterministic, whenever they arrive
+                t = 0 if latched else self.last_stamp
+            write(topic, data, t, t)
+            counts[topic] += 1
+            if tf is not None:  # /tf at the joint state's stamp, from its positions
                 try:
-                    self.tf = TfTree(load_robot(self.param("robot")))
-                except (ConfigError, ValueError) as exc:
-                    raise ConfigError(f"parameter 'robot': {exc}", file="node recorder") from None
-            self.tf_written = {T.TF: 0, T.TF_STATIC: 0}
-            self.tf_errors = 0
-            self.last_stamp = 0
+                    _, tf_data = tf.encode_from_joint_state(data)
+                except ValueError as exc:
+                    self.tf_errors += 1
+                    self.get_logger().warning(f"no /tf for a joint state: {exc}", throttle_duration_sec=1.0)
+                else:
+                    write(T.TF, tf_data, t, t)
+                    tf_written[T.TF] += 1
             self.last_receive = time.monotonic()
-            self.closed = False
 
-        def start(self, executor) -> None:
-            self.executor = executor
-            subs = {}
+        return on_message
 
-            def subscribe(name: str, type_name: str) -> None:
-                spec = T.LATCHED_QOS if name in self.latched else T.DATA_QOS
-                qos = C.qos(spec)
-                try:
-                    msg_type = _import_type(type_name)
-                except (ImportError, AttributeError, ValueError):
-                    raise ConfigError(f"parameter 'topics': message type '{type_name}' of {name} is not installed",
-                                      file="node recorder") from None
-                self.writer.add_topic(name, type_name, T.offered_qos_yaml(spec))
-                stamped = 2 if type_name in _ARRAY_STAMPED else int(type_name.startswith(_STAMPED_PREFIXES))
-                subs[name] = self.create_subscription(msg_type, name, self._callback(name, stamped), qos, raw=True)
-
-            for name, type_name in self.topics.items():
-                subscribe(name, type_name)
-
-            def discover() -> None:
-                """Subscribe to every topic of the graph's table that some publisher offers now."""
-                offered = {name for name, _types in self.get_topic_names_and_types()}
-                for name, topic in T.TOPICS.items():
-                    if (name in offered and name not in subs and topic.publisher != "bag"
-                            and self.count_publishers(name) > 0):
-                        self.topics[name] = topic.type
-                        self.counts[name] = 0
-                        subscribe(name, topic.type)
-                        self.get_logger().info(f"recording {name} (discovered)")
-
-            if self.tf is not None:
-                self.writer.add_topic(T.TF, T.TOPICS[T.TF].type, T.offered_qos_yaml(T.DATA_QOS))
-                self.writer.add_topic(T.TF_STATIC, T.TOPICS[T.TF_STATIC].type, T.offered_qos_yaml(T.LATCHED_QOS))
-                self.writer.write(T.TF_STATIC, self.tf.encode_static(0), 0, 0)
-                self.tf_written[T.TF_STATIC] += 1
-            # on the wall clock: a use_sim_time timer would stop with /clock (a paused, done or stalled run)
-            # and leave the last messages in memory, where a SIGKILL loses them
-            from rclpy.clock import Clock, ClockType
-
-            self.create_timer(self.param("flush_period"), self.writer.flush,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self.wait_until_matched(executor, {}, {n: s for n, s in subs.items() if n not in self.latched})
-            if self.discover:
-                discover()
-                self.create_timer(0.1, discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
-                self.get_logger().info(f"recording every rpr_arm topic published, as discovered, to "
-                                       f"{self.param('bag_dir')}")
-            else:
-                self.get_logger().info(f"recording {len(self.topics)} topics to {self.param('bag_dir')}")
-            self.announce_ready()
-
-        def _callback(self, topic: str, stamped: int):
-            """stamped: 0 no stamp (log at the newest stamp seen), 1 a stamp at the start, 2 an array
-            whose first element starts with one."""
-            write = self.writer.write
-            counts = self.counts
-            unpack = _STAMP.unpack_from
-            tf = self.tf if topic == T.JOINT_STATES else None
-            tf_written = self.tf_written
-            latched = topic in self.latched
-            sim_time = self.set_sim_time if topic == T.CLOCK and self.sim_time_from_input else None
-
-            def on_message(data: bytes) -> None:
-                if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
-                    sec, nsec = unpack(data, 4 if stamped == 1 else 8)
-                    t = sec * 1_000_000_000 + nsec
-                    if t > self.last_stamp:
-                        self.last_stamp = t
-                    if sim_time is not None:
-                        sim_time(t)
-                else:  # latched descriptions belong to the start of the run: deterministic, whenever they arrive
-                    t = 0 if latched else self.last_stamp
-                write(topic, data, t, t)
-                counts[topic] += 1
-                if tf is not None:  # /tf at the joint state's stamp, from its positions
-                    try:
-                        _, tf_data = tf.encode_from_joint_state(data)
-                    except ValueError as exc:
-                        self.tf_errors += 1
-                        self.get_logger().warning(f"no /tf for a joint state: {exc}", throttle_duration_sec=1.0)
-                    else:
-                        write(T.TF, tf_data, t, t)
-                        tf_written[T.TF] += 1
-                self.last_receive = time.monotonic()
-
-            return on_message
-
-        def finish(self) -> None:
-            if self.closed:
-                return
-            executor = getattr(self, "executor", None)
-            if executor is not None:
-                start = time.monotonic()
-                # idle counts from the later of the drain's start and the last message: samples that DDS
-                # has already acknowledged to their writer may still wait in the executor's queue
-                self.last_receive = max(self.last_receive, start)
-                while (time.monotonic() - self.last_receive < self.param("drain_idle")
-                       and time.monotonic() - start < self.param("drain_timeout")):
-                    executor.spin_once(timeout_sec=0.05)
-            self.writer.close()
-            self.closed = True
-            total = sum(self.counts.values())
-            self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
-            self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})
-            if self.tf is not None:  # what the recorder wrote itself (the runner checks it against the bag)
-                self.summary.update({"published": dict(self.tf_written), "tf_errors": self.tf_errors})
-
-    return RecorderNode()
+    def finish(self) -> None:
+        if self.closed:
+            return
+        executor = getattr(self, "executor", None)
+        if executor is not None:
+            start = time.monotonic()
+            # idle counts from the later of the drain's start and the last message: samples that DDS
+            # has already acknowledged to their writer may still wait in the executor's queue
+            self.last_receive = max(self.last_receive, start)
+            while (time.monotonic() - self.last_receive < self.param("drain_idle")
+                   and time.monotonic() - start < self.param("drain_timeout")):
+                executor.spin_once(timeout_sec=0.05)
+        self.writer.close()
+        self.closed = True
+        total = sum(self.counts.values())
+        self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
+        self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})
+        if self.tf is not None:  # what the recorder wrote itself (the runner checks it against the bag)
+            self.summary.update({"published": dict(self.tf_written), "tf_errors": self.tf_errors})
 
 
 EXAMPLES = (
@@ -226,7 +220,7 @@ EXAMPLES = (
 
 
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
+    sys.exit(run_node(RecorderNode, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":

@@ -9,8 +9,16 @@ from __future__ import annotations
 
 import sys
 
+from geometry_msgs.msg import WrenchStamped
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
-from rpr_sim.nodes.common import Param, make_node_class, raw_publisher, run_node
+from rpr_interfaces import wire as W
+from rpr_sim.model import load_robot
+from rpr_sim.model.config import ConfigError
+from rpr_sim.nodes.common import Param, RprNode, raw_publisher, run_node
 
 PROG = "trajectory"
 DESCRIPTION = __doc__
@@ -53,97 +61,84 @@ def parse_reference(text: str, kind: str, dim: int, model, duration: float):
     return ref
 
 
-def build_node():
-    from geometry_msgs.msg import WrenchStamped
-    from rosgraph_msgs.msg import Clock
-    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+types = {"joint": JointTrajectory, "cartesian": MultiDOFJointTrajectory, "force": WrenchStamped}
 
-    from rpr_interfaces import convert as C
-    from rpr_interfaces import wire as W
-    from rpr_sim.model import load_robot
-    from rpr_sim.model.config import ConfigError
+class TrajectoryNode(RprNode):
+    PARAMS = PARAMS
+    SIM_TIME_SOURCE = T.CLOCK  # its own /clock subscription drives its clock too
 
-    RprNode = make_node_class()
-    types = {"joint": JointTrajectory, "cartesian": MultiDOFJointTrajectory, "force": WrenchStamped}
+    def __init__(self):
+        super().__init__("trajectory")
+        try:
+            self.model = load_robot(self.param("robot"))
+        except ConfigError as exc:
+            raise ConfigError(f"parameter 'robot': {exc}", file="node trajectory") from None
+        self.refs = {}
+        for kind, pname, _ in KINDS:
+            if self.param(pname):
+                dim = self.model.nq if kind == "joint" else 3
+                self.refs[kind] = parse_reference(self.param(pname), kind, dim, self.model,
+                                                  self.param("duration"))
+        if not self.refs:
+            raise ConfigError("no reference configured (set joint_reference, cartesian_reference or "
+                              "force_reference)", file="node trajectory")
+        self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
+        self.period_ns = round(self.param("lookahead_period") * 1e9)
+        self.lookahead_ns = self.period_ns * self.param("lookahead_steps")
+        self.end_ns = round(self.param("duration") * 1e9)
+        self.clocks_before_ready = 0
+        self.malformed_clocks = 0
 
-    class TrajectoryNode(RprNode):
-        PARAMS = PARAMS
-        SIM_TIME_SOURCE = T.CLOCK  # its own /clock subscription drives its clock too
+    def start(self, executor) -> None:
+        q = C.qos()
+        self.pub = {topic: self.create_publisher(types[kind], topic, q)
+                    for kind, _, topic in KINDS if kind in self.refs}
+        self.topic_of = {kind: topic for kind, _, topic in KINDS}
+        self.publish_bytes = {topic: raw_publisher(pub) for topic, pub in self.pub.items()}
+        self.ref_bytes, self.six_bytes = W.JointReferenceBytes(self.model.joint_names), W.SixBytes()
+        sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q, raw=True)  # wire.read_clock
+        self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
+        self.get_logger().info(f"streaming {', '.join(self.refs)} references")
+        self.announce_ready()
+        if self.lookahead_ns:  # the steps before the first answered /clock
+            for t_ns in range(0, min(self.lookahead_ns - 1, self.end_ns) + 1, self.period_ns):
+                self.publish(t_ns)
 
-        def __init__(self):
-            super().__init__("trajectory")
-            try:
-                self.model = load_robot(self.param("robot"))
-            except ConfigError as exc:
-                raise ConfigError(f"parameter 'robot': {exc}", file="node trajectory") from None
-            self.refs = {}
-            for kind, pname, _ in KINDS:
-                if self.param(pname):
-                    dim = self.model.nq if kind == "joint" else 3
-                    self.refs[kind] = parse_reference(self.param(pname), kind, dim, self.model,
-                                                      self.param("duration"))
-            if not self.refs:
-                raise ConfigError("no reference configured (set joint_reference, cartesian_reference or "
-                                  "force_reference)", file="node trajectory")
-            self.published = {topic: 0 for kind, _, topic in KINDS if kind in self.refs}
-            self.period_ns = round(self.param("lookahead_period") * 1e9)
-            self.lookahead_ns = self.period_ns * self.param("lookahead_steps")
-            self.end_ns = round(self.param("duration") * 1e9)
-            self.clocks_before_ready = 0
-            self.malformed_clocks = 0
-
-        def start(self, executor) -> None:
-            q = C.qos()
-            self.pub = {topic: self.create_publisher(types[kind], topic, q)
-                        for kind, _, topic in KINDS if kind in self.refs}
-            self.topic_of = {kind: topic for kind, _, topic in KINDS}
-            self.publish_bytes = {topic: raw_publisher(pub) for topic, pub in self.pub.items()}
-            self.ref_bytes, self.six_bytes = W.JointReferenceBytes(self.model.joint_names), W.SixBytes()
-            sub = self.create_subscription(Clock, T.CLOCK, self.on_clock, q, raw=True)  # wire.read_clock
-            self.wait_until_matched(executor, self.pub, {T.CLOCK: sub})
-            self.get_logger().info(f"streaming {', '.join(self.refs)} references")
-            self.announce_ready()
-            if self.lookahead_ns:  # the steps before the first answered /clock
-                for t_ns in range(0, min(self.lookahead_ns - 1, self.end_ns) + 1, self.period_ns):
-                    self.publish(t_ns)
-
-        def on_clock(self, data: bytes) -> None:
-            try:
-                t_ns = W.read_clock(data)
-            except ValueError as exc:
-                self.malformed_clocks += 1
-                self.get_logger().warning(f"/clock message refused: {exc} ({self.malformed_clocks} so far)",
-                                          throttle_duration_sec=1.0)
+    def on_clock(self, data: bytes) -> None:
+        try:
+            t_ns = W.read_clock(data)
+        except ValueError as exc:
+            self.malformed_clocks += 1
+            self.get_logger().warning(f"/clock message refused: {exc} ({self.malformed_clocks} so far)",
+                                      throttle_duration_sec=1.0)
+            return
+        self.set_sim_time(t_ns)
+        if not self.live:  # restarted in realtime: nothing before the recorder is matched too
+            self.clocks_before_ready += 1
+            return
+        if self.lookahead_ns:
+            t_ns += self.lookahead_ns
+            if t_ns > self.end_ns:
                 return
-            self.set_sim_time(t_ns)
-            if not self.live:  # restarted in realtime: nothing before the recorder is matched too
-                self.clocks_before_ready += 1
-                return
-            if self.lookahead_ns:
-                t_ns += self.lookahead_ns
-                if t_ns > self.end_ns:
-                    return
-            self.publish(t_ns)
+        self.publish(t_ns)
 
-        def publish(self, t_ns: int) -> None:
-            t = T.seconds(t_ns)
-            for kind, ref in self.refs.items():
-                p, v, a = ref.sample(t)
-                topic = self.topic_of[kind]
-                if kind == "joint":  # serialised bytes (wire.py), the same core_loop records
-                    data = self.ref_bytes(t_ns, p, v, a)
-                elif kind == "cartesian":
-                    data = W.encode(T.TOPICS[topic].type, W.cartesian_reference(t_ns, p, v, a))
-                else:
-                    data = self.six_bytes(t_ns, p)
-                self.publish_bytes[topic](data)
-                self.published[topic] += 1
+    def publish(self, t_ns: int) -> None:
+        t = T.seconds(t_ns)
+        for kind, ref in self.refs.items():
+            p, v, a = ref.sample(t)
+            topic = self.topic_of[kind]
+            if kind == "joint":  # serialised bytes (wire.py), the same core_loop records
+                data = self.ref_bytes(t_ns, p, v, a)
+            elif kind == "cartesian":
+                data = W.encode(T.TOPICS[topic].type, W.cartesian_reference(t_ns, p, v, a))
+            else:
+                data = self.six_bytes(t_ns, p)
+            self.publish_bytes[topic](data)
+            self.published[topic] += 1
 
-        def finish(self) -> None:
-            self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready,
-                                 "malformed_clocks": self.malformed_clocks})
-
-    return TrajectoryNode()
+    def finish(self) -> None:
+        self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready,
+                             "malformed_clocks": self.malformed_clocks})
 
 
 EXAMPLES = (
@@ -156,7 +151,7 @@ EXAMPLES = (
 
 
 def main(argv: list[str] | None = None) -> None:
-    sys.exit(run_node(build_node, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
+    sys.exit(run_node(TrajectoryNode, PROG, DESCRIPTION, PARAMS, TOPICS_HELP, argv, EXAMPLES))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,68 @@
+"""Every node is a class at module level, as ros2/examples write them: importable, subclassable and
+built in-process like any rclpy node (its parameters declared with descriptors), with main() last."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import pytest
+import rclpy
+from rclpy.node import Node
+
+from rpr_sim.nodes.common import RprNode
+
+NODES = {
+    "rpr_sim.nodes.plant": "PlantNode",
+    "rpr_sim.nodes.environment": "EnvironmentNode",
+    "rpr_sim.nodes.trajectory": "TrajectoryNode",
+    "rpr_sim.nodes.recorder": "RecorderNode",
+    "rpr_controllers.nodes.base": "ControllerNode",
+}
+
+
+@pytest.mark.parametrize("module", sorted(NODES))
+def test_the_node_class_is_at_module_level_and_main_is_last(module):
+    mod = importlib.import_module(module)
+    cls = getattr(mod, NODES[module])
+    assert inspect.isclass(cls) and issubclass(cls, RprNode) and issubclass(cls, Node)
+    assert cls.__qualname__ == NODES[module]  # not built inside a function
+    if module != "rpr_controllers.nodes.base":
+        source = inspect.getsource(mod)
+        assert source.rstrip().endswith('if __name__ == "__main__":\n    main()')
+        assert callable(mod.main)
+
+
+@pytest.fixture
+def context(domain_id):
+    ctx_args = ["--ros-args", "-p", "plant:duration:=0.01", "-p", "robot:=rpr"]  # node-scoped, and global
+    rclpy.init(args=ctx_args, domain_id=domain_id)
+    yield
+    rclpy.shutdown()
+
+
+@pytest.mark.ros
+def test_a_node_is_built_in_process_and_can_be_subclassed(context):
+    from rpr_controllers.nodes.base import ControllerNode
+    from rpr_sim.nodes.plant import PlantNode
+
+    class LoudPlant(PlantNode):
+        def counters(self, window: bool = True) -> dict[str, float]:
+            return {**super().counters(window), "loud": 1.0}
+
+    plant = LoudPlant()
+    try:
+        assert plant.get_name() == "plant"
+        assert plant.get_parameter("duration").value == 0.01
+        described = plant.describe_parameter("dt")
+        assert described.floating_point_range and described.description
+        assert plant.counters()["loud"] == 1.0 and plant.plant.k == 0
+    finally:
+        plant.destroy_node()
+    controller = ControllerNode("joint_pd_gravity")
+    try:
+        assert controller.get_name() == "joint_pd_gravity"
+        assert [p.name for p in controller.PARAMS][:2] == ["robot", "mode"]
+        assert controller.has_parameter("KP") and controller.law_cls.__name__ == type(controller.law).__name__
+    finally:
+        controller.destroy_node()
