@@ -1,11 +1,50 @@
-"""The process contract of every rpr_arm executable: its exit codes (the runner reads them).
+"""The process contract of every rpr_arm executable: its exit codes (the runner reads them), the
+signals that stop it cleanly, and the stop of a node whose runner died.
 
   0    success
   1    the run failed (a peer died, the simulation diverged, an assertion on the run failed)
   2    bad input: a command-line argument, a config file, or a parameter
-  130  interrupted (Ctrl-C)
+  128 + the signal: stopped by SIGINT (130, Ctrl-C), SIGTERM (143: timeout, docker stop, systemd, CI)
+       or SIGHUP (129: the terminal closed), after the same clean stop as Ctrl-C
 """
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from __future__ import annotations
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK"]
+import ctypes
+import os
+import signal
+import sys
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: the signals every rpr_arm process answers with a clean stop
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: set by rpr-run for the nodes it starts: its pid. A node then stops (SIGTERM) when that process dies.
+PARENT_PID_ENV = "RPR_ARM_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "PARENT_PID_ENV", "STOP_SIGNALS",
+           "exit_code_of", "signal_name", "stop_with_parent"]
+
+
+def exit_code_of(signum: int) -> int:
+    """The exit code of a clean stop on ``signum``: 128 + its number, as a shell reports it."""
+    return 128 + int(signum)
+
+
+def signal_name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def stop_with_parent(signum: int = signal.SIGTERM) -> bool | None:
+    """Have the kernel send ``signum`` to this process when the process that started it dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``), when that process asked for it by setting PARENT_PID_ENV. Returns
+    True once armed, False if that process is already gone (the caller should not start), None where
+    nobody asked or the platform has no such call (elsewhere a node outlives a SIGKILLed runner)."""
+    want = os.environ.get(PARENT_PID_ENV)
+    if not want or not sys.platform.startswith("linux"):
+        return None
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"prctl(PR_SET_PDEATHSIG): {os.strerror(err)}")
+    return os.getppid() == int(want)

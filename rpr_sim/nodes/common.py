@@ -20,7 +20,7 @@ from typing import Any
 
 from rclpy.node import Node
 
-from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK
+from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, PARENT_PID_ENV, STOP_SIGNALS, stop_with_parent
 from rpr_interfaces.topics import READY, STATUS
 from rpr_sim.model.config import ConfigError, load_yaml
 
@@ -363,8 +363,9 @@ def spin_loop(executor, stop_future, events: bool) -> Callable[[], None]:
 
 def run_node(factory: Callable[[], Any], prog: str, description: str, params: Sequence[Param], topics: str,
              argv: Sequence[str] | None = None, examples: Sequence[str] = ()) -> int:
-    """Start one node: --help, rclpy.init without rclpy's signal handlers, spin until SIGINT/SIGTERM
-    or the node stops itself, then finish() and the summary. Returns the exit code."""
+    """Start one node: --help, rclpy.init without rclpy's signal handlers, spin until SIGINT, SIGTERM or
+    SIGHUP, the death of the rpr-run that started it (rpr_interfaces.process.stop_with_parent), or the
+    node stops itself; then finish() and the summary. Returns the exit code."""
     argv = list(sys.argv if argv is None else argv)
     ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     if any(a in ("-h", "--help") for a in argv[1:ros_at]):
@@ -384,6 +385,27 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         print(f"{prog}: error: params file {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
+    # SIGINT, SIGTERM and SIGHUP stop the node cleanly from here on; one that comes before the node
+    # exists stops it as soon as it does
+    stop: dict[str, Any] = {"signal": None, "node": None, "executor": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = stop["signal"] or signum
+        if stop["node"] is not None:
+            stop["node"].request_stop()
+        if stop["executor"] is not None:
+            try:
+                stop["executor"].wake()
+            except Exception:
+                pass
+
+    for s in STOP_SIGNALS:
+        signal.signal(s, on_signal)
+    if stop_with_parent() is False:  # started by rpr-run, which is gone already
+        print(f"{prog}: error: the process that started it ({os.environ[PARENT_PID_ENV]}) is gone",
+              file=sys.stderr)
+        return EXIT_FAILED
+
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -397,16 +419,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     code = EXIT_OK
     try:
         node = factory()
-        stop = {"signal": None}
-
-        def on_signal(signum, _frame):
-            stop["signal"] = signum
-            node.request_stop()
-            try:
-                executor.wake()
-            except Exception:
-                pass
-
+        stop["node"] = node
         events = node.param("executor") == "events"
         if events:
             from rclpy.experimental import EventsExecutor
@@ -417,8 +430,9 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
 
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
+        stop["executor"] = executor
+        if stop["signal"] is not None:
+            node.request_stop()
         node.start(executor)
         spin = spin_loop(executor, node.stop_future, events)
         while not node.stop_requested:
@@ -440,6 +454,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             try:
                 node.finish()
                 node.summary["exit_code"] = code
+                node.summary["stopped_by"] = None if stop["signal"] is None else signal.Signals(stop["signal"]).name
                 node.summary["sim_time"] = node.sim_time_summary()
                 node.summary["placement"] = process_placement()
                 unacked = node.wait_for_acks(node.param("ack_timeout"))

@@ -4,20 +4,58 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from typing import Any
 
-from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
+from rpr_interfaces.process import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    STOP_SIGNALS,
+    exit_code_of,
+    signal_name,
+)
 from rpr_sim.model.config import ConfigError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "RunFailed", "error_line", "parser",
-           "run_cli"]
-
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "Interrupted", "RunFailed",
+           "error_line", "hold_stop_signals", "parser", "run_cli"]
 
 
 class RunFailed(RuntimeError):
     """A run that started but could not finish; exit code 1."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP: unwinds like Ctrl-C (every ``finally`` runs), exit code 128 + signum."""
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signal_name(signum))
+        self.signum = signum
+
+
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise Interrupted(signum)
+
+
+class hold_stop_signals:  # noqa: N801 (a context manager, used like a function)
+    """Within the block, a stop signal is noted (``self.signum``) instead of raised: for the clean
+    stop itself, which a second Ctrl-C or a SIGTERM after the first must not cut short."""
+
+    def __enter__(self) -> hold_stop_signals:
+        self.signum: int | None = None
+        self._old = {s: signal.signal(s, self._note) for s in STOP_SIGNALS}
+        return self
+
+    def _note(self, signum: int, _frame: Any) -> None:
+        self.signum = self.signum or signum
+
+    def __exit__(self, *_exc: Any) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
 
 
 def error_line(prog: str, exc: BaseException) -> str:
@@ -31,11 +69,14 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
     """Call ``main(argv)`` and turn exceptions into one line on stderr and an exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    # SIGINT too: a background job of a script starts with it ignored, and kill -INT must still stop it
+    old = {s: signal.signal(s, _interrupt) for s in STOP_SIGNALS}
     try:
         return int(main(args) or 0)
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"{prog}: interrupted ({signal_name(signum)})", file=sys.stderr)
+        return exit_code_of(signum)
     except (ConfigError, ValueError) as exc:
         if debug:
             traceback.print_exc()
@@ -53,6 +94,9 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
         if not debug:
             print(f"{prog}: hint: run again with --debug for the traceback", file=sys.stderr)
         return EXIT_FAILED
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def parser(prog: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:

@@ -30,8 +30,9 @@ import yaml
 from tqdm import tqdm
 
 from rpr_interfaces import topics as T
+from rpr_interfaces.process import PARENT_PID_ENV
 from rpr_sim.model.config import ConfigError
-from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, RunFailed, parser, run_cli
+from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, RunFailed, hold_stop_signals, parser, run_cli
 from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
 
 EPILOG = """examples:
@@ -44,7 +45,8 @@ EPILOG = """examples:
   rpr-run --all --jobs 2                              # every figure of the report
   rpr-run demo --emit runs/demo_graph                 # params files + start.sh, to start the nodes by hand
 
-exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130 interrupted
+exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130, 143, 129
+  stopped by SIGINT (Ctrl-C), SIGTERM or SIGHUP: every node stopped in order, the bag closed
 """
 
 @dataclass
@@ -225,6 +227,7 @@ def child_env(domain_id: int) -> dict[str, str]:
     env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": GRAPH_DISCOVERY_RANGE,
                 "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_LOCALHOST_ONLY", None)
+    env.pop(PARENT_PID_ENV, None)  # only run_graph's own children stop with it
     return env
 
 class _Lines:
@@ -446,6 +449,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
     env = child_env(claim.domain_id)
+    env[PARENT_PID_ENV] = str(os.getpid())  # each node stops (SIGTERM) when this process dies
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -468,7 +472,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     ex.add_node(watcher)
     progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps, sc.period, quiet=quiet)
     wall0 = time.monotonic()
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None  # the signal that stopped the run, raised again after the stop
     failure = None
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
     try:
@@ -509,25 +513,29 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 failure = f"no progress for {timeout:g} s at step {last_step} (see {out / 'logs'})"
                 break
             progress.update(max(status["step"], 0))
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:
+        interrupted = exc
     finally:
         wall = time.monotonic() - wall0
-        progress.close(None if failure is None and not interrupted else max(status["step"], 0))
-        # stop the data producers first, the recorder last so that it drains everything
+        progress.close(None if failure is None and interrupted is None else max(status["step"], 0))
+        # stop the data producers first, the recorder last so that it drains everything; a second
+        # signal meanwhile (Ctrl-C again, SIGTERM after SIGINT) is noted, not raised: the stop goes on
         codes = {}
-        for n in nodes:
-            if n.process is not None and n.name != "recorder":
-                codes[n.name] = stop_process(n.process)
-        for n in nodes:
-            if n.process is not None and n.name == "recorder":
-                codes[n.name] = stop_process(n.process, timeout=30.0)
-        ex.shutdown()
-        watcher.destroy_node()
-        rclpy.shutdown(context=ctx)
-        claim.release()
-    if interrupted:
-        raise KeyboardInterrupt
+        with hold_stop_signals() as held:
+            for n in nodes:
+                if n.process is not None and n.name != "recorder":
+                    codes[n.name] = stop_process(n.process)
+            for n in nodes:
+                if n.process is not None and n.name == "recorder":
+                    codes[n.name] = stop_process(n.process, timeout=30.0)
+            ex.shutdown()
+            watcher.destroy_node()
+            rclpy.shutdown(context=ctx)
+            claim.release()
+        if interrupted is None and held.signum is not None:
+            interrupted = Interrupted(held.signum)
+    if interrupted is not None:
+        raise interrupted
     info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes,
                             "placement": {name: p.as_dict() for name, p in where.items()}}
     if unplaced:
