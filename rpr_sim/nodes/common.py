@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, PARENT_PID_ENV, STOP_SIGNALS, stop_with_parent
 from rpr_interfaces.topics import READY, STATUS
-from rpr_sim.model.config import ConfigError, load_yaml
+from rpr_sim.model.config import ConfigError, dds_environment, load_yaml, multi_host
 
 
 @dataclass(frozen=True)
@@ -405,6 +405,12 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         print(f"{prog}: error: the process that started it ({os.environ[PARENT_PID_ENV]}) is gone",
               file=sys.stderr)
         return EXIT_FAILED
+
+    try:  # this machine only, unless RPR_ARM_MULTI_HOST=1: set before rclpy makes the participant
+        os.environ.update(dds_environment(multi_host()))
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions

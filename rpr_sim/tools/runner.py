@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from rpr_interfaces import topics as T
 from rpr_interfaces.process import PARENT_PID_ENV
-from rpr_sim.model.config import ConfigError
+from rpr_sim.model.config import DDS_PROFILES_ENV, LOCALHOST_PROFILE, MULTI_HOST_ENV, ConfigError, dds_environment
 from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, RunFailed, hold_stop_signals, parser, run_cli
 from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
 
@@ -44,6 +44,7 @@ EPILOG = """examples:
   rpr-run --list                                      # every scenario with its description
   rpr-run --all --jobs 2                              # every figure of the report
   rpr-run demo --emit runs/demo_graph                 # params files + start.sh, to start the nodes by hand
+  rpr-run demo --multi-host --domain-id 42            # other hosts on domain 42 may join (and command the arm)
 
 exit codes: 0 ok, 1 the run failed (a node died, stalled, or lost messages), 2 bad input, 130, 143, 129
   stopped by SIGINT (Ctrl-C), SIGTERM or SIGHUP: every node stopped in order, the bag closed
@@ -87,10 +88,13 @@ def find_executable(exe: str) -> str:
         raise RunFailed(f"cannot find the entry point '{exe}' (is rpr_arm installed? try `make venv`)")
     return found
 
-#: The graph's transport is rmw_fastrtps's for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: shared memory plus
-#: UDP on 127.0.0.1. rmw_fastrtps builds those transports itself for LOCALHOST, so FASTDDS_BUILTIN_TRANSPORTS
-#: has no effect there (test_node_topics.py checks which transport the nodes use).
+#: The graph's transport: shared memory plus UDPv4 bound to 127.0.0.1, from config/dds/localhost_only.xml.
+#: LOCALHOST alone limits whom a node looks for, not whom it accepts (its UDP sockets on 0.0.0.0).
+#: rmw_fastrtps builds transports itself for LOCALHOST, so FASTDDS_BUILTIN_TRANSPORTS has no effect there
+#: (test_node_topics.py checks which transport the nodes use; test_outside_host.py that no host gets in).
 GRAPH_DISCOVERY_RANGE = "LOCALHOST"
+#: rpr-run --multi-host: the nodes look for peers by multicast on the subnet (and ROS_STATIC_PEERS)
+MULTI_HOST_DISCOVERY_RANGE = "SUBNET"
 
 
 #: --placement (Linux). Lockstep: "auto" pins the plant-controller chain to one CPU and runs it under
@@ -222,12 +226,23 @@ def place_fallback(pid: int, wanted: Placement) -> tuple[Placement | None, str]:
     return None, "it runs where the scheduler puts it"
 
 
-def child_env(domain_id: int) -> dict[str, str]:
+def child_env(domain_id: int, multi_host: bool = False) -> dict[str, str]:
+    """The environment of the graph's nodes: its domain, and by default this machine only (LOCALHOST
+    discovery, every transport bound to loopback by config/dds/localhost_only.xml). ``multi_host``
+    (rpr-run --multi-host): discovery on the subnet and every interface open (RPR_ARM_MULTI_HOST=1)."""
     env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": GRAPH_DISCOVERY_RANGE,
+    env.update({"ROS_DOMAIN_ID": str(domain_id),
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": MULTI_HOST_DISCOVERY_RANGE if multi_host else GRAPH_DISCOVERY_RANGE,
                 "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_LOCALHOST_ONLY", None)
     env.pop(PARENT_PID_ENV, None)  # only run_graph's own children stop with it
+    if multi_host:
+        env[MULTI_HOST_ENV] = "1"
+        if env.get(DDS_PROFILES_ENV, "").endswith(LOCALHOST_PROFILE):  # left by a one-host run in this process
+            env.pop(DDS_PROFILES_ENV)
+    else:
+        env.pop(MULTI_HOST_ENV, None)
+        env.update(dds_environment(False))
     return env
 
 class _Lines:
@@ -434,7 +449,8 @@ def emit_graph(sc, directory: Path, mode: str, *, scenario_arg: str, domain_id: 
 
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
-              timeout: float = 60.0, quiet: bool = False, placement: str = "auto") -> dict[str, Any]:
+              timeout: float = 60.0, quiet: bool = False, placement: str = "auto",
+              multi_host: bool = False) -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -448,11 +464,15 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     where = placement_of(nodes, mode, placement)
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
-    env = child_env(claim.domain_id)
+    env = child_env(claim.domain_id, multi_host)
     env[PARENT_PID_ENV] = str(os.getpid())  # each node stops (SIGTERM) when this process dies
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", DDS_PROFILES_ENV):  # the watcher joins as the nodes do
+        if key in env:
+            os.environ[key] = env[key]
+        else:
+            os.environ.pop(key, None)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=claim.domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     watcher = rclpy.create_node("rpr_run", context=ctx)
     status = {"text": "", "step": 0}
     watcher.create_subscription(String, T.STATUS, lambda m: status.__setitem__("text", m.data),
@@ -571,7 +591,7 @@ def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
-                 placement: str = "auto") -> dict[str, Any]:
+                 placement: str = "auto", multi_host: bool = False) -> dict[str, Any]:
     from rpr_sim.tools.scenario import load_scenario
 
     sc = load_scenario(name)
@@ -595,7 +615,8 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         progress.close()
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
-        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement)
+        info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement,
+                         multi_host=multi_host)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
@@ -659,6 +680,11 @@ def _main(argv: Sequence[str] | None) -> int:
                    help="start nothing: write the graph's params files (DIR/params/<node>.yaml, as rpr-run passes "
                         "them), DIR/start.sh (every node through its entry point, in the background, as a "
                         "launch file would) and DIR/README.txt (one node per terminal)")
+    p.add_argument("--multi-host", action="store_true",
+                   help="let nodes on other hosts join the graph: no loopback-only DDS profile, discovery on "
+                        "the subnet; every interface is open and any host on the domain can publish and "
+                        "subscribe (also commands). Default: the nodes accept traffic from this machine only. "
+                        "Nodes started by hand: RPR_ARM_MULTI_HOST=1")
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
@@ -675,6 +701,9 @@ def _main(argv: Sequence[str] | None) -> int:
     a = p.parse_args(argv)
     if a.format and not a.dry_run:
         p.error("--format needs --dry-run")
+    if a.multi_host and (a.in_process or a.all or a.dry_run or a.emit is not None):
+        p.error("--multi-host opens one node graph run: not with --in-process, --all, --dry-run or --emit "
+                "(for nodes started by hand, export RPR_ARM_MULTI_HOST=1)")
     if a.dry_run and (a.list or a.all):
         p.error("--dry-run prints one scenario's graph: give a scenario, not --list or --all")
     from rpr_sim.tools.scenario import list_scenarios
@@ -711,7 +740,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"start the graph with {a.emit.resolve() / 'start.sh'}, or one node per terminal (README.txt)")
         return EXIT_OK
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
-                        figures=not a.no_figures, placement=a.placement)
+                        figures=not a.no_figures, placement=a.placement, multi_host=a.multi_host)
     out = a.out or Path("runs") / info["scenario"]
     print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
           f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -27,6 +28,7 @@ from typing import Any
 
 import pytest
 import yaml
+from faultkit import ip
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.domain import claim_domain
@@ -392,3 +394,36 @@ def entry_points_run():
 def demo_yaml():
     """demo_yaml(directory, duration, name=..., **overrides) -> path (see demo_copy)."""
     return demo_copy
+
+
+#: the two hosts' addresses: a private /30 that exists only inside the two_hosts namespaces
+HOST_ADDR = {"a": "10.231.0.1/30", "b": "10.231.0.2/30"}
+
+
+@pytest.fixture
+def two_hosts():
+    """{"a": netns name, "b": netns name, "veth_a": host a's end, "addr_a": its address}: two hosts, as
+    two network namespaces joined by a veth pair (HOST_ADDR, a route for multicast on it), deleted
+    afterwards. Skipped, with the reason, where namespaces cannot be made."""
+    if shutil.which("ip") is None:
+        pytest.skip("cannot create network namespaces here: iproute2's `ip` is not installed")
+    tag = f"{os.getpid() % 100000}"
+    ns = {"a": f"rpr_hostA_{tag}", "b": f"rpr_hostB_{tag}"}
+    veth = {"a": f"rpra{tag}", "b": f"rprb{tag}"}
+    probe = ip("netns", "add", ns["a"], check=False)
+    if probe.returncode != 0:
+        pytest.skip(f"this machine forbids network namespaces (ip netns add: {probe.stderr.strip()})")
+    try:
+        ip("netns", "add", ns["b"])
+        ip("link", "add", veth["a"], "netns", ns["a"], "type", "veth", "peer", "name", veth["b"], "netns", ns["b"])
+        for h in ("a", "b"):
+            ip("-n", ns[h], "addr", "add", HOST_ADDR[h], "dev", veth[h])
+            ip("-n", ns[h], "link", "set", "lo", "up")
+            ip("-n", ns[h], "link", "set", veth[h], "up")
+            ip("-n", ns[h], "route", "add", "224.0.0.0/4", "dev", veth[h])
+        yield {**ns, "veth_a": veth["a"], "addr_a": HOST_ADDR["a"].split("/")[0]}
+    finally:
+        for h in ("a", "b"):
+            ip("netns", "del", ns[h], check=False)  # deletes the veth pair with it
+        left = ip("netns", "list", check=False).stdout
+        assert ns["a"] not in left and ns["b"] not in left, left

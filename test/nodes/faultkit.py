@@ -248,3 +248,12 @@ def refuse_sched_fifo(monkeypatch) -> None:
         real(pid, placement)
 
     monkeypatch.setattr(runner, "place_process", refuse_fifo)
+
+
+# --- two hosts: network namespaces joined by a veth pair (test_across_hosts.py, test_outside_host.py) ----
+ADDR = {"a": "10.231.0.1/30", "b": "10.231.0.2/30"}
+def ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    r = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30)
+    if check and r.returncode != 0:
+        raise AssertionError(f"ip {' '.join(args)} failed: {r.stderr.strip()}")
+    return r

@@ -3,12 +3,14 @@ veth pair stand for two hosts; the plant and the recorder run in one, the contro
 the environment in the other. A lockstep scenario run across them gives the same bag (joint states and
 contact wrenches bit for bit, the same message counts) as the same scenario run by rpr-run on one host.
 
-Inside the namespaces the nodes discover each other by multicast on the veth
-(ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, a route for 224.0.0.0/4 on the veth) and exchange data over UDPv4
-only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4: no shared memory between the "hosts"). The addresses are a
-private /30 (10.231.0.1, 10.231.0.2) that exists only inside the two namespaces, which the test deletes
-at the end. It needs root (CAP_SYS_ADMIN, CAP_NET_ADMIN) and iproute2; it is skipped, with the reason,
-only where the machine forbids creating network namespaces.
+Inside the namespaces the nodes run as rpr-run --multi-host starts them (RPR_ARM_MULTI_HOST=1: without
+it every node accepts traffic from its own host only, test_outside_host.py), discover each other by
+multicast on the veth (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, a route for 224.0.0.0/4 on the veth) and
+exchange data over UDPv4 only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4: no shared memory between the
+"hosts"). The addresses are a private /30 (10.231.0.1, 10.231.0.2; conftest.HOST_ADDR) that exists only
+inside the two namespaces, which the test (conftest.two_hosts) deletes at the end. It needs root
+(CAP_SYS_ADMIN, CAP_NET_ADMIN) and iproute2; it is skipped, with the reason, only where the machine
+forbids creating network namespaces.
 
 By hand (as root), the same thing:
 
@@ -18,7 +20,7 @@ By hand (as root), the same thing:
     for ns in rpr_a rpr_b; do ip -n $ns link set lo up; done
     ip -n rpr_a link set rpra up && ip -n rpr_b link set rprb up
     ip -n rpr_a route add 224.0.0.0/4 dev rpra && ip -n rpr_b route add 224.0.0.0/4 dev rprb
-    export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID=42
+    export RPR_ARM_MULTI_HOST=1 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID=42
     rpr-run <scenario> --out runs/x --no-figures     # once, to get runs/x/params/*.yaml (or write them)
     ip netns exec rpr_b .venv/bin/trajectory --ros-args --params-file runs/x/params/trajectory.yaml &
     ip netns exec rpr_b .venv/bin/environment --ros-args --params-file runs/x/params/environment.yaml &
@@ -32,8 +34,6 @@ By hand (as root), the same thing:
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import signal
 import subprocess
 from pathlib import Path
@@ -41,51 +41,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from faultkit import joint_arrays, metadata_counts, read_bag, run_tool, wait_until, write_yaml
+from faultkit import ip, joint_arrays, metadata_counts, read_bag, run_tool, wait_until, write_yaml
 
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import config_dir
 from rpr_sim.tools.runner import child_env, find_executable, graph_spec, verify_no_loss
 from rpr_sim.tools.scenario import load_scenario
 
-ADDR = {"a": "10.231.0.1/30", "b": "10.231.0.2/30"}
 HOST_A = ("plant", "recorder")  # the rest (controller, trajectory, environment) on host b
 STEP_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH, T.CONTACT_WRENCH)
-
-
-def ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    r = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30)
-    if check and r.returncode != 0:
-        raise AssertionError(f"ip {' '.join(args)} failed: {r.stderr.strip()}")
-    return r
-
-
-@pytest.fixture
-def two_hosts():
-    """{"a": netns name, "b": netns name, "veth_a": ...}: two namespaces joined by a veth pair, deleted
-    afterwards."""
-    if shutil.which("ip") is None:
-        pytest.skip("cannot create network namespaces here: iproute2's `ip` is not installed")
-    tag = f"{os.getpid() % 100000}"
-    ns = {"a": f"rpr_hostA_{tag}", "b": f"rpr_hostB_{tag}"}
-    veth = {"a": f"rpra{tag}", "b": f"rprb{tag}"}
-    probe = ip("netns", "add", ns["a"], check=False)
-    if probe.returncode != 0:
-        pytest.skip(f"this machine forbids network namespaces (ip netns add: {probe.stderr.strip()})")
-    try:
-        ip("netns", "add", ns["b"])
-        ip("link", "add", veth["a"], "netns", ns["a"], "type", "veth", "peer", "name", veth["b"], "netns", ns["b"])
-        for h in ("a", "b"):
-            ip("-n", ns[h], "addr", "add", ADDR[h], "dev", veth[h])
-            ip("-n", ns[h], "link", "set", "lo", "up")
-            ip("-n", ns[h], "link", "set", veth[h], "up")
-            ip("-n", ns[h], "route", "add", "224.0.0.0/4", "dev", veth[h])
-        yield {**ns, "veth_a": veth["a"]}
-    finally:
-        for h in ("a", "b"):
-            ip("netns", "del", ns[h], check=False)  # deletes the veth pair with it
-        left = ip("netns", "list", check=False).stdout
-        assert ns["a"] not in left and ns["b"] not in left, left
 
 
 def contact_scenario(directory: Path) -> Path:
@@ -113,8 +77,8 @@ def test_lockstep_run_across_two_network_namespaces_gives_the_one_host_bag(two_h
     out = tmp_path / "two_hosts"
     nodes = graph_spec(sc, out, "lockstep")
     assert {n.name for n in nodes} == {"plant", "recorder", "trajectory", "environment", sc.scheme}
-    env = child_env(domain_id)
-    env.update({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+    env = child_env(domain_id, multi_host=True)  # rpr-run --multi-host's: SUBNET, no loopback-only profile
+    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
     (out / "params").mkdir(parents=True)
     (out / "logs").mkdir()
     procs: dict[str, subprocess.Popen] = {}
