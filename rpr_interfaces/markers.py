@@ -13,20 +13,20 @@ Two topics (both in ``base_link``):
   from the end effector, :data:`FORCE_SCALE` m per N; below 1e-6 N the arrow is deleted.
 
 Messages are plain dicts in :mod:`rpr_interfaces.bag`'s representation (``BagWriter.write_message`` and
-``encode_cdr`` take them); :func:`encode` serialises the builders' output to CDR in about 5 µs a
-marker, byte for byte what the dynamic encoder gives in about 150 (plus the wire's padding to 4 bytes;
-test_visualization). Nodes publish those bytes (``Publisher.publish`` takes them) and core_loop writes
-the same bytes to its bag.
+``encode_cdr`` take them); :func:`encode` (the codec's :func:`rpr_interfaces.wire.marker_array_bytes`)
+serialises the builders' output to CDR in about 5 µs a marker, byte for byte what the generic encoder gives
+in about 150 (plus the wire's padding to 4 bytes; test_visualization). Nodes publish those bytes
+(``Publisher.publish`` takes them) and core_loop writes the same bytes to its bag.
 """
 
 from __future__ import annotations
 
 import math
-import struct
 from typing import Any
 
 import numpy as np
 
+from rpr_interfaces import wire as W
 from rpr_interfaces.bag import header
 from rpr_interfaces.topics import BASE_FRAME
 
@@ -147,83 +147,5 @@ def has_markers(needs) -> bool:
     return bool(set(needs) & {"joint", "cartesian", "wrench"})
 
 
-# --- CDR -------------------------------------------------------------------------------------------
-# Plain little-endian CDR as rpr_interfaces.bag writes it: alignment counts from the end of the 4-byte
-# encapsulation header, so a position p is 4-aligned when p % 4 == 0 and 8-aligned when (p - 4) % 8 == 0.
-
-_HDR = b"\x00\x01\x00\x00"
-_u32 = struct.Struct("<I").pack
-_i32x3 = struct.Struct("<iii").pack
-_time = struct.Struct("<iI").pack
-_pose_scale = struct.Struct("<10d").pack
-_rgba = struct.Struct("<4f").pack
-_xyz_d = struct.Struct("<3d").pack
-_Z = (b"", b"\0", b"\0\0", b"\0\0\0", b"\0\0\0\0", b"\0" * 5, b"\0" * 6, b"\0" * 7)
-_EMPTY_STR = b"\x01\0\0\0\0"
-_strings: dict[str, bytes] = {}
-
-
-def _string(s: str) -> bytes:
-    b = _strings.get(s)
-    if b is None:
-        e = s.encode("utf-8")
-        b = _u32(len(e) + 1) + e + b"\0"
-        if len(_strings) < 256:
-            _strings[s] = b
-    return b
-
-
-def _marker_cdr(b: bytearray, m: dict[str, Any]) -> None:
-    b += _Z[-len(b) & 3]
-    st = m["header"]["stamp"]
-    b += _time(st["sec"], st["nanosec"])
-    b += _string(m["header"]["frame_id"])
-    b += _Z[-len(b) & 3]
-    b += _string(m["ns"])
-    b += _Z[-len(b) & 3]
-    b += _i32x3(m["id"], m["type"], m["action"])
-    b += _Z[(4 - len(b)) & 7]
-    p, o, s = m["pose"]["position"], m["pose"]["orientation"], m["scale"]
-    b += _pose_scale(p["x"], p["y"], p["z"], o["x"], o["y"], o["z"], o["w"], s["x"], s["y"], s["z"])
-    c = m["color"]
-    b += _rgba(c["r"], c["g"], c["b"], c["a"])
-    b += b"\0" * 8  # lifetime (0 s: forever); 4-aligned after the 4 floats
-    b += b"\0"  # frame_locked
-    b += _Z[-len(b) & 3]
-    pts = m["points"]
-    b += _u32(len(pts))
-    if pts:
-        b += _Z[(4 - len(b)) & 7]
-        for pt in pts:
-            b += _xyz_d(pt["x"], pt["y"], pt["z"])
-    b += _Z[-len(b) & 3]
-    # colors [], texture_resource "", texture (header 0 "", format "", data []), uv_coordinates []
-    b += b"\0\0\0\0" + _EMPTY_STR
-    b += _Z[-len(b) & 3]
-    b += b"\0" * 8 + _EMPTY_STR
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR
-    b += _Z[-len(b) & 3]
-    b += b"\0\0\0\0\0\0\0\0"  # texture.data [], uv_coordinates []
-    b += _string(m["text"])
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR  # mesh_resource
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR  # mesh_file.filename
-    b += _Z[-len(b) & 3]
-    b += b"\0\0\0\0"  # mesh_file.data []
-    b += b"\0"  # mesh_use_embedded_materials
-
-
-def encode(msg: dict[str, Any]) -> bytes:
-    """CDR bytes of a MarkerArray dict made by these builders (every Marker field they set; the others
-    at their defaults), for Publisher.publish and BagWriter.write. Zero-padded to a multiple of 4 bytes,
-    as rmw_fastrtps sends (and the recorder records) it: the graph's bag and core_loop's then hold the
-    same bytes; without the padding they equal rpr_interfaces.bag.encode_cdr's."""
-    b = bytearray(_HDR)
-    markers = msg["markers"]
-    b += _u32(len(markers))
-    for m in markers:
-        _marker_cdr(b, m)
-    b += _Z[-len(b) & 3]
-    return bytes(b)
+# --- CDR: the codec's MarkerArray layout (rpr_interfaces.wire); ``encode`` is the name the nodes call ------
+encode = W.marker_array_bytes

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from rpr_interfaces.bag import encode_cdr, f64_sequences_format, header, header_and_names_bytes, stamp
+from rpr_interfaces.bag import _cdr_string, encode_cdr, f64_sequences_format, header, header_and_names_bytes, stamp
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
 
 _ZERO3 = {"x": 0.0, "y": 0.0, "z": 0.0}
@@ -353,6 +353,122 @@ class LabelledValuesBytes:
         return self._enc.block(t_ns, values) if len(labels) else self._enc.block(t_ns)
 
 
+class TransformsBytes:
+    """tf2_msgs/msg/TFMessage with fixed (parent, child) frame pairs, every transform at one stamp. Call
+    with one pose per pair: translation x, y, z and rotation x, y, z, w (7 floats)."""
+
+    def __init__(self, pairs: Sequence[tuple[str, str]]):
+        fmt, o = "<4sI", 8
+        self._frames: list[tuple[bytes, bytes]] = []
+        for parent, child in pairs:
+            fid, cid = _cdr_string(parent), _cdr_string(child)
+            self._frames.append((fid, cid))
+            fmt += "x" * (-o & 3) + "iI"
+            o += (-o & 3) + 8
+            fmt += f"{len(fid)}s"
+            o += len(fid)
+            fmt += "x" * (-o & 3) + f"{len(cid)}s"
+            o += (-o & 3) + len(cid)
+            fmt += "x" * ((4 - o) & 7) + "7d"
+            o += ((4 - o) & 7) + 56
+        self.n = len(self._frames)
+        self._pack = struct.Struct(fmt).pack
+        offsets = arg_offsets(fmt)  # header, count, then per transform: sec nsec frame child 7 doubles
+        self._stamp_offsets = [offsets[2 + 11 * i] for i in range(self.n)]
+        self._pose_offsets = [offsets[6 + 11 * i] for i in range(self.n)]
+
+    def __call__(self, t_ns: int, poses: Sequence[Sequence[float]]) -> bytes:
+        if len(poses) != self.n:
+            raise ValueError(f"TFMessage: expected {self.n} poses, got {len(poses)}")
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        args: list[Any] = [_CDR_HEADER, self.n]
+        for (fid, cid), pose in zip(self._frames, poses, strict=True):
+            args += (sec, nsec, fid, cid)
+            args += pose
+        return self._pack(*args)
+
+    def block(self, t_ns: np.ndarray, poses: Any) -> np.ndarray:
+        """B messages at once (see "blocks" above): ``poses`` is (B, n, 7)."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.shape != (len(t_ns), self.n, 7):
+            raise ValueError(f"TFMessage: expected poses of shape {(len(t_ns), self.n, 7)}, got {poses.shape}")
+        buf = template_rows(self(0, [(0.0,) * 7] * self.n), len(t_ns))
+        for i, (at_stamp, at_pose) in enumerate(zip(self._stamp_offsets, self._pose_offsets, strict=True)):
+            put_stamps(buf, at_stamp, t_ns)
+            put_doubles(buf, at_pose, poses[:, i, :], 7)
+        return buf
+
+
+# --- markers: visualization_msgs/msg/MarkerArray of rpr_interfaces.markers' builders ------------------
+# Every Marker field the builders set, the others at their defaults; about 5 µs a marker, byte for byte the
+# generic encoder's (about 150 µs), plus the wire's zero padding to a multiple of 4 bytes (test_visualization).
+
+_i32x3 = struct.Struct("<iii").pack
+_time = struct.Struct("<iI").pack
+_pose_scale = struct.Struct("<10d").pack
+_rgba = struct.Struct("<4f").pack
+_xyz_d = struct.Struct("<3d").pack
+_u32 = struct.Struct("<I").pack
+_Z = (b"", b"\0", b"\0\0", b"\0\0\0", b"\0\0\0\0", b"\0" * 5, b"\0" * 6, b"\0" * 7)
+_EMPTY_STR = b"\x01\0\0\0\0"
+
+
+def _marker_cdr(b: bytearray, m: dict[str, Any]) -> None:
+    b += _Z[-len(b) & 3]
+    st = m["header"]["stamp"]
+    b += _time(st["sec"], st["nanosec"])
+    b += _cdr_string(m["header"]["frame_id"])
+    b += _Z[-len(b) & 3]
+    b += _cdr_string(m["ns"])
+    b += _Z[-len(b) & 3]
+    b += _i32x3(m["id"], m["type"], m["action"])
+    b += _Z[(4 - len(b)) & 7]
+    p, o, s = m["pose"]["position"], m["pose"]["orientation"], m["scale"]
+    b += _pose_scale(p["x"], p["y"], p["z"], o["x"], o["y"], o["z"], o["w"], s["x"], s["y"], s["z"])
+    c = m["color"]
+    b += _rgba(c["r"], c["g"], c["b"], c["a"])
+    b += b"\0" * 8  # lifetime (0 s: forever); 4-aligned after the 4 floats
+    b += b"\0"  # frame_locked
+    b += _Z[-len(b) & 3]
+    pts = m["points"]
+    b += _u32(len(pts))
+    if pts:
+        b += _Z[(4 - len(b)) & 7]
+        for pt in pts:
+            b += _xyz_d(pt["x"], pt["y"], pt["z"])
+    b += _Z[-len(b) & 3]
+    # colors [], texture_resource "", texture (header 0 "", format "", data []), uv_coordinates []
+    b += b"\0\0\0\0" + _EMPTY_STR
+    b += _Z[-len(b) & 3]
+    b += b"\0" * 8 + _EMPTY_STR
+    b += _Z[-len(b) & 3]
+    b += _EMPTY_STR
+    b += _Z[-len(b) & 3]
+    b += b"\0\0\0\0\0\0\0\0"  # texture.data [], uv_coordinates []
+    b += _cdr_string(m["text"])
+    b += _Z[-len(b) & 3]
+    b += _EMPTY_STR  # mesh_resource
+    b += _Z[-len(b) & 3]
+    b += _EMPTY_STR  # mesh_file.filename
+    b += _Z[-len(b) & 3]
+    b += b"\0\0\0\0"  # mesh_file.data []
+    b += b"\0"  # mesh_use_embedded_materials
+
+
+def marker_array_bytes(msg: dict[str, Any]) -> bytes:
+    """CDR bytes of a MarkerArray dict made by rpr_interfaces.markers' builders, for Publisher.publish and
+    BagWriter.write. Zero-padded to a multiple of 4 bytes, as rmw_fastrtps sends (and the recorder records)
+    it: the graph's bag and core_loop's then hold the same bytes; without the padding they equal
+    encode(MARKER_ARRAY_TYPE, msg)."""
+    b = bytearray(_CDR_HEADER)
+    markers = msg["markers"]
+    b += _u32(len(markers))
+    for m in markers:
+        _marker_cdr(b, m)
+    b += _Z[-len(b) & 3]
+    return bytes(b)
+
+
 # --- reading: the hot inputs straight from the CDR bytes of a raw subscription --------------------
 # rclpy's deserialisation builds a message object (about 16 µs for a JointState); these read the few
 # fields a node needs with struct (2-4 µs). Little-endian plain CDR only; a truncated or malformed
@@ -454,6 +570,71 @@ def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[tuple[tuple
         return t, names, points
     except (struct.error, UnicodeDecodeError, IndexError, ValueError) as exc:
         raise ValueError(f"JointTrajectory CDR: malformed ({len(data)} bytes: {exc})") from None
+
+
+def _position_count_at(data: bytes) -> int:
+    """The offset of the position count in a little-endian JointState CDR buffer: past the stamp, the
+    frame_id and the names (each a u32 length and its bytes, 4-aligned)."""
+    o = 12
+    o += 4 + _u32_at(data, o)[0]  # frame_id
+    o += -o & 3
+    n_names = _u32_at(data, o)[0]
+    o += 4
+    for _ in range(n_names):
+        o += -o & 3
+        o += 4 + _u32_at(data, o)[0]
+    return o + (-o & 3)
+
+
+def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
+    """(header stamp in ns, position) of a CDR ``sensor_msgs/msg/JointState`` (little endian), reading
+    only the header, the names' lengths and the positions. Raises ValueError on a malformed buffer."""
+    try:
+        if data[1] != 1:
+            raise ValueError("JointState CDR: only little-endian plain CDR is supported")
+        sec, nsec = _stamp_at(data, 4)
+        o = _position_count_at(data)
+        n = _u32_at(data, o)[0]
+        o += 4
+        if not n:
+            return sec * NS_PER_S + nsec, ()
+        o += (4 - o) & 7
+        unpack = _doubles_at.get(n)
+        if unpack is None:
+            unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from
+        return sec * NS_PER_S + nsec, unpack(data, o)
+    except (struct.error, IndexError):
+        raise ValueError(f"JointState CDR: truncated buffer ({len(data)} bytes)") from None
+
+
+class JointStateReader:
+    """:func:`joint_positions` with a fast path for a stream of JointStates of one publisher: while the
+    bytes between the stamp and the positions (frame_id, names) repeat, one struct call reads the stamp
+    and the positions (about 0.5 µs instead of 2-3)."""
+
+    def __init__(self) -> None:
+        self._prefix: bytes | None = None
+        self._unpack: Any = None
+        self._n = -1
+
+    def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]]:
+        pre = self._prefix
+        if pre is not None and data.startswith(pre, 12) and len(data) >= self._size:
+            vals = self._unpack(data, 0)
+            if vals[2] == self._n:
+                return vals[0] * NS_PER_S + vals[1], vals[3:]
+        t_ns, q = joint_positions(data)
+        self._learn(data, len(q))
+        return t_ns, q
+
+    def _learn(self, data: bytes, n: int) -> None:
+        o = _position_count_at(data)
+        self._prefix = bytes(data[12:o])
+        pad = (4 - (o + 4)) & 7 if n else 0
+        fmt = f"<4xiI{o - 12}xI{pad}x{n}d"
+        self._unpack = struct.Struct(fmt).unpack_from
+        self._size = struct.calcsize(fmt)
+        self._n = n
 
 
 class FixedLayoutReader:

@@ -21,10 +21,11 @@ from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_interfaces.bag import encode_cdr, read_bag
+from rpr_interfaces.wire import JointStateReader, joint_positions
 from rpr_sim.model import load_robot
 from rpr_sim.model.config import config_dir
 from rpr_sim.model.urdf import urdf_from_robot
-from rpr_sim.nodes.tf import TF_TYPE, JointStateReader, joint_positions
+from rpr_sim.nodes.tf import TF_TYPE
 from rpr_sim.world.contact import PlaneContact
 
 TS = get_typestore(Stores.ROS2_JAZZY)

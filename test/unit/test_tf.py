@@ -14,8 +14,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from rpr_interfaces import topics as T
 from rpr_interfaces.bag import encode_cdr
+from rpr_interfaces.wire import JointStateReader, joint_positions
 from rpr_sim.model import load_robot
-from rpr_sim.nodes.tf import TF_TYPE, JointStateReader, TfTree, joint_positions, kinematic_chain
+from rpr_sim.nodes.tf import TF_TYPE, TfTree, kinematic_chain
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 ROBOTS = ["rpr", "pendulum"]
