@@ -70,7 +70,7 @@ def read_records(mcap_file: Path) -> list[tuple[str, int, int, int, bytes]]:
 def load_source(mcap_file: Path) -> Source:
     from mcap.reader import make_reader
 
-    from rpr_interfaces.bag import decode_cdr
+    from rpr_interfaces.wire import decode
 
     topics, records, dicts = [], [], []
     with open(mcap_file, "rb") as f:
@@ -84,7 +84,7 @@ def load_source(mcap_file: Path) -> Source:
         metadata = {r.name: dict(r.metadata) for r in reader.iter_metadata()}
     types = {t: ty for t, ty, _, _ in topics}
     for topic, _, _, _, data in records:
-        dicts.append(_plain(decode_cdr(types[topic], data)))
+        dicts.append(_plain(decode(types[topic], data)))
     return Source(topics, records, dicts, metadata, mcap_file.stat().st_size)
 
 
@@ -262,7 +262,7 @@ def encoders(src: Source) -> dict[str, dict[str, tuple[Any, Any, list[Any]]]]:
     it, the type's messages); groups: the types with a hand-written encoder (FAST_TYPES) and the others."""
     _, serialize_dynamic = mcap_dynamic()
 
-    from rpr_interfaces.bag import FAST_TYPES, _encoder
+    from rpr_interfaces.wire import FAST_TYPES, encoder
 
     texts = {ty: text for _, ty, text, _ in src.topics}
     types = {t: ty for t, ty, _, _ in src.topics}
@@ -271,7 +271,7 @@ def encoders(src: Source) -> dict[str, dict[str, tuple[Any, Any, list[Any]]]]:
         msgs.setdefault(types[rec[0]], []).append(m)
     out: dict[str, dict[str, tuple[Any, Any, list[Any]]]] = {"fast": {}, "other": {}}
     for ty, ms in msgs.items():
-        out["fast" if ty in FAST_TYPES else "other"][ty] = (_encoder(ty), serialize_dynamic(ty, texts[ty])[ty], ms)
+        out["fast" if ty in FAST_TYPES else "other"][ty] = (encoder(ty), serialize_dynamic(ty, texts[ty])[ty], ms)
     return out
 
 

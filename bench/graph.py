@@ -57,8 +57,8 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 def _templates() -> dict[str, tuple[str, bytes]]:
     """topic -> (type, CDR bytes) with the sizes the real graph publishes (3 joints, real names)."""
-    from rpr_interfaces.bag import encode_cdr, header
     from rpr_interfaces.topics import BASE_FRAME
+    from rpr_interfaces.wire import encode, header
 
     names = ["joint1", "joint2", "joint3"]
     q = [0.1234567, 0.1500001, -0.2345678]
@@ -90,7 +90,7 @@ def _templates() -> dict[str, tuple[str, bytes]]:
         "/bench/tick": ("sensor_msgs/msg/JointState",
                         {"header": bare, "name": names, "position": q, "velocity": q, "effort": q}),
     }
-    return {topic: (type_name, bytes(encode_cdr(type_name, m))) for topic, (type_name, m) in msgs.items()}
+    return {topic: (type_name, bytes(encode(type_name, m))) for topic, (type_name, m) in msgs.items()}
 
 
 def _stamped(template: bytes, k: int) -> bytes:

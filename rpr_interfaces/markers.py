@@ -12,8 +12,8 @@ Two topics (both in ``base_link``):
   and the measured force h_e (/ee_wrench: what the end effector exerts on the environment) as an ARROW
   from the end effector, :data:`FORCE_SCALE` m per N; below 1e-6 N the arrow is deleted.
 
-Messages are plain dicts in :mod:`rpr_interfaces.bag`'s representation (``BagWriter.write_message`` and
-``encode_cdr`` take them); :func:`encode` (the codec's :func:`rpr_interfaces.wire.marker_array_bytes`)
+Messages are plain dicts in :mod:`rpr_interfaces.wire`'s representation (``BagWriter.write_message`` and
+``wire.encode`` take them); :func:`encode` (the codec's :func:`rpr_interfaces.wire.marker_array_bytes`)
 serialises the builders' output to CDR in about 5 µs a marker, byte for byte what the generic encoder gives
 in about 150 (plus the wire's padding to 4 bytes; test_visualization). Nodes publish those bytes
 (``Publisher.publish`` takes them) and core_loop writes the same bytes to its bag.
@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from rpr_interfaces import wire as W
-from rpr_interfaces.bag import header
 from rpr_interfaces.topics import BASE_FRAME
 
 __all__ = [
@@ -85,7 +84,7 @@ def marker(ns: str, id: int, type: int, t_ns: int = 0, *, position=(0.0, 0.0, 0.
     """One visualization_msgs/Marker dict (lifetime 0: it stays until replaced or deleted)."""
     x, y, z, w = (float(v) for v in orientation)
     return {
-        "header": header(t_ns, frame_id),
+        "header": W.header(t_ns, frame_id),
         "ns": ns, "id": int(id), "type": int(type), "action": int(action),
         "pose": {"position": _xyz(position), "orientation": {"x": x, "y": y, "z": z, "w": w}},
         "scale": _xyz(scale),

@@ -18,7 +18,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rpr_interfaces.bag import qos_profile_yaml
+import yaml
+
+_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE as rosbag2 writes it
+
+
+def qos_profile_yaml(
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    history: str = "unknown",
+    depth: int = 0,
+) -> str:
+    """One offered QoS profile in the YAML form rosbag2 (metadata v9) stores per topic.
+
+    The default is what the rosbag2 recorder sees for an ordinary rclpy/rclcpp publisher
+    (history and depth are not visible through discovery, hence ``unknown``/``0``). Use
+    ``durability="transient_local"`` for latched topics such as ``/tf_static``.
+    """
+    profile = {
+        "history": history,
+        "depth": int(depth),
+        "reliability": reliability,
+        "durability": durability,
+        "deadline": dict(_INFINITE),
+        "lifespan": dict(_INFINITE),
+        "liveliness": "automatic",
+        "liveliness_lease_duration": dict(_INFINITE),
+        "avoid_ros_namespace_conventions": False,
+    }
+    return yaml.safe_dump([profile], sort_keys=False, default_flow_style=False)
+
 
 #: The conditions a row of TOPICS may name (``when``), each true or false for one run (rpr_sim.tools.plan
 #: evaluates them from the scenario, without building the plant).
@@ -152,7 +181,7 @@ LATCHED_QOS = QosSpec(depth=100, transient_local=True)
 
 def offered_qos_yaml(spec: QosSpec = DATA_QOS) -> str:
     """The offered_qos_profiles text rosbag2 writes in metadata.yaml for a publisher with this QoS
-    (the YAML itself is bag.qos_profile_yaml's)."""
+    (the YAML itself is qos_profile_yaml's)."""
     return qos_profile_yaml(reliability="reliable" if spec.reliable else "best_effort",
                             durability="transient_local" if spec.transient_local else "volatile",
                             history="keep_last", depth=spec.depth)

@@ -1,23 +1,305 @@
-"""The graph's messages as plain dicts and CDR bytes (pure: no rclpy).
+"""The codec: every CDR encoder and decoder of the project, and the graph's messages as plain dicts (pure:
+no rclpy).
 
-One builder per message the graph publishes. Nodes publish ``encode(type, dict)`` bytes straight to
-rclpy (``Publisher.publish`` takes serialised bytes), which skips building an rclpy message and its
-C conversion (about 30 µs a message); ``core_loop`` writes the same dicts to its bag. So the node
-graph and the in-process run produce byte-identical messages.
+Why here: wire.py already held the hot messages' fixed layouts, their blocks and their fast readers, and the
+nodes import it as ``W``; the generic path (message definitions, the dict encoders, mcap_ros2's dynamic
+encoder and decoder) moved in from rpr_interfaces.bag, which keeps the rosbag2/MCAP container and calls this
+module. "wire": the bytes rmw_fastrtps puts on the wire, which the bags store unchanged.
+
+Two paths, one per kind of message:
+
+* **hot layouts**, one object per type whose strings (frames, names, labels) and vector lengths are fixed in
+  a run: ``layout(t_ns, ...)`` gives one message (one struct.pack, about 1-2 µs), ``layout.block(t_ns, ...)``
+  B messages as a (B, size) uint8 array (core_loop's step_recorder), ``layout.reader()`` or the
+  ``*_reader`` functions the fast reader of what it writes. Clock (:func:`clock_bytes`), JointState
+  (:class:`JointStateBytes`, :class:`LabelledValuesBytes`), PoseStamped (:class:`PoseBytes`), TwistStamped
+  and WrenchStamped (:class:`SixBytes`), JointTrajectory (:class:`JointReferenceBytes`), TFMessage
+  (:class:`TransformsBytes`) and MarkerArray (:func:`marker_array_bytes`, with the wire's padding).
+* **the generic path** for everything else (diagnostics, markers' dicts, refusals, /robot_description,
+  bags written from dicts): :func:`encode` takes a message dict of any type and :func:`decode` gives back a
+  message object. A dict of a hot type goes to its layout (so the bytes are the layout's); a few more types
+  have a hand-written dict encoder (:data:`FAST_TYPES`); the rest go through mcap_ros2's dynamic encoder,
+  built from the type's definition (:func:`message_definition`).
+
+Message representation for :func:`encode` (and ``BagWriter.write_message``):
+
+* a message is a ``dict`` keyed by the ROS field names; missing fields take the ``.msg`` default
+  (0, "", empty array, ``w = 1`` for quaternions). Objects with those attributes (rclpy messages,
+  the decoded messages of ``read_bag``, ``SimpleNamespace``) are accepted too.
+* ``builtin_interfaces/Time`` and ``Duration`` fields: ``{"sec": int, "nanosec": int}`` or a plain
+  ``int`` of nanoseconds (see :func:`stamp`). ``std_msgs/Header``: ``{"stamp": ..., "frame_id": str}``
+  (see :func:`header`).
+* ``geometry_msgs`` ``Vector3`` / ``Point`` / ``Quaternion``: a dict ``{"x", "y", "z"[, "w"]}`` or a
+  sequence ``(x, y, z[, w])``.
+* arrays of numbers: list, tuple, ``array.array`` or 1-D numpy array; arrays of messages: lists of
+  dicts; strings: ``str`` (UTF-8 encoded); ``byte``/``uint8`` scalars: ``int`` (or 1-byte ``bytes``).
+
+Every encoder writes little-endian plain CDR with zero padding: the bytes rmw_fastrtps puts on the wire
+for the same values, except that FastCDR leaves padding bytes uninitialised. Note that
+``rclpy.serialization.serialize_message`` also appends the unused tail of its size estimate (8 bytes
+for a JointState); rosbags rejects such buffers, so store raw subscription data or these encoders'
+output, not serialize_message output. Nodes publish these bytes straight to rclpy
+(``Publisher.publish`` takes serialised bytes), which skips building an rclpy message and its C
+conversion (about 30 µs a message); core_loop writes the same bytes to its bag, so the node graph and
+the in-process run produce byte-identical messages.
 """
 
 from __future__ import annotations
 
+import array
+import json
 import operator
+import os
 import re
 import struct
-from collections.abc import Sequence
+import sys
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rpr_interfaces.bag import _cdr_string, encode_cdr, f64_sequences_format, header, header_and_names_bytes, stamp
 from rpr_interfaces.topics import BASE_FRAME, NS_PER_S
+
+_SEPARATOR = "=" * 80
+
+# --------------------------------------------------------------------------------------------------
+# Message definitions
+# --------------------------------------------------------------------------------------------------
+
+PRIMITIVE_TYPES = frozenset(
+    {
+        "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+        "int32", "uint32", "int64", "uint64", "string", "wstring",
+    }
+)  # fmt: skip
+
+_BUILTIN_DEFINITIONS = {
+    # tf2_msgs is not among the installed wheels; its definition is one line.
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+}
+
+_lock = threading.RLock()
+_registered: dict[str, str] = dict(_BUILTIN_DEFINITIONS)
+_text_cache: dict[str, str] = {}
+_full_cache: dict[str, str] = {}
+_fields_cache: dict[str, list[_Field]] = {}
+_hash_cache: dict[str, str] = {}
+_dynamic_encoders: dict[str, Callable[[Any], bytes]] = {}
+_dynamic_decoders: dict[str, Callable[[bytes], Any]] = {}
+
+
+def normalize_type(type_name: str) -> str:
+    """``pkg/Type`` or ``pkg/msg/Type`` -> ``pkg/msg/Type``."""
+    parts = type_name.strip().split("/")
+    if len(parts) == 2 and all(parts):
+        return f"{parts[0]}/msg/{parts[1]}"
+    if len(parts) == 3 and all(parts):
+        return type_name.strip()
+    raise ValueError(f"message type {type_name!r} is not of the form pkg/msg/Type")
+
+
+def _search_prefixes() -> list[Path]:
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(Path(sys.prefix))
+    seen: list[Path] = []
+    for p in prefixes:
+        if p not in seen:
+            seen.append(p)
+    return seen
+
+
+def _find_share_file(type_name: str, suffix: str) -> Path | None:
+    pkg, kind, name = type_name.split("/")
+    for prefix in _search_prefixes():
+        candidate = prefix / "share" / pkg / kind / f"{name}{suffix}"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def register_definition(type_name: str, text: str) -> None:
+    """Make the ``.msg`` text of a type that is not installed known (its dependencies are resolved
+    like installed ones). Replaces an earlier registration and clears the caches."""
+    name = normalize_type(type_name)
+    if not isinstance(text, str):
+        raise TypeError("definition text must be a str")
+    with _lock:
+        _registered[name] = text
+        _text_cache.clear()
+        _full_cache.clear()
+        _fields_cache.clear()
+        _dynamic_encoders.clear()
+        _dynamic_decoders.clear()
+
+
+def _msg_text(type_name: str) -> str:
+    """The ``.msg`` text of one type (no dependencies)."""
+    name = normalize_type(type_name)
+    text = _text_cache.get(name)
+    if text is not None:
+        return text
+    with _lock:
+        if name in _registered:
+            text = _registered[name]
+        else:
+            path = _find_share_file(name, ".msg")
+            if path is None:
+                where = ", ".join(str(p / "share") for p in _search_prefixes())
+                raise LookupError(
+                    f"no definition for {name}: {name.split('/')[0]}/msg/{name.split('/')[2]}.msg "
+                    f"is not under {where}; register it with rpr_interfaces.wire.register_definition()"
+                )
+            text = path.read_text(encoding="utf-8")
+        _text_cache[name] = text
+        return text
+
+
+@dataclass(frozen=True)
+class _Field:
+    name: str
+    type: str  # a primitive name, or pkg/msg/Type
+    is_array: bool
+    array_size: int | None  # fixed size, None for unbounded/bounded sequences
+    ref: str  # the type as written in the .msg, qualified with the package ("std_msgs/Header")
+
+    @property
+    def primitive(self) -> bool:
+        return self.type in PRIMITIVE_TYPES
+
+
+def _parse_fields(text: str, package: str) -> list[_Field]:
+    """Non-constant fields of a ``.msg`` text."""
+    fields: list[_Field] = []
+    for raw in text.splitlines():
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.split(None, 2)
+        if len(parts) < 2:
+            continue
+        type_tok, name_tok = parts[0], parts[1].split("#", 1)[0]
+        if "=" in name_tok or (len(parts) > 2 and parts[2].startswith("=")):
+            continue  # constant
+        is_array, size = False, None
+        if "[" in type_tok:
+            type_tok, _, dims = type_tok.partition("[")
+            is_array = True
+            dims = dims.rstrip("]")
+            if dims and not dims.startswith("<="):
+                size = int(dims)
+        if "<=" in type_tok:  # bounded string
+            type_tok = type_tok.split("<=", 1)[0]
+        if type_tok in PRIMITIVE_TYPES:
+            fields.append(_Field(name_tok, type_tok, is_array, size, type_tok))
+        else:
+            ref = type_tok if "/" in type_tok else f"{package}/{type_tok}"
+            fields.append(_Field(name_tok, normalize_type(ref), is_array, size, ref))
+    return fields
+
+
+def _fields(type_name: str) -> list[_Field]:
+    name = normalize_type(type_name)
+    cached = _fields_cache.get(name)
+    if cached is None:
+        cached = _parse_fields(_msg_text(name), name.split("/")[0])
+        _fields_cache[name] = cached
+    return cached
+
+
+def message_definition(type_name: str) -> str:
+    """The complete ``ros2msg`` schema text of a message type, as rosbag2 writes it into MCAP.
+
+    The type's ``.msg`` text, then each dependency once (depth first, in sorted order per level),
+    each after a line of 80 ``=`` and a line ``MSG: <type>``. Like rosbag2, a dependency is named
+    the way the field refers to it, qualified with the package (``std_msgs/Header``,
+    ``builtin_interfaces/Time``): PlotJuggler looks nested types up by exactly that name.
+    """
+    name = normalize_type(type_name)
+    cached = _full_cache.get(name)
+    if cached is not None:
+        return cached
+    with _lock:
+        seen: set[str] = set()
+
+        def append(type_: str, depth: int) -> str:
+            if depth > 50:
+                raise RuntimeError(f"message definition of {name} is recursive")
+            out = _msg_text(type_)
+            deps = sorted({f.ref for f in _fields(type_) if not f.primitive})
+            for ref in deps:
+                key = normalize_type(ref)
+                if key in seen:
+                    continue
+                seen.add(key)
+                out += f"\n{_SEPARATOR}\nMSG: {ref}\n" + append(key, depth + 1)
+            return out
+
+        seen.add(name)
+        text = append(name, 0)
+        _full_cache[name] = text
+        return text
+
+
+def type_description_hash(type_name: str) -> str:
+    """The ``RIHS01_...`` type hash from the installed ``<Type>.json`` type description, or ""."""
+    name = normalize_type(type_name)
+    cached = _hash_cache.get(name)
+    if cached is not None:
+        return cached
+    result = ""
+    path = _find_share_file(name, ".json")
+    if path is not None:
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            for entry in data.get("type_hashes", []):
+                if entry.get("type_name") == name:
+                    result = str(entry.get("hash_string", ""))
+                    break
+        except (OSError, ValueError, AttributeError):
+            result = ""
+    _hash_cache[name] = result
+    return result
+
+
+# --------------------------------------------------------------------------------------------------
+# Plain-Python message helpers
+# --------------------------------------------------------------------------------------------------
+
+
+def stamp(t_ns: int) -> dict[str, int]:
+    """A ``builtin_interfaces/Time`` dict from integer nanoseconds."""
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    return {"sec": sec, "nanosec": nanosec}
+
+
+def header(t_ns: int, frame_id: str) -> dict[str, Any]:
+    """A ``std_msgs/Header`` dict. The frame has no default: a stamped pose, twist or wrench names its
+    frame (``base_link``), a JointState, a trajectory or a diagnostics array leaves it empty (ROS
+    convention), and each caller says which."""
+    return {"stamp": stamp(t_ns), "frame_id": frame_id}
+
+
+def _todict(obj: Any) -> dict[str, Any]:
+    """Shallow conversion of a message-like object to a dict of its fields."""
+    if obj is None:
+        return {}
+    if type(obj) is dict:
+        return obj
+    if isinstance(obj, Mapping):
+        return dict(obj)
+    get_fields = getattr(obj, "get_fields_and_field_types", None)  # rclpy message
+    if get_fields is not None:
+        return {k: getattr(obj, k) for k in get_fields()}
+    slots = getattr(type(obj), "__slots__", None)
+    if slots:
+        return {k: getattr(obj, k) for k in slots if hasattr(obj, k)}
+    if hasattr(obj, "__dict__"):
+        return {k: v for k, v in vars(obj).items() if not k.startswith("_")}
+    raise TypeError(f"cannot use {type(obj).__name__} as a message (give a dict of fields)")
+
 
 _ZERO3 = {"x": 0.0, "y": 0.0, "z": 0.0}
 
@@ -84,9 +366,206 @@ TYPES = {
 }
 
 
-def encode(type_name: str, msg: dict[str, Any]) -> bytes:
-    """CDR bytes (with the encapsulation header) ready for Publisher.publish or a bag."""
-    return encode_cdr(type_name, msg)
+# --------------------------------------------------------------------------------------------------
+# Fast CDR encoders (little endian, plain CDR as rmw_fastrtps writes it)
+# --------------------------------------------------------------------------------------------------
+# Alignment is relative to the end of the 4-byte encapsulation header. The buffers below start with
+# that header, so a position p is n-aligned when (p - 4) % n == 0: for n <= 4 that is p % n == 0,
+# for 8 the padding is (4 - p) & 7. Sequences write a uint32 count; an empty sequence adds no
+# padding for its (absent) elements.
+
+_CDR_HEADER = b"\x00\x01\x00\x00"
+_ZEROS = (b"", b"\0", b"\0\0", b"\0\0\0", b"\0\0\0\0", b"\0" * 5, b"\0" * 6, b"\0" * 7)
+_p_u32 = struct.Struct("<I").pack
+_p_time = struct.Struct("<iI").pack
+_p_6d = struct.Struct("<6d").pack
+_p_7d = struct.Struct("<7d").pack
+_p_level = struct.Struct("<B").pack
+_LITTLE = sys.byteorder == "little"
+
+_f64_packers: dict[int, Callable[..., bytes]] = {}
+_str_cache: dict[str, bytes] = {}
+_STR_CACHE_MAX = 4096
+
+
+def _f64_packer(n: int) -> Callable[..., bytes]:
+    p = _f64_packers.get(n)
+    if p is None:
+        p = _f64_packers[n] = struct.Struct(f"<{n}d").pack
+    return p
+
+
+def _cdr_string(s: str) -> bytes:
+    """uint32 length (with the terminating NUL) + UTF-8 bytes + NUL. Cached: names repeat."""
+    b = _str_cache.get(s)
+    if b is None:
+        if not isinstance(s, str):
+            raise TypeError(f"expected str for a string field, got {type(s).__name__}")
+        e = s.encode("utf-8")
+        b = _p_u32(len(e) + 1) + e + b"\0"
+        if len(_str_cache) >= _STR_CACHE_MAX:
+            _str_cache.clear()
+        _str_cache[s] = b
+    return b
+
+
+def _time_pair(t: Any) -> tuple[int, int]:
+    """(sec, nanosec) of a Time/Duration given as int nanoseconds, dict or object."""
+    if t is None:
+        return 0, 0
+    tt = type(t)
+    if tt is int:
+        return divmod(t, 1_000_000_000)
+    if tt is dict:
+        return t.get("sec", 0), t.get("nanosec", 0)
+    if hasattr(t, "sec"):
+        return t.sec, t.nanosec
+    return divmod(operator.index(t), 1_000_000_000)  # numpy integers
+
+
+def _put_header(b: bytearray, h: Any) -> None:
+    # Always the first field of the hot types: the buffer is 4-aligned here.
+    sec, nsec, fid = _header_parts(h)
+    b += _p_time(sec, nsec)
+    b += fid
+
+
+def _align4(b: bytearray) -> None:
+    """Pad the buffer to the next 4-byte boundary (CDR offsets count from after the 4-byte header)."""
+    pad = -len(b) & 3
+    if pad:
+        b += _ZEROS[pad]
+
+
+def _put_string(b: bytearray, s: str) -> None:
+    _align4(b)
+    b += _cdr_string(s)
+
+
+def _put_strings(b: bytearray, seq: Any) -> None:
+    _align4(b)
+    b += _p_u32(len(seq))
+    for s in seq:
+        _align4(b)
+        b += _cdr_string(s)
+
+
+def _f64_bytes(v: Any, n: int) -> bytes:
+    if type(v) is list or type(v) is tuple:
+        return _f64_packer(n)(*v)
+    dtype = getattr(v, "dtype", None)
+    if dtype is not None and dtype.str == "<f8" and getattr(v, "ndim", 1) == 1:
+        return v.tobytes()
+    if _LITTLE and type(v) is array.array and v.typecode == "d":
+        return v.tobytes()
+    return _f64_packer(n)(*v)
+
+
+def _put_f64s(b: bytearray, v: Any) -> None:
+    _align4(b)
+    if v is None:
+        b += b"\0\0\0\0"
+        return
+    n = len(v)
+    b += _p_u32(n)
+    if n:
+        pad = (4 - len(b)) & 7
+        if pad:
+            b += _ZEROS[pad]
+        b += _f64_bytes(v, n)
+
+
+def _put_u32(b: bytearray, x: int) -> None:
+    _align4(b)
+    b += _p_u32(x)
+
+
+def _put_duration(b: bytearray, t: Any) -> None:
+    _align4(b)
+    b += _p_time(*_time_pair(t))
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    if v is None:
+        return 0.0, 0.0, 0.0
+    if type(v) is dict:
+        return v.get("x", 0.0), v.get("y", 0.0), v.get("z", 0.0)
+    if hasattr(v, "x"):
+        return v.x, v.y, v.z
+    x, y, z = v
+    return x, y, z
+
+
+def _xyzw(v: Any) -> tuple[float, float, float, float]:
+    if v is None:
+        return 0.0, 0.0, 0.0, 1.0
+    if type(v) is dict:
+        return v.get("x", 0.0), v.get("y", 0.0), v.get("z", 0.0), v.get("w", 1.0)
+    if hasattr(v, "x"):
+        return v.x, v.y, v.z, v.w
+    x, y, z, w = v
+    return x, y, z, w
+
+
+def _pair_fields(v: Any, a: str, b_: str) -> tuple[Any, Any]:
+    if v is None:
+        return None, None
+    if type(v) is not dict:
+        v = _todict(v)
+    return v.get(a), v.get(b_)
+
+
+def _align8(b: bytearray) -> None:
+    pad = (4 - len(b)) & 7
+    if pad:
+        b += _ZEROS[pad]
+
+
+def _header_parts(h: Any) -> tuple[int, int, bytes]:
+    """(sec, nanosec, CDR string of frame_id) of a Header in any accepted form."""
+    if h is None:
+        return 0, 0, _EMPTY_STRING
+    if type(h) is not dict:
+        h = _todict(h)
+    st = h.get("stamp")
+    if type(st) is dict:
+        sec, nsec = st.get("sec", 0), st.get("nanosec", 0)
+    else:
+        sec, nsec = _time_pair(st)
+    return sec, nsec, _cdr_string(h.get("frame_id", ""))
+
+
+
+_EMPTY_STRING = b"\x01\0\0\0\0"
+
+
+
+def f64_sequences_format(offset: int, counts: Sequence[int]) -> tuple[str, int]:
+    """The struct format (no byte order) of consecutive float64 sequences, each a uint32 count and its
+    doubles, starting at an absolute buffer offset (CDR header included), with the CDR alignment
+    padding as pad bytes; and the offset after them. Pack it with (count, *values) per sequence."""
+    fmt = ""
+    o = offset
+    for n in counts:
+        pad = -o & 3
+        fmt += "x" * pad + "I"
+        o += pad + 4
+        if n:
+            pad = (4 - o) & 7
+            fmt += "x" * pad + f"{n}d"
+            o += pad + 8 * n
+    return fmt, o
+
+
+def header_and_names_bytes(frame_id: str, names: Sequence[str]) -> bytes:
+    """The CDR bytes after a Header's stamp: its frame_id, then a string sequence (JointState.name,
+    JointTrajectory.joint_names), as they sit at buffer offset 12."""
+    b = bytearray(_CDR_HEADER)
+    b += b"\0" * 8
+    b += _cdr_string(frame_id)
+    _put_strings(b, names)
+    return bytes(b[12:])
+
 
 
 # --- fixed layouts: the hot messages as one struct.pack ------------------------------------------
@@ -94,7 +573,6 @@ def encode(type_name: str, msg: dict[str, Any]) -> bytes:
 # hot message is a constant prefix and a fixed run of numbers: one struct.pack (~1 µs) instead of a
 # dict and the generic encoder (~5-10 µs). Byte-identical to encode(TYPE, builder(...)) (test_wire).
 
-_CDR_HEADER = b"\x00\x01\x00\x00"
 _CLOCK = struct.Struct("<4siI")
 
 
@@ -376,16 +854,25 @@ class TransformsBytes:
         offsets = arg_offsets(fmt)  # header, count, then per transform: sec nsec frame child 7 doubles
         self._stamp_offsets = [offsets[2 + 11 * i] for i in range(self.n)]
         self._pose_offsets = [offsets[6 + 11 * i] for i in range(self.n)]
+        self._pack_poses = self._unrolled()
+
+    def _unrolled(self) -> Callable[[int, Sequence[Sequence[float]]], bytes]:
+        """One pack call with the poses unpacked in place (written out for this number of transforms, as
+        namedtuple does): about 0.6 µs for three, half the time of building the argument list in a loop."""
+        poses = "".join(f"p{i}, " for i in range(self.n))
+        args = "".join(f", sec, nsec, f{i}, c{i}, *p{i}" for i in range(self.n))
+        src = (f"def pack_poses(t_ns, poses):\n    sec, nsec = divmod(t_ns, {NS_PER_S})\n"
+               f"    ({poses}) = poses\n    return pack(header, {self.n}{args})\n")
+        scope: dict[str, Any] = {"pack": self._pack, "header": _CDR_HEADER}
+        for i, (fid, cid) in enumerate(self._frames):
+            scope[f"f{i}"], scope[f"c{i}"] = fid, cid
+        exec(src, scope)  # the source is built above from integers only
+        return scope["pack_poses"]
 
     def __call__(self, t_ns: int, poses: Sequence[Sequence[float]]) -> bytes:
         if len(poses) != self.n:
             raise ValueError(f"TFMessage: expected {self.n} poses, got {len(poses)}")
-        sec, nsec = divmod(t_ns, NS_PER_S)
-        args: list[Any] = [_CDR_HEADER, self.n]
-        for (fid, cid), pose in zip(self._frames, poses, strict=True):
-            args += (sec, nsec, fid, cid)
-            args += pose
-        return self._pack(*args)
+        return self._pack_poses(t_ns, poses)
 
     def block(self, t_ns: np.ndarray, poses: Any) -> np.ndarray:
         """B messages at once (see "blocks" above): ``poses`` is (B, n, 7)."""
@@ -404,53 +891,49 @@ class TransformsBytes:
 # generic encoder's (about 150 µs), plus the wire's zero padding to a multiple of 4 bytes (test_visualization).
 
 _i32x3 = struct.Struct("<iii").pack
-_time = struct.Struct("<iI").pack
 _pose_scale = struct.Struct("<10d").pack
 _rgba = struct.Struct("<4f").pack
 _xyz_d = struct.Struct("<3d").pack
-_u32 = struct.Struct("<I").pack
-_Z = (b"", b"\0", b"\0\0", b"\0\0\0", b"\0\0\0\0", b"\0" * 5, b"\0" * 6, b"\0" * 7)
-_EMPTY_STR = b"\x01\0\0\0\0"
 
 
 def _marker_cdr(b: bytearray, m: dict[str, Any]) -> None:
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     st = m["header"]["stamp"]
-    b += _time(st["sec"], st["nanosec"])
+    b += _p_time(st["sec"], st["nanosec"])
     b += _cdr_string(m["header"]["frame_id"])
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     b += _cdr_string(m["ns"])
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     b += _i32x3(m["id"], m["type"], m["action"])
-    b += _Z[(4 - len(b)) & 7]
+    b += _ZEROS[(4 - len(b)) & 7]
     p, o, s = m["pose"]["position"], m["pose"]["orientation"], m["scale"]
     b += _pose_scale(p["x"], p["y"], p["z"], o["x"], o["y"], o["z"], o["w"], s["x"], s["y"], s["z"])
     c = m["color"]
     b += _rgba(c["r"], c["g"], c["b"], c["a"])
     b += b"\0" * 8  # lifetime (0 s: forever); 4-aligned after the 4 floats
     b += b"\0"  # frame_locked
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     pts = m["points"]
-    b += _u32(len(pts))
+    b += _p_u32(len(pts))
     if pts:
-        b += _Z[(4 - len(b)) & 7]
+        b += _ZEROS[(4 - len(b)) & 7]
         for pt in pts:
             b += _xyz_d(pt["x"], pt["y"], pt["z"])
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     # colors [], texture_resource "", texture (header 0 "", format "", data []), uv_coordinates []
-    b += b"\0\0\0\0" + _EMPTY_STR
-    b += _Z[-len(b) & 3]
-    b += b"\0" * 8 + _EMPTY_STR
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR
-    b += _Z[-len(b) & 3]
+    b += b"\0\0\0\0" + _EMPTY_STRING
+    b += _ZEROS[-len(b) & 3]
+    b += b"\0" * 8 + _EMPTY_STRING
+    b += _ZEROS[-len(b) & 3]
+    b += _EMPTY_STRING
+    b += _ZEROS[-len(b) & 3]
     b += b"\0\0\0\0\0\0\0\0"  # texture.data [], uv_coordinates []
     b += _cdr_string(m["text"])
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR  # mesh_resource
-    b += _Z[-len(b) & 3]
-    b += _EMPTY_STR  # mesh_file.filename
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
+    b += _EMPTY_STRING  # mesh_resource
+    b += _ZEROS[-len(b) & 3]
+    b += _EMPTY_STRING  # mesh_file.filename
+    b += _ZEROS[-len(b) & 3]
     b += b"\0\0\0\0"  # mesh_file.data []
     b += b"\0"  # mesh_use_embedded_materials
 
@@ -462,11 +945,307 @@ def marker_array_bytes(msg: dict[str, Any]) -> bytes:
     encode(MARKER_ARRAY_TYPE, msg)."""
     b = bytearray(_CDR_HEADER)
     markers = msg["markers"]
-    b += _u32(len(markers))
+    b += _p_u32(len(markers))
     for m in markers:
         _marker_cdr(b, m)
-    b += _Z[-len(b) & 3]
+    b += _ZEROS[-len(b) & 3]
     return bytes(b)
+
+
+# --------------------------------------------------------------------------------------------------
+# The generic path: a message dict of any type -> CDR, CDR -> a message object
+# --------------------------------------------------------------------------------------------------
+# A dict of a hot type is taken apart and handed to its layout (one layout per frame and names, cached):
+# one implementation of each hot type's bytes. A few other types have a hand-written dict encoder; the
+# rest go to mcap_ros2's dynamic encoder.
+
+_LAYOUTS_MAX = 256
+_layouts: dict[tuple[Any, ...], Any] = {}
+
+
+def _layout(key: tuple[Any, ...], make: Callable[[], Any]) -> Any:
+    enc = _layouts.get(key)
+    if enc is None:
+        if len(_layouts) >= _LAYOUTS_MAX:
+            _layouts.clear()
+        enc = _layouts[key] = make()
+    return enc
+
+
+def _header_fields(h: Any) -> tuple[int, str]:
+    """(stamp ns, frame_id) of a Header in any accepted form."""
+    if h is None:
+        return 0, ""
+    if type(h) is not dict:
+        h = _todict(h)
+    sec, nsec = _time_pair(h.get("stamp"))
+    return sec * NS_PER_S + nsec, h.get("frame_id", "")
+
+
+def _vector(v: Any) -> Any:
+    return () if v is None else v
+
+
+def _enc_joint_state(m: Any) -> bytes:
+    if type(m) is not dict:
+        m = _todict(m)
+    t_ns, frame = _header_fields(m.get("header"))
+    names = m.get("name", ())
+    names = names if type(names) is tuple else tuple(names)
+    pos, vel, eff = _vector(m.get("position")), _vector(m.get("velocity")), _vector(m.get("effort"))
+    counts = (len(pos), len(vel), len(eff))
+    enc = _layout(("js", frame, names, counts), lambda: JointStateBytes(names, *counts, frame_id=frame))
+    return enc(t_ns, *(v for v, n in zip((pos, vel, eff), counts, strict=True) if n))
+
+
+def _enc_pose_stamped(m: Any) -> bytes:
+    if type(m) is not dict:
+        m = _todict(m)
+    t_ns, frame = _header_fields(m.get("header"))
+    position, orientation = _pair_fields(m.get("pose"), "position", "orientation")
+    return _layout(("pose", frame), lambda: PoseBytes(frame))(t_ns, _xyz(position), _xyzw(orientation))
+
+
+def _enc_vec_pair_stamped(field: str, a: str, c: str) -> Callable[[Any], bytes]:
+    def enc(m: Any) -> bytes:
+        if type(m) is not dict:
+            m = _todict(m)
+        t_ns, frame = _header_fields(m.get("header"))
+        first, second = _pair_fields(m.get(field), a, c)
+        return _layout(("six", frame), lambda: SixBytes(frame))(t_ns, (*_xyz(first), *_xyz(second)))
+
+    return enc
+
+
+def _enc_clock(m: Any) -> bytes:
+    if type(m) is not dict:
+        m = _todict(m)
+    sec, nsec = _time_pair(m.get("clock"))
+    return clock_bytes(sec * NS_PER_S + nsec)
+
+
+def _enc_joint_trajectory(m: Any) -> bytes:
+    """JointReferenceBytes' layout (one point of positions, velocities and accelerations for every joint, no
+    effort, time_from_start 0); any other trajectory goes to the dynamic encoder."""
+    if type(m) is not dict:
+        m = _todict(m)
+    names = m.get("joint_names", ())
+    names = names if type(names) is tuple else tuple(names)
+    points = m.get("points", ())
+    if len(points) == 1:
+        p = points[0] if type(points[0]) is dict else _todict(points[0])
+        q, qd, qdd = _vector(p.get("positions")), _vector(p.get("velocities")), _vector(p.get("accelerations"))
+        if (len(q) == len(qd) == len(qdd) == len(names) and not len(_vector(p.get("effort")))
+                and _time_pair(p.get("time_from_start")) == (0, 0)):
+            t_ns, frame = _header_fields(m.get("header"))
+            return _layout(("jt", frame, names), lambda: JointReferenceBytes(names, frame))(t_ns, q, qd, qdd)
+    return _dynamic_encoder("trajectory_msgs/msg/JointTrajectory")(m)
+
+
+def _enc_string(m: Any) -> bytes:
+    if type(m) is not dict:
+        m = _todict(m)
+    return _CDR_HEADER + _cdr_string(m.get("data", ""))
+
+
+def _put_twists(b: bytearray, twists: Any) -> None:
+    _put_u32(b, len(twists))
+    for t in twists:
+        lin, ang = _pair_fields(t, "linear", "angular")
+        _align8(b)
+        b += _p_6d(*_xyz(lin), *_xyz(ang))
+
+
+def _enc_multi_dof_joint_trajectory(m: Any) -> bytearray:
+    if type(m) is not dict:
+        m = _todict(m)
+    b = bytearray(_CDR_HEADER)
+    _put_header(b, m.get("header"))
+    _put_strings(b, m.get("joint_names", ()))
+    points = m.get("points", ())
+    _put_u32(b, len(points))
+    for p in points:
+        if type(p) is not dict:
+            p = _todict(p)
+        transforms = p.get("transforms", ())
+        _put_u32(b, len(transforms))
+        for tf in transforms:
+            trans, rot = _pair_fields(tf, "translation", "rotation")
+            _align8(b)
+            b += _p_7d(*_xyz(trans), *_xyzw(rot))
+        _put_twists(b, p.get("velocities", ()))
+        _put_twists(b, p.get("accelerations", ()))
+        _put_duration(b, p.get("time_from_start"))
+    return b
+
+
+def _enc_float64_multi_array(m: Any) -> bytearray:
+    if type(m) is not dict:
+        m = _todict(m)
+    b = bytearray(_CDR_HEADER)
+    layout = m.get("layout")
+    if layout is not None and type(layout) is not dict:
+        layout = _todict(layout)
+    dims = layout.get("dim", ()) if layout else ()
+    _put_u32(b, len(dims))
+    for d in dims:
+        if type(d) is not dict:
+            d = _todict(d)
+        _put_string(b, d.get("label", ""))
+        _put_u32(b, d.get("size", 0))
+        _put_u32(b, d.get("stride", 0))
+    _put_u32(b, layout.get("data_offset", 0) if layout else 0)
+    _put_f64s(b, m.get("data", ()))
+    return b
+
+
+def _byte_value(v: Any) -> int:
+    if type(v) is int:
+        return v
+    if isinstance(v, bytes | bytearray):
+        if len(v) != 1:
+            raise ValueError(f"a byte field needs exactly one byte, got {v!r}")
+        return v[0]
+    return int(v)
+
+
+def _enc_diagnostic_array(m: Any) -> bytearray:
+    if type(m) is not dict:
+        m = _todict(m)
+    b = bytearray(_CDR_HEADER)
+    _put_header(b, m.get("header"))
+    status = m.get("status", ())
+    _put_u32(b, len(status))
+    for s in status:
+        if type(s) is not dict:
+            s = _todict(s)
+        b += _p_level(_byte_value(s.get("level", 0)))
+        _put_string(b, s.get("name", ""))
+        _put_string(b, s.get("message", ""))
+        _put_string(b, s.get("hardware_id", ""))
+        values = s.get("values", ())
+        _put_u32(b, len(values))
+        for kv in values:
+            key, value = _pair_fields(kv, "key", "value")
+            _put_string(b, key or "")
+            _put_string(b, value or "")
+    return b
+
+
+_FAST_ENCODERS: dict[str, Callable[[Any], bytes | bytearray]] = {
+    "sensor_msgs/msg/JointState": _enc_joint_state,
+    "geometry_msgs/msg/PoseStamped": _enc_pose_stamped,
+    "geometry_msgs/msg/TwistStamped": _enc_vec_pair_stamped("twist", "linear", "angular"),
+    "geometry_msgs/msg/WrenchStamped": _enc_vec_pair_stamped("wrench", "force", "torque"),
+    "trajectory_msgs/msg/JointTrajectory": _enc_joint_trajectory,
+    "trajectory_msgs/msg/MultiDOFJointTrajectory": _enc_multi_dof_joint_trajectory,
+    "rosgraph_msgs/msg/Clock": _enc_clock,
+    "std_msgs/msg/Float64MultiArray": _enc_float64_multi_array,
+    "diagnostic_msgs/msg/DiagnosticArray": _enc_diagnostic_array,
+    "std_msgs/msg/String": _enc_string,
+}
+
+FAST_TYPES: frozenset[str] = frozenset(_FAST_ENCODERS)
+"""Types with a hand-written dict encoder (the hot types' go to their layouts)."""
+
+# --------------------------------------------------------------------------------------------------
+# Dynamic (mcap_ros2) encoding for every other type
+# --------------------------------------------------------------------------------------------------
+
+_TIME_TYPES = frozenset({"builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration"})
+_SEQ_TYPES = {
+    "geometry_msgs/msg/Vector3": ("x", "y", "z"),
+    "geometry_msgs/msg/Point": ("x", "y", "z"),
+    "geometry_msgs/msg/Quaternion": ("x", "y", "z", "w"),
+}
+
+
+def _normalize_value(type_name: str, value: Any) -> dict[str, Any]:
+    """Bring a message in any accepted form into the nested dicts mcap_ros2's encoder takes."""
+    if value is None:
+        return {}
+    if type_name in _TIME_TYPES and hasattr(value, "__index__") and not isinstance(value, bool):
+        return stamp(operator.index(value))
+    if type_name in _SEQ_TYPES and not isinstance(value, Mapping) and not hasattr(value, "x"):
+        return dict(zip(_SEQ_TYPES[type_name], (float(x) for x in value), strict=True))
+    src = _todict(value)
+    out: dict[str, Any] = {}
+    for f in _fields(type_name):
+        if f.name not in src:
+            continue
+        v = src[f.name]
+        if v is None:
+            continue
+        if f.primitive:
+            if f.is_array:
+                if f.type in ("uint8", "byte") and isinstance(v, bytes | bytearray):
+                    out[f.name] = bytes(v)
+                elif hasattr(v, "tolist"):
+                    out[f.name] = v.tolist()  # numpy and array.array
+                else:
+                    out[f.name] = list(v)
+                if f.type in ("byte", "uint8", "char") and isinstance(out[f.name], list):
+                    out[f.name] = [_byte_value(x) for x in out[f.name]]
+            elif f.type in ("byte", "uint8", "char") and isinstance(v, bytes | bytearray | str):
+                out[f.name] = _byte_value(v if not isinstance(v, str) else v.encode("latin-1"))
+            elif hasattr(v, "item"):
+                out[f.name] = v.item()  # numpy scalar
+            else:
+                out[f.name] = v
+        elif f.is_array:
+            out[f.name] = [_normalize_value(f.type, e) for e in v]
+        else:
+            out[f.name] = _normalize_value(f.type, v)
+    return out
+
+
+def _dynamic_encoder(type_name: str) -> Callable[[Any], bytes]:
+    enc = _dynamic_encoders.get(type_name)
+    if enc is None:
+        from rpr_interfaces.shim import mcap_dynamic
+
+        _, serialize_dynamic = mcap_dynamic()
+
+        with _lock:
+            raw = serialize_dynamic(type_name, message_definition(type_name))[type_name]
+
+        def enc(msg: Any, _raw: Callable[[Any], bytes] = raw, _t: str = type_name) -> bytes:
+            return _raw(_normalize_value(_t, msg))
+
+        _dynamic_encoders[type_name] = enc
+    return enc
+
+
+def encoder(type_name: str, fast: bool = True) -> Callable[[Any], bytes | bytearray]:
+    """The dict encoder of a type: its hand-written one (:data:`FAST_TYPES`; a hot type's goes to its
+    layout) or, and always with ``fast=False``, mcap_ros2's dynamic encoder."""
+    name = normalize_type(type_name)
+    if fast:
+        f = _FAST_ENCODERS.get(name)
+        if f is not None:
+            return f
+    return _dynamic_encoder(name)
+
+
+def encode(type_name: str, msg: Any, *, fast: bool = True) -> bytes:
+    """Serialise a message (see the module doc for the representation) to CDR bytes, including
+    the 4-byte encapsulation header. ``fast=False`` forces mcap_ros2's dynamic encoder."""
+    return bytes(encoder(type_name, fast)(msg))
+
+
+def decode(type_name: str, data: bytes) -> Any:
+    """Deserialise CDR bytes with mcap_ros2's decoder (attribute access by field name)."""
+    name = normalize_type(type_name)
+    dec = _dynamic_decoders.get(name)
+    if dec is None:
+        from rpr_interfaces.shim import mcap_dynamic
+
+        generate_dynamic, _ = mcap_dynamic()
+
+        with _lock:
+            dec = generate_dynamic(name, message_definition(name))[name]
+        _dynamic_decoders[name] = dec
+    return dec(data)
 
 
 # --- reading: the hot inputs straight from the CDR bytes of a raw subscription --------------------

@@ -31,7 +31,7 @@ from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
-from rpr_interfaces.bag import BagWriter, encode_cdr
+from rpr_interfaces.bag import BagWriter
 from rpr_sim.model import load_robot
 from rpr_sim.tools.plan import Plan, plan_of
 from rpr_sim.tools.scenario import Scenario
@@ -125,7 +125,7 @@ def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=
                                                                  else T.DATA_QOS))
         tf = TfTree(model)
         writer.write(T.TF_STATIC, tf.encode_static(0), 0)
-        urdf = encode_cdr(T.TOPICS[T.ROBOT_DESCRIPTION].type, {"data": urdf_from_model(model)})
+        urdf = W.encode(T.TOPICS[T.ROBOT_DESCRIPTION].type, {"data": urdf_from_model(model)})
         writer.write(T.ROBOT_DESCRIPTION, urdf + b"\0" * (-len(urdf) & 3), 0)  # padded as on the wire
         counts.update({T.TF: 0, T.TF_STATIC: 1, T.ROBOT_DESCRIPTION: 1})
         if contact is not None:

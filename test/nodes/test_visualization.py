@@ -20,7 +20,8 @@ from rosbags.typesys import Stores, get_typestore
 from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
-from rpr_interfaces.bag import encode_cdr, read_bag
+from rpr_interfaces import wire as W
+from rpr_interfaces.bag import read_bag
 from rpr_interfaces.wire import JointStateReader, joint_positions
 from rpr_sim.model import load_robot
 from rpr_sim.model.config import config_dir
@@ -125,7 +126,7 @@ def test_marker_encoding_is_the_dynamic_encoders_and_three_readers_decode_it(i):
 
     msg = marker_examples()[i]
     data = MK.encode(msg)
-    dynamic = encode_cdr(MK.MARKER_ARRAY_TYPE, msg, fast=False)
+    dynamic = W.encode(MK.MARKER_ARRAY_TYPE, msg, fast=False)
     assert len(data) % 4 == 0 and data[:len(dynamic)] == dynamic and set(data[len(dynamic):]) <= {0}
     assert len(data) - len(dynamic) < 4
     ros = deserialize_message(data, MarkerArray)  # rclpy's C type support

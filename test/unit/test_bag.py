@@ -25,8 +25,10 @@ import numpy as np
 import pytest
 import yaml
 
-from rpr_interfaces import bag
-from rpr_interfaces.bag import BagWriter, encode_cdr, header, message_definition, read_arrays, read_bag
+from rpr_interfaces import topics as T
+from rpr_interfaces import wire as W
+from rpr_interfaces.bag import BagWriter, read_arrays, read_bag
+from rpr_interfaces.wire import header, message_definition
 from rpr_sim.tools.bag_recover import main as recover_main
 from rpr_sim.tools.bag_recover import recover
 
@@ -295,7 +297,7 @@ def test_definition_lookup_and_registration(tmp_path: Path, monkeypatch: pytest.
     d.mkdir(parents=True)
     (d / "Inner.msg").write_text("int32 a\nstring b\n")
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "prefix"))
-    bag.register_definition(
+    W.register_definition(
         "rpr_test_pkg/msg/Outer", "std_msgs/Header header\nInner[] inner\nfloat64[3] v\nuint8 K=3\n"
     )
     text = message_definition("rpr_test_pkg/Outer")
@@ -305,19 +307,19 @@ def test_definition_lookup_and_registration(tmp_path: Path, monkeypatch: pytest.
         "builtin_interfaces/Time",
     ]
     msg = {"header": header(3_000_000_001, "f"), "inner": [{"a": -5, "b": "ü"}], "v": np.array([1.0, 2, 3])}
-    data = encode_cdr("rpr_test_pkg/msg/Outer", msg)
-    back = bag.decode_cdr("rpr_test_pkg/msg/Outer", data)
+    data = W.encode("rpr_test_pkg/msg/Outer", msg)
+    back = W.decode("rpr_test_pkg/msg/Outer", data)
     assert back.header.stamp.sec == 3 and back.header.stamp.nanosec == 1
     assert back.inner[0].a == -5 and back.inner[0].b == "ü" and list(back.v) == [1.0, 2.0, 3.0]
-    assert bag.type_description_hash("rpr_test_pkg/msg/Outer") == ""
+    assert W.type_description_hash("rpr_test_pkg/msg/Outer") == ""
 
 
 @pytest.mark.parametrize("type_name", [*HOT_TYPES, "nav_msgs/msg/Odometry"])
 def test_type_description_hash(type_name: str, typestore: Any) -> None:
-    h = bag.type_description_hash(type_name)
+    h = W.type_description_hash(type_name)
     assert h.startswith("RIHS01_") and len(h) == 7 + 64
     assert h == typestore.hash_rihs01(type_name)  # computed independently by rosbags
-    assert bag.type_description_hash("tf2_msgs/msg/TFMessage") == ""  # not installed
+    assert W.type_description_hash("tf2_msgs/msg/TFMessage") == ""  # not installed
 
 
 # --------------------------------------------------------------------------------------------------
@@ -326,9 +328,9 @@ def test_type_description_hash(type_name: str, typestore: Any) -> None:
 
 
 def test_fast_types_use_hand_written_encoders() -> None:
-    assert set(HOT_TYPES) == bag.FAST_TYPES
+    assert set(HOT_TYPES) == W.FAST_TYPES
     for t in HOT_TYPES:
-        assert bag._encoder(t) is bag._FAST_ENCODERS[t]
+        assert W.encoder(t) is W._FAST_ENCODERS[t]
 
 
 @pytest.mark.parametrize("type_name", HOT_TYPES)
@@ -339,10 +341,10 @@ def test_fast_encoder_bytes(type_name: str, typestore: Any, monkeypatch: pytest.
     cls = rclpy_class(type_name)
     for _ in range(60):
         msg = gen.message(type_name)
-        ours = encode_cdr(type_name, msg)
+        ours = W.encode(type_name, msg)
         # 1. the same bytes as mcap_ros2's dynamic encoder and as rosbags' serialiser (both pad
         #    with zeros); rosbags also checks the size
-        assert ours == encode_cdr(type_name, msg, fast=False), msg
+        assert ours == W.encode(type_name, msg, fast=False), msg
         assert typestore.serialize_cdr(typestore.deserialize_cdr(ours, type_name), type_name) == ours
         # 2. rclpy reads back exactly the values
         expected = to_rclpy(type_name, msg)
@@ -356,20 +358,20 @@ def test_fast_encoder_bytes(type_name: str, typestore: Any, monkeypatch: pytest.
         assert not diff, f"bytes differ from rclpy at {diff}: {msg}"
         assert all(ours[i] == 0 for i in pad)
         # 4. rclpy message objects are accepted as input and give the same bytes
-        assert encode_cdr(type_name, expected) == ours
+        assert W.encode(type_name, expected) == ours
 
 
 def test_alternative_value_forms() -> None:
     t_ns = 1_700_000_000_123_456_789
     js = {"header": header(t_ns, "base"), "name": ["a", "b"], "position": [1.0, 2.0]}
-    ref = encode_cdr("sensor_msgs/msg/JointState", js)
-    assert encode_cdr("sensor_msgs/msg/JointState", {**js, "header": {"stamp": t_ns, "frame_id": "base"}}) == ref
-    assert encode_cdr("sensor_msgs/msg/JointState", {**js, "position": np.array([1.0, 2.0])}) == ref
-    assert encode_cdr("sensor_msgs/msg/JointState", {**js, "name": ("a", "b"), "position": (1, 2)}) == ref
-    assert encode_cdr("sensor_msgs/msg/JointState", {**js, "velocity": np.array([])}) == ref
+    ref = W.encode("sensor_msgs/msg/JointState", js)
+    assert W.encode("sensor_msgs/msg/JointState", {**js, "header": {"stamp": t_ns, "frame_id": "base"}}) == ref
+    assert W.encode("sensor_msgs/msg/JointState", {**js, "position": np.array([1.0, 2.0])}) == ref
+    assert W.encode("sensor_msgs/msg/JointState", {**js, "name": ("a", "b"), "position": (1, 2)}) == ref
+    assert W.encode("sensor_msgs/msg/JointState", {**js, "velocity": np.array([])}) == ref
     big = np.linspace(0, 1, 100)
-    assert bag.decode_cdr(
-        "sensor_msgs/msg/JointState", encode_cdr("sensor_msgs/msg/JointState", {"position": big})
+    assert W.decode(
+        "sensor_msgs/msg/JointState", W.encode("sensor_msgs/msg/JointState", {"position": big})
     ).position == list(big)
     pose = {
         "pose": {
@@ -377,23 +379,23 @@ def test_alternative_value_forms() -> None:
             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
         }
     }
-    ref = encode_cdr("geometry_msgs/msg/PoseStamped", pose)
-    assert encode_cdr("geometry_msgs/msg/PoseStamped", {"pose": {"position": [1, 2, 3]}}) == ref  # w = 1
+    ref = W.encode("geometry_msgs/msg/PoseStamped", pose)
+    assert W.encode("geometry_msgs/msg/PoseStamped", {"pose": {"position": [1, 2, 3]}}) == ref  # w = 1
     partial = {"pose": {"position": [1, 2, 3], "orientation": {"z": 0.0}}}
-    assert encode_cdr("geometry_msgs/msg/PoseStamped", partial) == ref
-    assert encode_cdr("geometry_msgs/msg/PoseStamped", partial, fast=False) == ref
-    assert encode_cdr("geometry_msgs/msg/PoseStamped", {"pose": {"position": np.array([1.0, 2, 3])}}) == ref
+    assert W.encode("geometry_msgs/msg/PoseStamped", partial) == ref
+    assert W.encode("geometry_msgs/msg/PoseStamped", partial, fast=False) == ref
+    assert W.encode("geometry_msgs/msg/PoseStamped", {"pose": {"position": np.array([1.0, 2, 3])}}) == ref
     for t in HOT_TYPES:  # all defaults
-        assert encode_cdr(t, {}) == encode_cdr(t, {}, fast=False)
-    assert encode_cdr("rosgraph_msgs/msg/Clock", {"clock": 5_000_000_007}) == encode_cdr(
+        assert W.encode(t, {}) == W.encode(t, {}, fast=False)
+    assert W.encode("rosgraph_msgs/msg/Clock", {"clock": 5_000_000_007}) == W.encode(
         "rosgraph_msgs/msg/Clock", {"clock": {"sec": 5, "nanosec": 7}}
     )
     level_bytes = {"status": [{"level": b"\x02", "name": "n"}]}
-    assert encode_cdr("diagnostic_msgs/msg/DiagnosticArray", level_bytes) == encode_cdr(
+    assert W.encode("diagnostic_msgs/msg/DiagnosticArray", level_bytes) == W.encode(
         "diagnostic_msgs/msg/DiagnosticArray", {"status": [{"level": 2, "name": "n"}]}
     )
     with pytest.raises(TypeError):
-        encode_cdr("std_msgs/msg/String", {"data": b"bytes are not str"})
+        W.encode("std_msgs/msg/String", {"data": b"bytes are not str"})
 
 
 def test_dynamic_fallback_matches_rclpy() -> None:
@@ -408,7 +410,7 @@ def test_dynamic_fallback_matches_rclpy() -> None:
         "pose": {"pose": {"position": [1, 2, 3], "orientation": [0, 0, 0.6, 0.8]}, "covariance": cov},
         "twist": {"twist": {"linear": {"x": 0.5}, "angular": {"z": -0.1}}, "covariance": list(cov)},
     }
-    data = encode_cdr("nav_msgs/msg/Odometry", odom)
+    data = W.encode("nav_msgs/msg/Odometry", odom)
     back = deserialize_message(data, Odometry)
     assert back.header.stamp.sec == 12 and back.header.stamp.nanosec == 345
     assert back.child_frame_id == "base_link"
@@ -418,7 +420,7 @@ def test_dynamic_fallback_matches_rclpy() -> None:
     imu.header.frame_id = "imu"
     imu.linear_acceleration.z = 9.81
     imu.orientation_covariance[0] = -1.0
-    assert deserialize_message(encode_cdr("sensor_msgs/msg/Imu", imu), Imu) == imu  # an rclpy object
+    assert deserialize_message(W.encode("sensor_msgs/msg/Imu", imu), Imu) == imu  # an rclpy object
 
 
 def test_tf_message_roundtrip(typestore: Any) -> None:
@@ -431,7 +433,7 @@ def test_tf_message_roundtrip(typestore: Any) -> None:
             }
         ]
     }
-    data = encode_cdr("tf2_msgs/msg/TFMessage", tf)
+    data = W.encode("tf2_msgs/msg/TFMessage", tf)
     m = typestore.deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
     assert m.transforms[0].child_frame_id == "tool0"
     assert m.transforms[0].transform.translation.y == 0.2 and m.transforms[0].transform.rotation.w == 1.0
@@ -459,7 +461,7 @@ def test_fast_encoder_matches_dds_wire_bytes(monkeypatch: pytest.MonkeyPatch) ->
                 pub.publish(to_rclpy(t, msg))
                 rclpy.spin_once(node, timeout_sec=0.1)
             assert got, f"no message received on {topic}"
-            ours, wire = encode_cdr(t, msg), got[0]
+            ours, wire = W.encode(t, msg), got[0]
             assert len(wire) - len(ours) in (0, 1, 2, 3)  # DDS pads the payload to 4 bytes
             pad = padding_mask(monkeypatch, t, msg)
             assert [i for i in range(len(ours)) if ours[i] != wire[i] and i not in pad] == []
@@ -509,7 +511,7 @@ def write_sample_bag(path: Path, compression: str | None, chunk_size: int) -> di
         w.add_topic("/pose", "geometry_msgs/msg/PoseStamped")
         w.add_topic("/cmd", "trajectory_msgs/msg/JointTrajectory")
         w.add_topic("/tf", "tf2_msgs/msg/TFMessage")
-        w.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", bag.qos_profile_yaml(durability="transient_local"))
+        w.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", T.qos_profile_yaml(durability="transient_local"))
         w.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
         w.add_topic("/never", "std_msgs/msg/String")
         assert w.add_topic("/clock", "rosgraph_msgs/msg/Clock") == 2  # idempotent
@@ -525,14 +527,14 @@ def write_sample_bag(path: Path, compression: str | None, chunk_size: int) -> di
             w.write_message("/joint_states", js, t)
             written.setdefault("/joint_states", []).append((t, js))
             w.write_message("/clock", {"clock": t}, t)
-            written.setdefault("/clock", []).append((t, {"clock": bag.stamp(t)}))
+            written.setdefault("/clock", []).append((t, {"clock": W.stamp(t)}))
             if i % 3 == 0:  # raw bytes from rclpy, with its uninitialised padding
                 ps = gen.m_PoseStamped()
                 w.write("/pose", serialize_message(to_rclpy("geometry_msgs/msg/PoseStamped", ps)), t, t - 5)
                 written.setdefault("/pose", []).append((t, ps))
             if i % 5 == 0:  # raw bytes as they come off the wire
                 cmd = gen.m_JointTrajectory()
-                w.write("/cmd", encode_cdr("trajectory_msgs/msg/JointTrajectory", cmd), t)
+                w.write("/cmd", W.encode("trajectory_msgs/msg/JointTrajectory", cmd), t)
                 written.setdefault("/cmd", []).append((t, cmd))
             if i % 10 == 0:
                 tf_ = {"translation": [i, 0, 0], "rotation": [0, 0, 0, 1]}
@@ -656,7 +658,7 @@ def test_bag_layout_and_readers(tmp_path: Path, typestore: Any, compression: str
     for x in topics.values():
         md = x["topic_metadata"]
         assert md["serialization_format"] == "cdr"
-        assert md["type_description_hash"] == bag.type_description_hash(md["type"])
+        assert md["type_description_hash"] == W.type_description_hash(md["type"])
         assert isinstance(md["offered_qos_profiles"], list) and len(md["offered_qos_profiles"]) == 1
     assert topics["/joint_states"]["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
     assert topics["/tf_static"]["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
@@ -851,7 +853,7 @@ def make_killed_copy(tmp_path: Path, compression: str | None) -> tuple[Path, Pat
     orig = tmp_path / "orig"
     w = BagWriter(orig, chunk_size=1200, compression=compression)
     w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-    w.add_topic("/status", "std_msgs/msg/String", bag.qos_profile_yaml(reliability="best_effort"))
+    w.add_topic("/status", "std_msgs/msg/String", T.qos_profile_yaml(reliability="best_effort"))
     for i in range(400):
         w.write_message("/joint_states", {"header": header(i, ""), "name": ["a", "b"], "position": [i, -i]}, i)
         if i % 7 == 0:
@@ -1011,8 +1013,8 @@ def test_write_step_gives_the_same_bag_as_one_write_per_message(tmp_path: Path, 
             w.add_topic("/b", "rosgraph_msgs/msg/Clock")
             for k in range(50):
                 t = k * 1_000_000
-                items = [("/a", encode_cdr("std_msgs/msg/String", {"data": f"m{k}"})),
-                         ("/b", encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": t}}))]
+                items = [("/a", W.encode("std_msgs/msg/String", {"data": f"m{k}"})),
+                         ("/b", W.encode("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": t}}))]
                 if batched:
                     w.write_step(t, items)
                 else:
@@ -1036,7 +1038,7 @@ def test_write_step_gives_the_same_bag_as_one_write_per_message(tmp_path: Path, 
 def test_write_step_with_an_unknown_topic_writes_nothing(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "b") as w:
         w.add_topic("/a", "std_msgs/msg/String")
-        good = encode_cdr("std_msgs/msg/String", {"data": "x"})
+        good = W.encode("std_msgs/msg/String", {"data": "x"})
         with pytest.raises(KeyError, match="/nope"):
             w.write_step(0, [("/a", good), ("/nope", good)])
         w.write_step(1, [("/a", good)])
@@ -1051,12 +1053,12 @@ def test_write_steps_gives_the_file_write_step_gives(tmp_path: Path, chunk_size:
 
     steps = 60
     t = np.arange(steps, dtype=np.int64) * 1_000_000 + 7
-    clock = np.array([list(encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": int(x)}}))
+    clock = np.array([list(W.encode("rosgraph_msgs/msg/Clock", {"clock": {"sec": 0, "nanosec": int(x)}}))
                       for x in t], dtype=np.uint8)
-    text = np.array([list(encode_cdr("std_msgs/msg/String", {"data": f"m{k:03d}"})) for k in range(steps)],
+    text = np.array([list(W.encode("std_msgs/msg/String", {"data": f"m{k:03d}"})) for k in range(steps)],
                     dtype=np.uint8)
     def s(text: str) -> bytes:
-        return encode_cdr("std_msgs/msg/String", {"data": text})
+        return W.encode("std_msgs/msg/String", {"data": text})
 
     extras = {0: [(0, "/x", s("first"))], 5: [(1, "/x", s("five")), (2, "/y", s("end"))],
               59: [(2, "/y", s("last")), (2, "/x", s("also last"))], 17: [(1, "/y", s("mid" * 100))]}
@@ -1102,7 +1104,7 @@ def test_write_steps_gives_the_file_write_step_gives(tmp_path: Path, chunk_size:
 def test_write_steps_refuses_a_bad_block_and_writes_nothing(tmp_path: Path, items, extras, error, match) -> None:
     import numpy as np
 
-    good = np.frombuffer(encode_cdr("std_msgs/msg/String", {"data": "x"}), dtype=np.uint8)
+    good = np.frombuffer(W.encode("std_msgs/msg/String", {"data": "x"}), dtype=np.uint8)
     t = np.arange(3, dtype=np.int64)
     with BagWriter(tmp_path / "b") as w:
         w.add_topic("/a", "std_msgs/msg/String")

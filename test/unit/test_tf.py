@@ -13,7 +13,7 @@ import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from rpr_interfaces import topics as T
-from rpr_interfaces.bag import encode_cdr
+from rpr_interfaces import wire as W
 from rpr_interfaces.wire import JointStateReader, joint_positions
 from rpr_sim.model import load_robot
 from rpr_sim.nodes.tf import TF_TYPE, TfTree, kinematic_chain
@@ -107,14 +107,14 @@ def test_encoding_is_the_dynamic_encoders_and_rosbags_decodes_it(robot):
         q = rng.uniform(model.lower, model.upper)
         t_ns = int(rng.integers(0, 10**12)) + i
         data = tree.encode(t_ns, q)
-        assert data == encode_cdr(TF_TYPE, tree.message(t_ns, q), fast=False)
+        assert data == W.encode(TF_TYPE, tree.message(t_ns, q), fast=False)
         msg = TS.deserialize_cdr(data, TF_TYPE)
         assert all(tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec == t_ns for tr in msg.transforms)
         items = decoded_items(msg)
         assert items == [(p, c, tuple(v), tuple(r)) for p, c, v, r in tree.transforms(q)]
         static = decoded_items(TS.deserialize_cdr(tree.encode_static(0), TF_TYPE))
         assert_placements(model, compose(items + static), q)
-    assert tree.encode_static(5) == encode_cdr(TF_TYPE, tree.static_message(5), fast=False)
+    assert tree.encode_static(5) == W.encode(TF_TYPE, tree.static_message(5), fast=False)
 
 
 def test_wrong_number_of_positions_is_refused():
@@ -124,7 +124,7 @@ def test_wrong_number_of_positions_is_refused():
 
 
 def joint_state(t_ns: int, names, q, frame: str = "") -> bytes:
-    return encode_cdr("sensor_msgs/msg/JointState", {"header": {"stamp": t_ns, "frame_id": frame}, "name": names,
+    return W.encode("sensor_msgs/msg/JointState", {"header": {"stamp": t_ns, "frame_id": frame}, "name": names,
                                                      "position": list(q), "velocity": list(q), "effort": list(q)})
 
 

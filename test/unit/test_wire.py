@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from rpr_interfaces import wire as W
-from rpr_interfaces.bag import decode_cdr, encode_cdr
 
 NAMES = ["joint1", "joint2", "joint3"]
 STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]
@@ -44,7 +43,7 @@ def test_fixed_layouts_are_byte_identical_to_the_generic_encoder(t):
 
 def test_fixed_layouts_decode_to_the_values_given():
     q, qd, e = np.array([0.1, 0.2, 0.3]), np.array([-1.0, 0.0, 1.0]), np.array([5.0, 6.0, 7.0])
-    m = decode_cdr(W.TYPES["joint_state"], W.JointStateBytes(NAMES, 3, 3, 3)(2_500_000_000, q, qd, e))
+    m = W.decode(W.TYPES["joint_state"], W.JointStateBytes(NAMES, 3, 3, 3)(2_500_000_000, q, qd, e))
     assert (m.header.stamp.sec, m.header.stamp.nanosec) == (2, 500_000_000)
     assert list(m.name) == NAMES
     assert list(m.position) == q.tolist() and list(m.velocity) == qd.tolist()
@@ -222,7 +221,7 @@ def test_stamp_of_reads_the_header_stamp_or_says_none():
 def test_read_clock_gives_what_clock_bytes_encoded_and_the_generic_encoder_agrees(t_ns):
     data = W.clock_bytes(t_ns)
     assert W.read_clock(data) == t_ns
-    assert W.read_clock(bytes(encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {
+    assert W.read_clock(bytes(W.encode("rosgraph_msgs/msg/Clock", {"clock": {
         "sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}}))) == t_ns
 
 
