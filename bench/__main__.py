@@ -6,8 +6,8 @@
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
 2 the node graph against a minimal rclpy lockstep ceiling; 3 realtime mode; 4 RobotModel call overhead;
-5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and CDR
-encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer).
+5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and the
+codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer).
 A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
 and 1 when one of them crashed.
 """
@@ -630,7 +630,7 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     table.add("6", "(diagnostic) encoding only, us/msg: hand-written encoders (FAST_TYPES) vs mcap_ros2's dynamic",
               f"{e['project_fast']:.2f}", f"{e['mcap_ros2_fast']:.2f}", _x(ratio["encode_fast_project_vs_mcap_ros2"]),
               "(info)", "-", f"{sum(groups['fast'].values()):,} messages of {', '.join(sorted(groups['fast']))}")
-    table.add("6", "(diagnostic) encoding only, us/msg, other types: rpr_interfaces.bag "
+    table.add("6", "(diagnostic) encoding only, us/msg, other types: rpr_interfaces.wire "
                    "(mcap_ros2 after _normalize_value) "
                    "vs mcap_ros2", f"{e['project_other']:.2f}", f"{e['mcap_ros2_other']:.2f}",
               _x(ratio["encode_other_project_vs_mcap_ros2"]), "(info)", "-",

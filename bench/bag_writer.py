@@ -1,10 +1,10 @@
-"""Section 6: rpr_interfaces.bag's hand-written MCAP writer and CDR encoders against mcap's own writers.
+"""Section 6: rpr_interfaces.bag's hand-written MCAP writer and the codec's CDR encoders against mcap's own writers.
 
-rpr_interfaces.bag writes bags with a lean MCAP writer of its own (``_McapWriter``, behind ``BagWriter``) and
-hand-written CDR encoders for the hot types; its comment says mcap's ``Writer`` costs ~5.6 us a
-message and its own ~1 us. This measures it on the messages of a real run: ``core_loop`` runs the
-bench scenario into a bag (every topic, ~100k messages for the 10 s scenario), the bag is read back
-once with ``mcap.reader`` (payload bytes, times, sequence numbers, schemas, channel metadata) and
+rpr_interfaces.bag writes bags with a lean MCAP writer of its own (``_McapWriter``, behind ``BagWriter``), and
+the codec (rpr_interfaces.wire) has hand-written CDR encoders for the hot types; its comment says mcap's
+``Writer`` costs ~5.6 us a message and its own ~1 us. This measures it on the messages of a real run:
+``core_loop`` runs the bench scenario into a bag (every topic, ~100k messages for the 10 s scenario), the bag
+is read back once with ``mcap.reader`` (payload bytes, times, sequence numbers, schemas, channel metadata) and
 decoded once into plain dicts (mcap_ros2's decoder). Then each contender writes the same messages to
 a file of its own, open to close (fsync included: ``BagWriter.close`` does one):
 

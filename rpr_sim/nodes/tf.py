@@ -120,7 +120,7 @@ class TfTree:
                                for parent, child, p, r in items]}
 
     def message(self, t_ns: int, q) -> dict[str, Any]:
-        """The /tf TFMessage dict at stamp t_ns (plain-Python form of rpr_interfaces.bag)."""
+        """The /tf TFMessage dict at stamp t_ns (plain-Python form of rpr_interfaces.wire)."""
         return self._message(t_ns, self.transforms(q))
 
     def static_message(self, t_ns: int = 0) -> dict[str, Any]:
