@@ -367,7 +367,7 @@ TYPES = {
 
 
 # --------------------------------------------------------------------------------------------------
-# Fast CDR encoders (little endian, plain CDR as rmw_fastrtps writes it)
+# CDR primitives (little endian, plain CDR as rmw_fastrtps writes it)
 # --------------------------------------------------------------------------------------------------
 # Alignment is relative to the end of the 4-byte encapsulation header. The buffers below start with
 # that header, so a position p is n-aligned when (p - 4) % n == 0: for n <= 4 that is p % n == 0,
@@ -567,11 +567,12 @@ def header_and_names_bytes(frame_id: str, names: Sequence[str]) -> bytes:
     return bytes(b[12:])
 
 
-
-# --- fixed layouts: the hot messages as one struct.pack ------------------------------------------
+# --------------------------------------------------------------------------------------------------
+# The hot layouts: the hot messages as one struct.pack
+# --------------------------------------------------------------------------------------------------
 # In a run the strings (frames, joint names, labels) and the vector lengths never change, so each
 # hot message is a constant prefix and a fixed run of numbers: one struct.pack (~1 µs) instead of a
-# dict and the generic encoder (~5-10 µs). Byte-identical to encode(TYPE, builder(...)) (test_wire).
+# dict and a generic encoder (~5-10 µs). Byte-identical to encode(TYPE, builder(...), fast=False) (test_wire).
 
 _CLOCK = struct.Struct("<4siI")
 
@@ -1149,7 +1150,7 @@ FAST_TYPES: frozenset[str] = frozenset(_FAST_ENCODERS)
 """Types with a hand-written dict encoder (the hot types' go to their layouts)."""
 
 # --------------------------------------------------------------------------------------------------
-# Dynamic (mcap_ros2) encoding for every other type
+# The generic path, continued: mcap_ros2's dynamic encoder and decoder for every other type
 # --------------------------------------------------------------------------------------------------
 
 _TIME_TYPES = frozenset({"builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration"})

@@ -15,7 +15,11 @@ STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]
 
 
 def generic(kind: str, msg: dict) -> bytes:
-    return W.encode(W.TYPES[kind], msg)
+    """mcap_ros2's dynamic encoder's bytes (independent of the layouts), which the dict path (for a hot
+    type: its layout) gives too."""
+    dynamic = W.encode(W.TYPES[kind], msg, fast=False)
+    assert W.encode(W.TYPES[kind], msg) == dynamic
+    return dynamic
 
 
 @pytest.mark.parametrize("t", STAMPS)
@@ -57,6 +61,7 @@ def test_fixed_layouts_decode_to_the_values_given():
     lambda: W.PoseBytes()(0, [0.0] * 3, [0.0] * 3),
     lambda: W.SixBytes()(0, [0.0] * 5),
     lambda: W.JointReferenceBytes(NAMES)(0, [0.0] * 3, [0.0] * 2, [0.0] * 3),
+    lambda: W.TransformsBytes([("base_link", "link1")])(0, []),
 ])
 def test_a_vector_of_the_wrong_length_is_refused(call):
     with pytest.raises(ValueError, match="expected"):
@@ -79,6 +84,7 @@ def test_blocks_are_row_by_row_the_single_messages():
     js3, js1, jsodd = W.JointStateBytes(NAMES, 3, 3, 3), W.JointStateBytes(NAMES, 0, 0, 3), W.JointStateBytes(
         ["a"], 1, 0, 1, frame_id="odd")
     values = np.hstack([q, qd])
+    tf = W.TransformsBytes([("base_link", "link1"), ("link1", "a_longer_name")])
     cases = [
         (W.clock_block, W.clock_bytes, ()),
         (js3.block, js3, (q, qd, e)),
@@ -92,6 +98,7 @@ def test_blocks_are_row_by_row_the_single_messages():
          (values,)),
         (lambda t, v: W.LabelledValuesBytes().block(t, [], v), lambda t, v: W.LabelledValuesBytes()(t, [], v),
          (np.zeros((n, 0)),)),
+        (tf.block, lambda t, p: tf(t, p.tolist()), (rng.normal(size=(n, 2, 7)),)),
     ]
     for block_of, single, matrices in cases:
         block = block_of(t, *matrices)
@@ -235,3 +242,14 @@ def test_read_clock_refuses_what_is_not_a_clock():
         W.read_clock(data[:8] + (1_000_000_000).to_bytes(4, "little"))
     with pytest.raises(ValueError, match="sec=-1"):
         W.read_clock(data[:4] + (-1).to_bytes(4, "little", signed=True) + data[8:])
+
+
+def test_transforms_layout_is_the_generic_encoders():
+    pairs = [("base_link", "link1"), ("link1", "l2"), ("l2", "x")]
+    poses = np.random.default_rng(4).normal(size=(3, 7)).tolist()
+    for t in STAMPS:
+        msg = {"transforms": [{"header": W.header(t, parent), "child_frame_id": child,
+                               "transform": {"translation": pose[:3], "rotation": pose[3:]}}
+                              for (parent, child), pose in zip(pairs, poses, strict=True)]}
+        assert W.TransformsBytes(pairs)(t, poses) == W.encode("tf2_msgs/msg/TFMessage", msg, fast=False)
+    assert W.TransformsBytes([])(5, []) == W.encode("tf2_msgs/msg/TFMessage", {"transforms": []}, fast=False)
