@@ -664,6 +664,18 @@ class JointStateBytes:
             self._vector_offsets.append(offsets[i])
             i += n
         self._fast = self._specialised()
+        self.fields = self._of_fields()
+
+    def _of_fields(self) -> Callable[[int, Any, Any, Any], bytes]:
+        """``fields(t_ns, position, velocity, effort)``: the message from all three fields, the empty ones
+        included (the dict path)."""
+        fast, keep = self._fast, [i for i, n in enumerate(self.counts) if n]
+        if len(keep) == 3:
+            return fast
+        if len(keep) == 1:
+            (j,) = keep
+            return lambda t_ns, *fields: fast(t_ns, fields[j])
+        return lambda t_ns, *fields: self(t_ns, *(fields[i] for i in keep))
 
     def block(self, t_ns: np.ndarray, *matrices: Any) -> np.ndarray:
         """B messages at once (see "blocks" above): one (B, n) matrix per non-empty vector."""
@@ -804,9 +816,10 @@ class JointReferenceBytes:
                           *_floats(qdd, n), 0, 0, 0)
 
 
-def _floats(v: Any, n: int) -> list[float]:
-    """A vector as a list of exactly n floats (numpy's tolist is the fast way), or ValueError."""
-    out = v.tolist() if isinstance(v, np.ndarray) else list(v)
+def _floats(v: Any, n: int) -> Sequence[float]:
+    """A vector as a list or tuple of exactly n floats (numpy's tolist is the fast way), or ValueError."""
+    tv = type(v)
+    out = v if tv is list or tv is tuple else v.tolist() if isinstance(v, np.ndarray) else list(v)
     if len(out) != n:
         raise ValueError(f"expected {n} values, got {len(out)}")
     return out
@@ -961,21 +974,27 @@ def marker_array_bytes(msg: dict[str, Any]) -> bytes:
 # rest go to mcap_ros2's dynamic encoder.
 
 _LAYOUTS_MAX = 256
-_layouts: dict[tuple[Any, ...], Any] = {}
+_js_layouts: dict[tuple[Any, ...], JointStateBytes] = {}  # by frame, names and the three lengths
+_pose_layouts: dict[str, PoseBytes] = {}  # by frame
+_six_layouts: dict[str, SixBytes] = {}
+_jt_layouts: dict[tuple[Any, ...], JointReferenceBytes] = {}  # by frame and names
 
 
-def _layout(key: tuple[Any, ...], make: Callable[[], Any]) -> Any:
-    enc = _layouts.get(key)
-    if enc is None:
-        if len(_layouts) >= _LAYOUTS_MAX:
-            _layouts.clear()
-        enc = _layouts[key] = make()
+def _new_layout(cache: dict[Any, Any], key: Any, make: Callable[[], Any]) -> Any:
+    """Make a layout and cache it (the caller has looked it up: not there)."""
+    if len(cache) >= _LAYOUTS_MAX:
+        cache.clear()
+    enc = cache[key] = make()
     return enc
 
 
 def _header_fields(h: Any) -> tuple[int, str]:
     """(stamp ns, frame_id) of a Header in any accepted form."""
-    if h is None:
+    if type(h) is dict:
+        st = h.get("stamp")
+        if type(st) is dict:
+            return st.get("sec", 0) * NS_PER_S + st.get("nanosec", 0), h.get("frame_id", "")
+    elif h is None:
         return 0, ""
     if type(h) is not dict:
         h = _todict(h)
@@ -992,11 +1011,11 @@ def _enc_joint_state(m: Any) -> bytes:
         m = _todict(m)
     t_ns, frame = _header_fields(m.get("header"))
     names = m.get("name", ())
-    names = names if type(names) is tuple else tuple(names)
     pos, vel, eff = _vector(m.get("position")), _vector(m.get("velocity")), _vector(m.get("effort"))
-    counts = (len(pos), len(vel), len(eff))
-    enc = _layout(("js", frame, names, counts), lambda: JointStateBytes(names, *counts, frame_id=frame))
-    return enc(t_ns, *(v for v, n in zip((pos, vel, eff), counts, strict=True) if n))
+    key = (frame, names if type(names) is tuple else tuple(names), len(pos), len(vel), len(eff))
+    enc = _js_layouts.get(key) or _new_layout(_js_layouts, key,
+                                              lambda: JointStateBytes(key[1], *key[2:], frame_id=frame))
+    return enc.fields(t_ns, pos, vel, eff)
 
 
 def _enc_pose_stamped(m: Any) -> bytes:
@@ -1004,7 +1023,8 @@ def _enc_pose_stamped(m: Any) -> bytes:
         m = _todict(m)
     t_ns, frame = _header_fields(m.get("header"))
     position, orientation = _pair_fields(m.get("pose"), "position", "orientation")
-    return _layout(("pose", frame), lambda: PoseBytes(frame))(t_ns, _xyz(position), _xyzw(orientation))
+    enc = _pose_layouts.get(frame) or _new_layout(_pose_layouts, frame, lambda: PoseBytes(frame))
+    return enc(t_ns, _xyz(position), _xyzw(orientation))
 
 
 def _enc_vec_pair_stamped(field: str, a: str, c: str) -> Callable[[Any], bytes]:
@@ -1013,7 +1033,8 @@ def _enc_vec_pair_stamped(field: str, a: str, c: str) -> Callable[[Any], bytes]:
             m = _todict(m)
         t_ns, frame = _header_fields(m.get("header"))
         first, second = _pair_fields(m.get(field), a, c)
-        return _layout(("six", frame), lambda: SixBytes(frame))(t_ns, (*_xyz(first), *_xyz(second)))
+        enc = _six_layouts.get(frame) or _new_layout(_six_layouts, frame, lambda: SixBytes(frame))
+        return enc(t_ns, (*_xyz(first), *_xyz(second)))
 
     return enc
 
@@ -1039,7 +1060,9 @@ def _enc_joint_trajectory(m: Any) -> bytes:
         if (len(q) == len(qd) == len(qdd) == len(names) and not len(_vector(p.get("effort")))
                 and _time_pair(p.get("time_from_start")) == (0, 0)):
             t_ns, frame = _header_fields(m.get("header"))
-            return _layout(("jt", frame, names), lambda: JointReferenceBytes(names, frame))(t_ns, q, qd, qdd)
+            enc = _jt_layouts.get((frame, names)) or _new_layout(_jt_layouts, (frame, names),
+                                                               lambda: JointReferenceBytes(names, frame))
+            return enc(t_ns, q, qd, qdd)
     return _dynamic_encoder("trajectory_msgs/msg/JointTrajectory")(m)
 
 
