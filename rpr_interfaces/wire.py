@@ -868,7 +868,7 @@ class TransformsBytes:
         offsets = arg_offsets(fmt)  # header, count, then per transform: sec nsec frame child 7 doubles
         self._stamp_offsets = [offsets[2 + 11 * i] for i in range(self.n)]
         self._pose_offsets = [offsets[6 + 11 * i] for i in range(self.n)]
-        self._pack_poses = self._unrolled()
+        self.pack = self._unrolled()  # __call__ without the count check: for poses made from the same pairs
 
     def _unrolled(self) -> Callable[[int, Sequence[Sequence[float]]], bytes]:
         """One pack call with the poses unpacked in place (written out for this number of transforms, as
@@ -886,7 +886,7 @@ class TransformsBytes:
     def __call__(self, t_ns: int, poses: Sequence[Sequence[float]]) -> bytes:
         if len(poses) != self.n:
             raise ValueError(f"TFMessage: expected {self.n} poses, got {len(poses)}")
-        return self._pack_poses(t_ns, poses)
+        return self.pack(t_ns, poses)
 
     def block(self, t_ns: np.ndarray, poses: Any) -> np.ndarray:
         """B messages at once (see "blocks" above): ``poses`` is (B, n, 7)."""

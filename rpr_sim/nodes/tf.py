@@ -130,7 +130,7 @@ class TfTree:
     def encode(self, t_ns: int, q) -> bytes:
         """The /tf message's CDR bytes (== rpr_interfaces.wire.encode(TF_TYPE, self.message(t_ns, q))).
         The hot path of the recorder: about 2 µs for the 3 joints (q a tuple of floats)."""
-        return self._bytes(int(t_ns), self._poses(q))
+        return self._bytes.pack(int(t_ns), self._poses(q))  # _poses checks len(q), so the count is right
 
     def block(self, t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
         """encode() for B stamps and (B, nq) positions at once: (B, size) uint8, row k byte for byte
