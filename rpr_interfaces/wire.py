@@ -736,6 +736,11 @@ class _StampedFixed:
         self.n = n
         self._offset = 12 + len(self._fid)  # of the doubles
 
+    def values(self, t_ns: int, *values: float) -> bytes:
+        """The message from its n doubles, in order (the dict path)."""
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        return self._pack(_CDR_HEADER, sec, nsec, self._fid, *values)
+
     def reader(self) -> FixedLayoutReader:
         """The fast reader of what this encoder writes: (stamp ns, (the n doubles,))."""
         return FixedLayoutReader(self._format, self._pack(_CDR_HEADER, 0, 0, self._fid, *([0.0] * self.n)))
@@ -1024,7 +1029,7 @@ def _enc_pose_stamped(m: Any) -> bytes:
     t_ns, frame = _header_fields(m.get("header"))
     position, orientation = _pair_fields(m.get("pose"), "position", "orientation")
     enc = _pose_layouts.get(frame) or _new_layout(_pose_layouts, frame, lambda: PoseBytes(frame))
-    return enc(t_ns, _xyz(position), _xyzw(orientation))
+    return enc.values(t_ns, *_xyz(position), *_xyzw(orientation))
 
 
 def _enc_vec_pair_stamped(field: str, a: str, c: str) -> Callable[[Any], bytes]:
@@ -1034,7 +1039,7 @@ def _enc_vec_pair_stamped(field: str, a: str, c: str) -> Callable[[Any], bytes]:
         t_ns, frame = _header_fields(m.get("header"))
         first, second = _pair_fields(m.get(field), a, c)
         enc = _six_layouts.get(frame) or _new_layout(_six_layouts, frame, lambda: SixBytes(frame))
-        return enc(t_ns, (*_xyz(first), *_xyz(second)))
+        return enc.values(t_ns, *_xyz(first), *_xyz(second))
 
     return enc
 
