@@ -9,14 +9,17 @@ import numpy as np
 import pytest
 
 from rpr_interfaces import wire as W
-from rpr_interfaces.bag import decode_cdr, encode_cdr
 
 NAMES = ["joint1", "joint2", "joint3"]
 STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901]
 
 
 def generic(kind: str, msg: dict) -> bytes:
-    return W.encode(W.TYPES[kind], msg)
+    """mcap_ros2's dynamic encoder's bytes (independent of the layouts), which the dict path (for a hot
+    type: its layout) gives too."""
+    dynamic = W.encode(W.TYPES[kind], msg, fast=False)
+    assert W.encode(W.TYPES[kind], msg) == dynamic
+    return dynamic
 
 
 @pytest.mark.parametrize("t", STAMPS)
@@ -44,7 +47,7 @@ def test_fixed_layouts_are_byte_identical_to_the_generic_encoder(t):
 
 def test_fixed_layouts_decode_to_the_values_given():
     q, qd, e = np.array([0.1, 0.2, 0.3]), np.array([-1.0, 0.0, 1.0]), np.array([5.0, 6.0, 7.0])
-    m = decode_cdr(W.TYPES["joint_state"], W.JointStateBytes(NAMES, 3, 3, 3)(2_500_000_000, q, qd, e))
+    m = W.decode(W.TYPES["joint_state"], W.JointStateBytes(NAMES, 3, 3, 3)(2_500_000_000, q, qd, e))
     assert (m.header.stamp.sec, m.header.stamp.nanosec) == (2, 500_000_000)
     assert list(m.name) == NAMES
     assert list(m.position) == q.tolist() and list(m.velocity) == qd.tolist()
@@ -58,6 +61,7 @@ def test_fixed_layouts_decode_to_the_values_given():
     lambda: W.PoseBytes()(0, [0.0] * 3, [0.0] * 3),
     lambda: W.SixBytes()(0, [0.0] * 5),
     lambda: W.JointReferenceBytes(NAMES)(0, [0.0] * 3, [0.0] * 2, [0.0] * 3),
+    lambda: W.TransformsBytes([("base_link", "link1")])(0, []),
 ])
 def test_a_vector_of_the_wrong_length_is_refused(call):
     with pytest.raises(ValueError, match="expected"):
@@ -80,6 +84,7 @@ def test_blocks_are_row_by_row_the_single_messages():
     js3, js1, jsodd = W.JointStateBytes(NAMES, 3, 3, 3), W.JointStateBytes(NAMES, 0, 0, 3), W.JointStateBytes(
         ["a"], 1, 0, 1, frame_id="odd")
     values = np.hstack([q, qd])
+    tf = W.TransformsBytes([("base_link", "link1"), ("link1", "a_longer_name")])
     cases = [
         (W.clock_block, W.clock_bytes, ()),
         (js3.block, js3, (q, qd, e)),
@@ -93,6 +98,7 @@ def test_blocks_are_row_by_row_the_single_messages():
          (values,)),
         (lambda t, v: W.LabelledValuesBytes().block(t, [], v), lambda t, v: W.LabelledValuesBytes()(t, [], v),
          (np.zeros((n, 0)),)),
+        (tf.block, lambda t, p: tf(t, p.tolist()), (rng.normal(size=(n, 2, 7)),)),
     ]
     for block_of, single, matrices in cases:
         block = block_of(t, *matrices)
@@ -222,7 +228,7 @@ def test_stamp_of_reads_the_header_stamp_or_says_none():
 def test_read_clock_gives_what_clock_bytes_encoded_and_the_generic_encoder_agrees(t_ns):
     data = W.clock_bytes(t_ns)
     assert W.read_clock(data) == t_ns
-    assert W.read_clock(bytes(encode_cdr("rosgraph_msgs/msg/Clock", {"clock": {
+    assert W.read_clock(bytes(W.encode("rosgraph_msgs/msg/Clock", {"clock": {
         "sec": t_ns // 1_000_000_000, "nanosec": t_ns % 1_000_000_000}}))) == t_ns
 
 
@@ -236,3 +242,14 @@ def test_read_clock_refuses_what_is_not_a_clock():
         W.read_clock(data[:8] + (1_000_000_000).to_bytes(4, "little"))
     with pytest.raises(ValueError, match="sec=-1"):
         W.read_clock(data[:4] + (-1).to_bytes(4, "little", signed=True) + data[8:])
+
+
+def test_transforms_layout_is_the_generic_encoders():
+    pairs = [("base_link", "link1"), ("link1", "l2"), ("l2", "x")]
+    poses = np.random.default_rng(4).normal(size=(3, 7)).tolist()
+    for t in STAMPS:
+        msg = {"transforms": [{"header": W.header(t, parent), "child_frame_id": child,
+                               "transform": {"translation": pose[:3], "rotation": pose[3:]}}
+                              for (parent, child), pose in zip(pairs, poses, strict=True)]}
+        assert W.TransformsBytes(pairs)(t, poses) == W.encode("tf2_msgs/msg/TFMessage", msg, fast=False)
+    assert W.TransformsBytes([])(5, []) == W.encode("tf2_msgs/msg/TFMessage", {"transforms": []}, fast=False)
