@@ -245,15 +245,7 @@ class PlantNode(RprNode):
                 return  # retried by check_lockstep_progress
         self.resend_since = 0.0
         o = self.plant.outputs()
-        t = o.t_ns
-        publish_joint_states, publish_pose, publish_twist, publish_wrench, publish_clock = self.state_publishers
-        publish_joint_states(self.js_bytes(t, o.q, o.qd, o.effort))
-        position, quaternion, twist = o.ee_floats()
-        publish_pose(self.pose_bytes(t, position, quaternion))
-        publish_twist(self.six_bytes(t, twist))
-        publish_wrench(self.six_bytes(t, o.ee_wrench))
-        publish_clock(W.clock_bytes(t))
-        self.states_published += 1
+        self.send_state(o)
         self.resent_states += 1
         self.resent_steps.add(o.k)
         self.last_resend = time.monotonic()
@@ -263,13 +255,11 @@ class PlantNode(RprNode):
         self.status_text = text
         self.status_pub.publish(String(data=text))
 
-    def publish_state(self) -> None:
-        o = self.plant.outputs()
+    def send_state(self, o) -> None:
+        """State k on the five state topics, serialised by the codec's layouts (rpr_interfaces.wire): the
+        bytes core_loop records. The controller's and the environment's inputs first: they are the
+        lockstep's critical path."""
         t = o.t_ns
-        self.wall_published[o.k] = time.monotonic()
-        self.wall_published.pop(o.k - 10000, None)
-        # serialised by the fixed-layout encoders (rpr_interfaces.wire): the same bytes core_loop records.
-        # The controller's and the environment's inputs first: they are the lockstep's critical path.
         publish_joint_states, publish_pose, publish_twist, publish_wrench, publish_clock = self.state_publishers
         publish_joint_states(self.js_bytes(t, o.q, o.qd, o.effort))
         position, quaternion, twist = o.ee_floats()
@@ -278,8 +268,14 @@ class PlantNode(RprNode):
         publish_wrench(self.six_bytes(t, o.ee_wrench))
         publish_clock(W.clock_bytes(t))
         self.states_published += 1  # on each of STATE_TOPICS
+
+    def publish_state(self) -> None:
+        o = self.plant.outputs()
+        self.wall_published[o.k] = time.monotonic()
+        self.wall_published.pop(o.k - 10000, None)
+        self.send_state(o)
         if o.k % self.diagnostics_every == 0:
-            self.publish_diagnostics(t)
+            self.publish_diagnostics(o.t_ns)
         if o.k >= self.end_step and self.realtime:
             self.finish_run()
         # lockstep: done once every input stamped end_step is in (try_step), so that the bag ends as

@@ -257,3 +257,15 @@ def ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     if check and r.returncode != 0:
         raise AssertionError(f"ip {' '.join(args)} failed: {r.stderr.strip()}")
     return r
+
+
+def raw_messages(bag: Path) -> dict[str, list[tuple[int, int, bytes]]]:
+    """topic -> [(log_time, publish_time, CDR bytes)] in the order the bag holds them."""
+    from mcap.reader import make_reader
+
+    out: dict[str, list[tuple[int, int, bytes]]] = {}
+    for f in sorted(bag.glob("*.mcap")):
+        with open(f, "rb") as stream:
+            for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+                out.setdefault(channel.topic, []).append((message.log_time, message.publish_time, bytes(message.data)))
+    return out

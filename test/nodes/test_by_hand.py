@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from faultkit import run_tool, tool_env
+from faultkit import raw_messages, run_tool, tool_env
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.runner import run_scenario
@@ -32,18 +32,6 @@ ORDERS = {
     "controller_first": ([CONTROLLER, "recorder", "plant", "trajectory"], [3.0, 1.0, 2.0]),
     "trajectory_and_recorder_first": (["trajectory", "recorder", CONTROLLER, "plant"], [1.0, 3.0, 2.0]),
 }
-
-
-def raw_messages(bag: Path) -> dict[str, list[tuple[int, int, bytes]]]:
-    """topic -> [(log_time, publish_time, CDR bytes)] in the order the bag holds them."""
-    from mcap.reader import make_reader
-
-    out: dict[str, list[tuple[int, int, bytes]]] = {}
-    for f in sorted(bag.glob("*.mcap")):
-        with open(f, "rb") as stream:
-            for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
-                out.setdefault(channel.topic, []).append((message.log_time, message.publish_time, bytes(message.data)))
-    return out
 
 
 def metadata_counts(bag: Path) -> dict[str, int]:

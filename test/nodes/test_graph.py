@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from faultkit import fifo_permitted, refuse_sched_fifo
+from faultkit import fifo_permitted, raw_messages, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.report import load_run
@@ -30,18 +30,6 @@ def metadata_counts(bag: Path) -> dict[str, int]:
     """Message counts of the topics that hold messages (e.g. /controller/diagnostics stays empty in a clean run)."""
     return {t["topic_metadata"]["name"]: t["message_count"] for t in metadata(bag)["topics_with_message_count"]
             if t["message_count"]}
-
-
-def raw_messages(bag: Path) -> dict[str, list[tuple[int, int, bytes]]]:
-    """topic -> [(log_time, publish_time, CDR bytes)] in the order the bag holds them."""
-    from mcap.reader import make_reader
-
-    out: dict[str, list[tuple[int, int, bytes]]] = {}
-    for f in sorted(bag.glob("*.mcap")):
-        with open(f, "rb") as stream:
-            for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
-                out.setdefault(channel.topic, []).append((message.log_time, message.publish_time, bytes(message.data)))
-    return out
 
 
 def plain(obj: Any) -> Any:
