@@ -2,8 +2,8 @@
 
 Everything is measured side by side in one run and printed as one table of ratios; the numbers,
 the profiles and the machine they ran on go to ``bench/results.json``. Nothing here is a timed unit
-test, and ``make test`` never runs it (``test/unit/test_bench_peers.py`` only checks that the peers
-model the same robot).
+test, and ``make test`` never runs it (``test/unit/test_bench_peers.py`` checks the plumbing on the lean
+peer; the same-robot check of Drake and the Robotics Toolbox runs here, section 1, and prints that it ran).
 
 Modules: ``bench.peers`` (Drake, Robotics Toolbox, the lean Pinocchio loop), ``bench.graph`` (the node
 graph against a minimal rclpy lockstep ceiling, py-spy per node), ``bench.realtime``,

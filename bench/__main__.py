@@ -156,6 +156,7 @@ def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
         res["peers"][name] = entry
         if not ok:
             table.add("1", f"{TITLES[name]}: not installed", result="-", notes=why + "; compared without it")
+            print(f"[bench] peer check {name}: not run ({why})", file=sys.stderr, flush=True)
             continue
         t0 = time.perf_counter()
         peer = mod.Peer(model)
@@ -169,6 +170,9 @@ def core_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
         entry["validation_max_abs"] = errs
         entry["valid"] = max(errs.values()) <= TOLERANCE
         entry["how"] = getattr(peer, "how", "")
+        # the same-robot check of the independent peers runs here, not in make test (test_bench_peers)
+        print(f"[bench] peer check {name}: same robot as ours {'ok' if entry['valid'] else 'INVALID'} "
+              f"(max |dB|, |dg|, |d rnea| {max(errs.values()):.1e}, tol {TOLERANCE:.0e})", file=sys.stderr, flush=True)
         note = entry["how"] + ("; its URDF plant differed, see results.json" if "urdf_validation" in entry else "")
         table.add("1", f"same robot as ours: {TITLES[name]} (max |dB|, |dg|, |d rnea|, 20 states)",
                   "/".join(f"{v:.0e}" for v in errs.values()), f"tol {TOLERANCE:.0e}", "", f"<= {TOLERANCE:.0e}",

@@ -1,8 +1,10 @@
-"""The benchmark's peers model the same robot as ours: B, g and RNEA within 1e-9 at random states.
+"""The benchmark's plumbing: its scenario, its reference, and the peer interface on the lean peer.
 
-Fast checks only (no timing: the benchmark itself is `make bench`). Drake and the Robotics Toolbox are
-benchmark-only dependencies (bench/requirements.txt); their checks are skipped where they are not
-installed.
+The lean peer wraps the same Pinocchio model as ours, so `validate` against it only shows that the
+plumbing works (random states, B, g, RNEA through the peer interface, the loop) and that `validate`
+tells a different robot apart; it says nothing about our model. The independent peers, Drake and the
+Robotics Toolbox, are benchmark-only dependencies (bench/requirements.txt): `make bench` runs their
+same-robot check and their loop and reports both in its table (bench/__main__.py, section 1).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 import pytest
 
 from bench.peers import TOLERANCE, BenchSpec, load_peer, random_states, validate
+from rpr_controllers.mismatch import scaled_model
 from rpr_sim.model import load_robot
 from rpr_sim.tools.scenario import load_scenario
 
@@ -25,14 +28,6 @@ def model():
 @pytest.fixture(scope="module")
 def spec():
     return BenchSpec.from_scenario(load_scenario("bench_inverse_dynamics"))
-
-
-def _peer(name: str, model):
-    mod = load_peer(name)
-    ok, why = mod.available()
-    if not ok:
-        pytest.skip(why)
-    return mod.Peer(model)
 
 
 def test_bench_scenario_is_the_issue_s(spec):
@@ -56,11 +51,15 @@ def test_reference_derivatives_are_consistent(spec):
         np.testing.assert_allclose((v1 - v0) / h, a0, atol=1e-4)
 
 
-@pytest.mark.parametrize("name", ["lean", "drake", "rtb"])
-def test_peer_is_the_same_robot(name, model):
-    peer = _peer(name, model)
-    errs = validate(peer, model, count=10)
+def test_lean_peer_plumbing_validate_agrees_with_the_same_model_and_tells_a_wrong_one_apart(model):
+    """Plumbing only: the lean peer IS our Pinocchio model, so agreement is expected by construction.
+    The check can fail: a lean peer of the arm with 10 % heavier links is told apart."""
+    lean = load_peer("lean")
+    assert lean.available()[0]
+    errs = validate(lean.Peer(model), model, count=10)
     assert max(errs.values()) <= TOLERANCE, errs
+    heavier = validate(lean.Peer(scaled_model(model, 1.1)), model, count=10)
+    assert min(heavier.values()) > 1e-3, heavier
 
 
 def test_random_states_are_inside_the_limits(model):
@@ -68,14 +67,15 @@ def test_random_states_are_inside_the_limits(model):
         assert np.all(q >= model.lower) and np.all(q <= model.upper)
 
 
-@pytest.mark.parametrize("name", ["lean", "rtb"])
-def test_peer_loop_tracks_like_ours(name, model, spec):
-    """A few steps of each Python peer's loop follow the same trajectory as rpr_sim.tools.core_loop."""
+def test_lean_peer_plumbing_loop_tracks_like_ours(model, spec):
+    """Plumbing only: a few steps of the lean peer's loop (the same law and RK4 on the same Pinocchio
+    model) follow the same trajectory as rpr_sim.tools.core_loop."""
     from rpr_sim.tools import core_loop
 
-    peer = _peer(name, model)
+    peer = load_peer("lean").Peer(model)
     short = dataclasses.replace(spec, steps=50)
     run = peer.run(short)
     sc = dataclasses.replace(load_scenario("bench_inverse_dynamics"), duration=0.05)
     ours = core_loop.run(sc, None, record=False)
     np.testing.assert_allclose(run.q[-1], ours.final_q, atol=1e-9)
+    assert np.abs(run.q[-1] - run.q[0]).max() > 1e-3  # it moved: the comparison is not of two rests

@@ -108,7 +108,12 @@ def test_dls_inverse_is_bounded_and_finite_near_singularities(model, q):
     assert s[-1] < eps and used > 0.0
     assert np.all(np.isfinite(Jinv))
     assert np.linalg.norm(Jinv, 2) <= dls_gain_bound(eps, lam) * (1 + 1e-12)
-    assert np.linalg.norm(Jinv, 2) < 0.1 / s[-1] or s[-1] < 1e-12  # far below the plain inverse
+    # along the weakest direction J⁺ gives σ/(σ² + λ²) (test's own SVD), far below the plain 1/σ; at the
+    # exact singularity (σ ~ 1e-17) that gain is ~0, not 1/σ
+    U, sv, _ = np.linalg.svd(J)
+    gain = float(np.linalg.norm(Jinv @ U[:, -1]))
+    assert gain == pytest.approx(sv[-1] / (sv[-1] ** 2 + used**2), rel=1e-9, abs=1e-9)
+    assert gain < 0.1 / sv[-1]
     plain, _, _ = dls_inverse(J, eps, 0.0)
     assert np.all(np.isfinite(plain))
 

@@ -451,8 +451,15 @@ class FakeModel:
 
 
 def test_validate_accepts_joint_reference_within_limits():
-    ref = SumOfSines([0.0, 0.0, 0.0], [0.9, 0.2, 1.5], [0.3, 0.3, 0.3])
-    validate_reference(ref, FakeModel(), t_end=10.0)
+    """Peaks 0.9, 0.2, 1.5 inside the limits 1, 0.25, 2; peak velocities 2π 0.3 A = 1.70, 0.38, 2.83 inside
+    2, 0.5, 3. The same sines 10 % beyond a limit on one joint are refused: the check is live."""
+    amplitude = np.array([0.9, 0.2, 1.5])
+    assert validate_reference(SumOfSines([0.0] * 3, amplitude, [0.3] * 3), FakeModel(), t_end=10.0) is None
+    for j, limit in enumerate(FakeModel.upper):
+        over = amplitude.copy()
+        over[j] = 1.1 * limit
+        with pytest.raises(UnreachableReferenceError, match=f"joint {j + 1}"):
+            validate_reference(SumOfSines([0.0] * 3, over, [0.1] * 3), FakeModel(), t_end=10.0)
 
 
 def test_validate_refuses_joint_position_outside_limits_with_time():
