@@ -94,16 +94,20 @@ def test_pd_gravity_integral_accumulates_the_error_times_the_elapsed_time(rpr):
 
 
 def test_pd_gravity_integral_is_clamped_to_its_share_of_the_effort_limit_and_frozen_when_saturated(rpr):
-    """Anti-windup: |K_I ∫q̃| <= integral_limit · effort limit on each joint; K_I = 0 keeps ∫q̃ at 0; a joint
-    whose command saturated does not integrate."""
-    KI = np.array([5.0, 0.0, 2.0])
+    """Anti-windup: |K_I ∫q̃| <= integral_limit · effort limit on each joint, i.e. |∫q̃| <= that / K_I (K_I
+    below and above 1); K_I = 0 keeps ∫q̃ at 0; a joint whose command saturated does not integrate."""
+    KI = np.array([5.0, 0.0, 0.5])
     law = JointPDGravity(rpr, {"KP": 0.0, "KD": 0.0, "KI": KI.tolist(), "integral": True,
                                "gravity_compensation": False, "integral_limit": 0.25})
+    labels, values = law.diagnostics()  # before the first step: zero errors, zero integrals
+    assert len(labels) == 6
+    np.testing.assert_array_equal(values, 0.0)
     for k in range(200):  # 200 s of a constant error: far beyond the clamp
         tau = law.compute(float(k), State(Q, QD), refs(), None)
     cap = 0.25 * rpr.effort_limit
-    np.testing.assert_allclose(tau, [np.sign(Q_D[0] - Q[0]) * cap[0], 0.0, np.sign(Q_D[2] - Q[2]) * cap[2]],
-                               rtol=1e-12)
+    sign = np.sign(Q_D - Q)
+    np.testing.assert_allclose(tau, [sign[0] * cap[0], 0.0, sign[2] * cap[2]], rtol=1e-12)
+    np.testing.assert_allclose(law.integral, [sign[0] * cap[0] / 5.0, 0.0, sign[2] * cap[2] / 0.5], rtol=1e-12)
     # freeze: joint 1 saturated, joints 2 and 3 integrate on (back from the clamp on joint 3)
     law.reset()
     law.compute(0.0, State(Q, QD), refs(), None)
