@@ -4,18 +4,21 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.rpr-installed
 BENCH_STAMP := $(VENV)/.rpr-bench-installed
+MUTATE_STAMP := $(VENV)/.rpr-mutate-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit bench lint figures docs clean help
+.PHONY: venv demo test test-unit bench mutate lint figures docs clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
 	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
 	@echo "make test    run every test tier (unit, nodes, scenarios)"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
+	@echo "make mutate  mutation testing of the laws, the world and the codec (installs test/mutation/requirements.txt;"
+	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
 	@echo "make lint    ruff check"
 	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
 
@@ -46,6 +49,19 @@ $(BENCH_STAMP): $(STAMP) bench/requirements.txt
 bench: $(BENCH_STAMP)
 	$(PY) -m bench
 
+# mutmut 3 (config: [tool.mutmut] in pyproject.toml) over test/mutation/scope.txt, or the globs in MUTATE;
+# the fast unit tests that reach each mutated function, MUTATE_JOBS at a time; then the score per module
+MUTATE_JOBS ?= 2
+MUTATE ?= $(shell grep -v '^\#' test/mutation/scope.txt)
+
+$(MUTATE_STAMP): $(STAMP) test/mutation/requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check -r test/mutation/requirements.txt -c constraints.txt
+	@touch $@
+
+mutate: $(MUTATE_STAMP)
+	$(VENV)/bin/mutmut run --max-children $(MUTATE_JOBS) $(foreach g,$(MUTATE),'$(g)')
+	$(PY) test/mutation/report.py $(foreach g,$(MUTATE),'$(g)')
+
 docs: $(STAMP)
 	$(PY) -m rpr_sim.tools.controller_docs
 
@@ -53,4 +69,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 clean:
-	rm -rf $(VENV) build install log runs .pytest_cache .ruff_cache
+	rm -rf $(VENV) build install log runs mutants .pytest_cache .ruff_cache
