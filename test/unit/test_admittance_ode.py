@@ -72,3 +72,11 @@ def test_compliant_frame_follows_the_exact_step_response(dt, bound):
     zz, zzd = X_D - x_t, -xd_t
     np.testing.assert_allclose(-xdd_t * MT, H - KDT * zzd - KPT * zz, rtol=1e-9, atol=1e-9)
     assert np.abs(z).max(axis=0) == pytest.approx(2 * static, rel=0.1)  # it did overshoot: a real oscillation
+
+
+def test_diagnostics_before_the_first_step_are_zero_and_labelled():
+    law = Admittance(load_robot("rpr"))
+    labels, values = law.diagnostics()
+    axes = [f"{name}_{a}" for name in ("x_t", "xd_t", "xdd_t", "z", "error", "force") for a in "xyz"]
+    assert labels == [*axes, "manipulability", "sigma_min", "damping"]
+    np.testing.assert_array_equal(values, np.zeros(21))

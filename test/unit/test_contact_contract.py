@@ -69,6 +69,10 @@ def test_damping_forms_and_the_semidefinite_check_at_its_tolerance():
     assert PlaneContact([0, 0, 1], 0.0, 1.0, [1, 2, 3]).damping.dtype == np.float64
     with pytest.raises(ValueError, match=r"^damping: expected a number, 3 numbers or a 3x3 matrix, got 'soft'$"):
         PlaneContact([0, 0, 1], 0.0, 1.0, "soft")
+    with pytest.raises(ValueError, match=r"^damping: expected a number, 3 numbers or a 3x3 matrix, got shape \(2, 2\)"):
+        PlaneContact([0, 0, 1], 0.0, 1.0, np.eye(2))
+    with pytest.raises(ValueError, match=r"^damping: must be >= 0"):  # within the eigenvalue tolerance, not >= 0
+        PlaneContact([0, 0, 1], 0.0, 1.0, [-1e-13, 1.0, 1.0])
 
     def pair(a: float, b: float) -> np.ndarray:
         """[[a, b], [b, a]] in x, y and 0 on z: eigenvalues a − b, a + b, 0."""

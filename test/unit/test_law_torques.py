@@ -136,6 +136,18 @@ def test_inverse_dynamics_torque_is_b_v_plus_c_qdot_plus_g_plus_friction(rubbing
     np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-10)
     assert np.abs(friction_from_file(joints, QD)).min() > 0.1  # the friction is in it, on every joint
     np.testing.assert_array_equal(law.error_rate, QD_D - QD)
+    # with every scale at 1 the law is one RNEA at q̈ = v, to the bit (the perfect model is the plant's)
+    np.testing.assert_array_equal(tau, model.inverse_dynamics(Q, QD, v))
+    law.set_param("g_scale", [1.0, 1.0, 1.01])
+    assert not np.array_equal(law.compute(0.0, State(Q, QD), refs(), None), tau)
+    law.set_param("g_scale", 1.0)
+    np.testing.assert_array_equal(law.compute(0.0, State(Q, QD), refs(), None), tau)
+
+
+def test_inverse_dynamics_diagnostics_before_the_first_step_are_zero(rpr):
+    labels, values = JointInverseDynamics(rpr).diagnostics()
+    assert labels == [f"error_{n}" for n in rpr.joint_names] + [f"error_rate_{n}" for n in rpr.joint_names]
+    np.testing.assert_array_equal(values, 0.0)
 
 
 @pytest.mark.parametrize("term", ["B_scale", "C_scale", "g_scale", "friction_scale"])

@@ -47,7 +47,7 @@ def test_dt_must_be_a_positive_whole_number_of_nanoseconds(rpr, dt):
         Plant(rpr, Q0, np.zeros(3), dt=dt)
 
 
-@pytest.mark.parametrize("dt,ns", [(1e-9, 1), (1.0000000001e-3, 1_000_000), (2.5e-3, 2_500_000)])
+@pytest.mark.parametrize("dt,ns", [(1e-9, 1), (1.0000000001e-3, 1_000_000), (2.5e-3, 2_500_000), (1.0, 10**9)])
 def test_dt_within_a_picosecond_of_whole_nanoseconds_is_accepted(rpr, dt, ns):
     p = Plant(rpr, Q0, np.zeros(3), dt=dt, substeps=3)
     assert p.period_ns == 3 * ns
