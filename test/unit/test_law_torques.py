@@ -136,8 +136,14 @@ def test_inverse_dynamics_torque_is_b_v_plus_c_qdot_plus_g_plus_friction(rubbing
     np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-10)
     assert np.abs(friction_from_file(joints, QD)).min() > 0.1  # the friction is in it, on every joint
     np.testing.assert_array_equal(law.error_rate, QD_D - QD)
-    # with every scale at 1 the law is one RNEA at q̈ = v, to the bit (the perfect model is the plant's)
-    np.testing.assert_array_equal(tau, model.inverse_dynamics(Q, QD, v))
+    # with every scale at 1 the law is one RNEA at q̈ = v, to the bit (the perfect model is the plant's);
+    # B v + C q̇ + g + f differs from it in the last bits at some of these states
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q, qd = rng.uniform(model.lower, model.upper), rng.normal(size=3)
+        t = law.compute(0.0, State(q, qd), refs(), None)
+        vq = QDD_D + KD * (QD_D - qd) + KP * (Q_D - q)
+        np.testing.assert_array_equal(t, model.inverse_dynamics(q, qd, vq))
     law.set_param("g_scale", [1.0, 1.0, 1.01])
     assert not np.array_equal(law.compute(0.0, State(Q, QD), refs(), None), tau)
     law.set_param("g_scale", 1.0)
