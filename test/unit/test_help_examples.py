@@ -154,7 +154,8 @@ def check_yaml_parameter(exe: str, name: str, text, line: str) -> None:
 
 
 def rcl_parses(args: list[str], line: str) -> None:
-    rclpy = pytest.importorskip("rclpy")
+    import rclpy  # a requirement: its absence is a failure, not a skip
+
     ctx = rclpy.Context()
     try:
         rclpy.init(args=["example", *args], context=ctx)
