@@ -35,6 +35,9 @@ from rpr_sim.tools.domain import claim_domain
 from rpr_sim.tools.runner import find_executable, run_scenario
 
 SECONDS = 3.0  # of sim time: about 3.5 s of stepping, the probe runs from before the start to the end
+#: the control's run is longer: the probe, started first, learns of the run's later participants only at its
+#: next periodic announcement (Fast DDS: every 3 s after the first few), so it is matched 1-4 s into the run
+CONTROL_SECONDS = 12.0
 
 #: the outside node: a plain rclpy node, no rpr_arm code; prints what it saw as JSON when STOP_FILE exists
 PROBE = r"""
@@ -115,13 +118,13 @@ def probe_run(two_hosts, tmp_path: Path, scenario: Path, *, multi_host: bool, pu
     return json.loads(seen.strip().splitlines()[-1]), out
 
 
-def assert_bag_of_in_process_run(out: Path, scenario: Path, tmp_path: Path) -> None:
+def assert_bag_of_in_process_run(out: Path, scenario: Path, tmp_path: Path, seconds: float = SECONDS) -> None:
     """The run's bag is the in-process run's: the same topics and counts, joint states bit for bit."""
     ref = tmp_path / "in_process"
     run_scenario(str(scenario), ref, None, True, quiet=True, figures=False)
     got, want = metadata_counts(out / "bag"), metadata_counts(ref / "bag")
     assert got == want
-    assert got[T.JOINT_STATES] == round(SECONDS / 0.001) + 1
+    assert got[T.JOINT_STATES] == round(seconds / 0.001) + 1
     a, b = read_bag(out / "bag", [T.JOINT_STATES]), read_bag(ref / "bag", [T.JOINT_STATES])
     ja, jb = joint_arrays(a[T.JOINT_STATES]), joint_arrays(b[T.JOINT_STATES])
     for key in ("t", "q", "qd", "effort"):
@@ -147,10 +150,10 @@ def test_a_node_on_another_host_sees_receives_and_commands_nothing_of_a_default_
 @pytest.mark.slow
 def test_the_same_node_gets_into_a_multi_host_run(two_hosts, tmp_path, demo_yaml):
     """The control: with --multi-host the probe is let in, so the test above can fail."""
-    scenario = demo_yaml(tmp_path, SECONDS, name="outside_host")
+    scenario = demo_yaml(tmp_path, CONTROL_SECONDS, name="outside_host")
     seen, out = probe_run(two_hosts, tmp_path, scenario, multi_host=True, publish=False)
     print(f"\noutside probe against a --multi-host run: {seen}")
     assert "plant" in seen["run_nodes_seen"], seen
     assert seen["received"] > 100, seen
     assert seen["matched"] >= 1, seen  # the plant's (and the recorder's) /effort_command subscription
-    assert_bag_of_in_process_run(out, scenario, tmp_path)
+    assert_bag_of_in_process_run(out, scenario, tmp_path, CONTROL_SECONDS)
