@@ -159,6 +159,12 @@ TF = "/tf"  # written into the bag by the recorder (and core_loop): tf2_msgs is 
 TF_STATIC = "/tf_static"
 #: recorded with transient-local durability: published once, for late joiners (as robot_state_publisher does)
 LATCHED_TOPICS = frozenset({ROBOT_DESCRIPTION, ENVIRONMENT_MARKERS, TF_STATIC})
+#: ROS's own topic, not in TOPICS: every node's rcl publishes a ParameterEvent on it when the node declares,
+#: changes or deletes a parameter (stamped with that node's clock; ``node`` names the node whose parameter
+#: it is: DDS authenticates no sender). Nobody waits for it and the plan counts no subscriber of it; the
+#: recorder subscribes and puts it in the bag once some parameter changes (docs/architecture.md, Bags).
+PARAMETER_EVENTS = "/parameter_events"
+PARAMETER_EVENTS_TYPE = "rcl_interfaces/msg/ParameterEvent"
 READY = "/rpr/ready"  # std_msgs/String, transient local: a node's name once its topics are matched
 STATUS = "/rpr/status"  # std_msgs/String, transient local: the plant's "running" / "done" / "failed: ..."
 
@@ -177,6 +183,8 @@ class QosSpec:
 
 DATA_QOS = QosSpec()
 LATCHED_QOS = QosSpec(depth=100, transient_local=True)
+#: rclpy's qos_profile_parameter_events (reliable, keep last 1000, volatile): what every node offers
+PARAMETER_EVENTS_QOS = QosSpec(depth=1000)
 
 
 def offered_qos_yaml(spec: QosSpec = DATA_QOS) -> str:

@@ -9,7 +9,16 @@ flushed every ``flush_period`` s, so a SIGKILL loses at most that much (see rpr-
 With ``robot`` set it also writes /tf (tf2_msgs/msg/TFMessage: the arm's link transforms, computed from
 the positions of each /joint_states message, at its stamp) and /tf_static (the fixed end-effector
 transform, once), so that Foxglove's 3D panel shows the arm from the bag alone (rpr_sim.nodes.tf). tf2_msgs is
-not among the PyPI wheels: the messages are encoded here, from the built-in definition in rpr_interfaces.bag."""
+not among the PyPI wheels: the messages are encoded here, from the built-in definition in rpr_interfaces.bag.
+
+Every gain change is on record: it subscribes to /parameter_events (rcl_interfaces/msg/ParameterEvent, which
+every node publishes when it declares, changes or deletes a parameter) and keeps the events that only
+declare parameters in memory. The bag gets the topic at the first event that changes or deletes one: then
+the declarations held so far (the values before the change, for the nodes that started after the
+recorder) and every event from then on. A run in which no parameter changes gives the bag it gave before
+the topic existed, byte for byte. Each event is logged at the newest sim-time stamp the recorder has seen
+(its own stamp is the changing node's clock, the wall clock for the plant). A buffer that is no
+ParameterEvent is refused and counted (``parameter_events_refused`` in the summary)."""
 
 from __future__ import annotations
 
@@ -19,6 +28,7 @@ import time
 
 from rpr_interfaces import convert as C
 from rpr_interfaces import topics as T
+from rpr_interfaces import wire as W
 from rpr_interfaces.bag import BagWriter
 from rpr_sim.model.config import ConfigError
 from rpr_sim.nodes.common import Param, RprNode, run_node
@@ -27,7 +37,8 @@ PROG = "recorder"
 DESCRIPTION = __doc__
 TOPICS_HELP = """  subscribes every topic in the 'topics' parameter; without it, as `ros2 bag record -a` does, every
              topic of the rpr_arm graph (rpr_interfaces.topics) that a publisher offers, as it is discovered
-  writes     /tf /tf_static into the bag (with 'robot'; derived from /joint_states, never subscribed)"""
+  writes     /tf /tf_static into the bag (with 'robot'; derived from /joint_states, never subscribed)
+  subscribes /parameter_events (with 'parameter_events'): in the bag once a parameter changes"""
 PARAMS = (
     Param("bag_dir", "", "the rosbag2 directory to create (must not exist or be empty)"),
     Param("topics", [""], "topics to record: names from the rpr_arm graph, or name=pkg/msg/Type for others "
@@ -40,6 +51,8 @@ PARAMS = (
     Param("compression", "none", "chunk compression", choices=("none", "zstd", "lz4")),
     Param("robot", "", "robot name or YAML: write /tf per /joint_states message and /tf_static for it "
           "(empty: no TF)"),
+    Param("parameter_events", True, "record /parameter_events: the topic is in the bag once some node's "
+          "parameter changes (then with the declarations seen before), absent when none does"),
 )
 
 _STAMP = struct.Struct("<iI")
@@ -50,6 +63,9 @@ _STAMPED_PREFIXES = ("sensor_msgs/", "geometry_msgs/msg/PoseStamped", "geometry_
 #: types whose first element's header stamp follows the uint32 element count (when there is one)
 _ARRAY_STAMPED = ("visualization_msgs/msg/MarkerArray",)
 _U32 = struct.Struct("<I")
+#: declaration-only ParameterEvents held until the first change (then written): enough for every node of
+#: the graph and a few restarts; past it they are counted (parameter_events_dropped), not kept
+PENDING_EVENTS_MAX = 1000
 
 
 def _import_type(type_name: str):
@@ -74,11 +90,14 @@ class RecorderNode(RprNode):
                 continue
             name, _, type_name = item.partition("=")
             if not type_name:
-                if name not in T.TOPICS:
+                if name not in T.TOPICS and name != T.PARAMETER_EVENTS:
                     raise ConfigError(f"parameter 'topics': unknown topic '{name}' (give it as name=pkg/msg/Type)",
                                       file="node recorder")
                 type_name = T.TOPICS[name].type
             self.topics[name] = type_name
+        self.parameter_events = bool(self.param("parameter_events"))
+        if self.topics.pop(T.PARAMETER_EVENTS, None) is not None:  # always recorded by the rule below
+            self.parameter_events = True
         # no topics given: record the graph's topics as they are discovered (ros2 bag record -a)
         self.discover = not self.topics
         self.latched = {t for t in self.param("latched_topics") if t}
@@ -104,10 +123,17 @@ class RecorderNode(RprNode):
         self.last_stamp = 0
         self.last_receive = time.monotonic()
         self.closed = False
+        # /parameter_events: declarations held until the first change, (data, log time) each
+        self.pending_events: list[tuple[bytes, int]] = []
+        self.event_counts = {"changes": 0, "refused": 0, "dropped": 0}
 
     def start(self, executor) -> None:
         self.executor = executor
         subs = {}
+        if self.parameter_events:  # first: matched to every node's publisher as early as possible
+            msg_type = _import_type(T.PARAMETER_EVENTS_TYPE)
+            self.create_subscription(msg_type, T.PARAMETER_EVENTS, self.on_parameter_event,
+                                     C.qos(T.PARAMETER_EVENTS_QOS), raw=True)
 
         def subscribe(name: str, type_name: str) -> None:
             spec = T.LATCHED_QOS if name in self.latched else T.DATA_QOS
@@ -192,6 +218,40 @@ class RecorderNode(RprNode):
 
         return on_message
 
+    def on_parameter_event(self, data: bytes) -> None:
+        """Hold a declaration until the first change; from the first change on, write every event."""
+        try:
+            event = W.decode(T.PARAMETER_EVENTS_TYPE, data)
+            node, changed = str(event.node), [str(p.name) for p in event.changed_parameters]
+            deleted = [str(p.name) for p in event.deleted_parameters]
+        except Exception as exc:  # the dynamic decoder raises struct.error, IndexError, UnicodeDecodeError...
+            self.event_counts["refused"] += 1
+            self.get_logger().warning(f"refused a {T.PARAMETER_EVENTS} message that is no ParameterEvent "
+                                      f"({len(data)} bytes: {type(exc).__name__})", throttle_duration_sec=1.0)
+            return
+        self.last_receive = time.monotonic()
+        t = self.last_stamp
+        if T.PARAMETER_EVENTS not in self.counts:
+            if not changed and not deleted:
+                if len(self.pending_events) < PENDING_EVENTS_MAX:
+                    self.pending_events.append((bytes(data), t))
+                else:
+                    self.event_counts["dropped"] += 1
+                return
+            self.writer.add_topic(T.PARAMETER_EVENTS, T.PARAMETER_EVENTS_TYPE,
+                                  T.offered_qos_yaml(T.PARAMETER_EVENTS_QOS))
+            self.counts[T.PARAMETER_EVENTS] = 0
+            for held, at in self.pending_events:
+                self.writer.write(T.PARAMETER_EVENTS, held, at, at)
+                self.counts[T.PARAMETER_EVENTS] += 1
+            self.pending_events.clear()
+        self.writer.write(T.PARAMETER_EVENTS, data, t, t)
+        self.counts[T.PARAMETER_EVENTS] += 1
+        if changed or deleted:
+            self.event_counts["changes"] += 1
+            what = ", ".join(changed + [f"{n} (deleted)" for n in deleted])
+            self.get_logger().info(f"parameter change on record: {node}: {what}")
+
     def finish(self) -> None:
         if self.closed:
             return
@@ -209,6 +269,8 @@ class RecorderNode(RprNode):
         total = sum(self.counts.values())
         self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
         self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})
+        if self.parameter_events:
+            self.summary.update({f"parameter_events_{k}": v for k, v in self.event_counts.items()})
         if self.tf is not None:  # what the recorder wrote itself (the runner checks it against the bag)
             self.summary.update({"published": dict(self.tf_written), "tf_errors": self.tf_errors})
 

@@ -1,16 +1,18 @@
 """rpr-report: figures and metrics from a bag, the way the report draws them.
 
-    rpr-report runs/demo/bag [--out runs/demo] [--scenario demo]
+    rpr-report runs/demo/bag [--out runs/demo] [--scenario demo]     (or the run's folder, runs/demo)
 
 Writes figures/*.png (reference, actual and error per joint or axis; forces with their convention on
-the axis label; efforts; the controller's state), metrics.json and summary.md.
+the axis label; efforts; the controller's state), metrics.json and summary.md, and lists the run's
+parameter changes (from /parameter_events: node, parameter, old -> new value, time) in all three: its
+output, summary.md and metrics.json's ``parameter_changes``.
 """
 
 from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +50,8 @@ class RunData:
     command: np.ndarray | None = None  # (N, n) /effort_command
     controller: Series | None = None
     counts: dict[str, int] = field(default_factory=dict)
+    parameter_events: list[tuple[int, Any]] = field(default_factory=list)  # (log time ns, ParameterEvent)
+    started_with: dict[str, dict[str, Any]] = field(default_factory=dict)  # node -> its params file's values
 
 
 def _stamps(arr: dict[str, Any], key: str = "header.stamp") -> np.ndarray:
@@ -73,14 +77,16 @@ def load_run(bag_dir: str | Path) -> RunData:
     """Read a bag written by the recorder or core_loop."""
     import yaml
 
-    from rpr_interfaces.bag import read_all_arrays
+    from rpr_interfaces.bag import arrays_from_messages, read_bag
 
     bag_dir = Path(bag_dir)
     meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     wanted = [T.JOINT_STATES, T.EE_POSE, T.JOINT_REFERENCE, T.CARTESIAN_REFERENCE, T.FORCE_REFERENCE, T.EE_WRENCH,
               T.CONTACT_WRENCH, T.EFFORT_COMMAND, T.CONTROLLER_STATE]
-    arrays = read_all_arrays(bag_dir, [t for t in wanted if counts.get(t)])
+    read = [t for t in wanted if counts.get(t)]
+    messages = read_bag(bag_dir, read + ([T.PARAMETER_EVENTS] if counts.get(T.PARAMETER_EVENTS) else []))
+    arrays = {t: arrays_from_messages(messages[t]) for t in read}
 
     def read_arrays(_bag, topic):
         return arrays[topic]
@@ -117,7 +123,120 @@ def load_run(bag_dir: str | Path) -> RunData:
         if "position" in a and a["position"].size:
             labels = [str(x) for x in a["name"][0]]
             data.controller = Series(t=t_ns / 1e9, values=_align(t_ns, _stamps(a), a["position"]), labels=labels)
+    data.parameter_events = messages.get(T.PARAMETER_EVENTS, [])
+    if data.parameter_events:  # the values before a change whose node declared it before the recorder ran
+        data.started_with = params_files(bag_dir.parent / "params")
     return data
+
+
+# --- parameter changes ---------------------------------------------------------------------------
+
+#: rcl_interfaces/msg/ParameterType -> the ParameterValue field that holds the value
+PARAMETER_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+                    5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+                    8: "double_array_value", 9: "string_array_value"}
+
+
+def _field(obj: Any, name: str, default: Any = None) -> Any:
+    return obj.get(name, default) if isinstance(obj, Mapping) else getattr(obj, name, default)
+
+
+def parameter_value(value: Any) -> Any:
+    """An rcl_interfaces/ParameterValue (a decoded message or a dict) as plain data; None: not set."""
+    name = PARAMETER_FIELDS.get(int(_field(value, "type", 0)))
+    if name is None:
+        return None
+    v = _field(value, name)
+    if isinstance(v, bytes | bytearray):
+        return list(v)
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return list(v) if isinstance(v, list | tuple) else v
+
+
+def params_files(directory: Path) -> dict[str, dict[str, Any]]:
+    """node -> the parameters of its params file (``<node>.yaml``: {node: {ros__parameters: ...}}), as
+    rpr-run, ``--emit`` and the node tests write them next to the bag; {} when there are none."""
+    import yaml
+
+    out: dict[str, dict[str, Any]] = {}
+    for path in sorted(Path(directory).glob("*.yaml")) if Path(directory).is_dir() else ():
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError):
+            continue
+        for node, body in (data or {}).items() if isinstance(data, dict) else ():
+            params = body.get("ros__parameters") if isinstance(body, dict) else None
+            if isinstance(params, dict):
+                out[str(node).lstrip("/")] = params
+    return out
+
+
+def parameter_changes(events: Sequence[tuple[int, Any]], started_with: Mapping[str, Mapping[str, Any]] | None = None,
+                      end_ns: int | None = None) -> list[dict[str, Any]]:
+    """The changes of a run from its /parameter_events, in log-time order: one entry per changed or
+    deleted parameter, {node, parameter, old, new, old_from, stamp_s, clock, logged_at_s}.
+
+    ``events``: (log time ns, rcl_interfaces/ParameterEvent) pairs, decoded messages or dicts. The old
+    value is the one the node last declared or set in ``events`` (``old_from`` "declared" or "changed"),
+    else its value in ``started_with`` (node -> the params file it was started with: "params file"),
+    else unknown (None). ``stamp_s`` is the event's stamp, the changing node's clock: sim time
+    (``clock`` "sim") when it is at most 1 s past ``end_ns`` (default: the last event's log time), the
+    wall clock otherwise (a node without use_sim_time, such as the plant). ``logged_at_s`` is the
+    recorder's sim time when the event arrived."""
+    started_with = {k.lstrip("/"): v for k, v in (started_with or {}).items()}
+    events = sorted(events, key=lambda e: e[0])
+    if end_ns is None:
+        end_ns = max((t for t, _ in events), default=0)
+    known: dict[tuple[str, str], tuple[Any, str]] = {}
+    out: list[dict[str, Any]] = []
+    for logged, event in events:
+        node = str(_field(event, "node", ""))
+        stamp = _field(event, "stamp", 0)
+        stamp_ns = stamp if isinstance(stamp, int) else int(_field(stamp, "sec", 0)) * T.NS_PER_S + int(
+            _field(stamp, "nanosec", 0))
+        for p in _field(event, "new_parameters", ()) or ():
+            known[(node, str(_field(p, "name")))] = (parameter_value(_field(p, "value")), "declared")
+        for kind in ("changed_parameters", "deleted_parameters"):
+            for p in _field(event, kind, ()) or ():
+                name = str(_field(p, "name"))
+                new = parameter_value(_field(p, "value")) if kind == "changed_parameters" else None
+                old, old_from = known.get((node, name), (None, None))
+                if old_from is None and name in started_with.get(node.lstrip("/"), {}):
+                    old, old_from = started_with[node.lstrip("/")][name], "params file"
+                out.append({"node": node, "parameter": name, "old": old, "new": new, "old_from": old_from,
+                            "deleted": kind == "deleted_parameters", "stamp_s": stamp_ns / 1e9,
+                            "clock": "sim" if stamp_ns <= end_ns + T.NS_PER_S else "wall",
+                            "logged_at_s": logged / 1e9})
+                known[(node, name)] = (new, "changed")
+    return out
+
+
+def _value_text(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value_text(x) for x in v) + "]"
+    return str(v)
+
+
+def format_parameter_changes(changes: Sequence[Mapping[str, Any]], markdown: bool = False) -> list[str]:
+    """The changes as a table (node, parameter, old -> new, time and its clock); one line when none."""
+    if not changes:
+        return ["no parameter changes"]
+    head = ("node", "parameter", "old -> new", "t [s]", "clock")
+    rows = [(c["node"], c["parameter"],
+             f"{'?' if c['old_from'] is None else _value_text(c['old'])} -> "
+             f"{'(deleted)' if c['deleted'] else _value_text(c['new'])}",
+             f"{c['stamp_s']:.6g}", c["clock"] if c["clock"] == "sim" else
+             f"wall (recorded at sim time {c['logged_at_s']:.6g} s)") for c in changes]
+    if markdown:
+        return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+                *("| " + " | ".join(r) + " |" for r in rows)]
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
+    return [f"parameter changes ({len(rows)}; t: the changing node's clock, sim time with use_sim_time):",
+            *("  " + "  ".join(f"{x:<{w}}" for x, w in zip(r, widths, strict=True)).rstrip()
+              for r in (head, *rows))]
 
 
 # --- metrics ---------------------------------------------------------------------------------------
@@ -153,6 +272,9 @@ def compute_metrics(d: RunData, settle_tolerance: float = 0.02, window: float = 
     m: dict[str, Any] = {"steps": int(d.t.size - 1), "sim_time": float(d.t[-1]),
                          "settle_tolerance": settle_tolerance, "steady_state_window": window,
                          "messages": d.counts}
+    end_ns = round(float(d.t[-1]) * 1e9)
+    m["parameter_changes"] = parameter_changes(d.parameter_events, d.started_with,
+                                               max([end_ns, *(t for t, _ in d.parameter_events)]))
     if d.joint_ref is not None:
         m["joint_error"] = axis_metrics(d.t, d.joint_ref - d.q, d.joint_names, settle_tolerance, window,
                                         d.q, d.joint_ref)
@@ -385,6 +507,7 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         lines += ["## plant", "", "| counter | value |", "|---|---|"]
         lines += [f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in counters.items()]
         lines.append("")
+    lines += ["## parameter changes", "", *format_parameter_changes(metrics["parameter_changes"], markdown=True), ""]
     lines += [f"![{p.stem}](figures/{p.name})" for p in paths]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return metrics
@@ -427,10 +550,12 @@ def headline(name: str, metrics: dict[str, Any]) -> tuple[str, str]:
 
 def _main(argv: Sequence[str] | None) -> int:
     p = parser("rpr-report", "Redraw figures and metrics from a bag.")
-    p.add_argument("bag", type=Path, help="a bag directory (with metadata.yaml)")
+    p.add_argument("bag", type=Path, help="a bag directory (with metadata.yaml), or a run's folder (with bag/)")
     p.add_argument("--out", type=Path, help="output directory (default: the bag's parent)")
     p.add_argument("--scenario", help="the scenario it came from (for tolerances and titles)")
     a = p.parse_args(argv)
+    if not (a.bag / "metadata.yaml").exists() and (a.bag / "bag" / "metadata.yaml").exists():
+        a.bag = a.bag / "bag"  # a run's folder
     if not (a.bag / "metadata.yaml").exists():
         raise ValueError(f"{a.bag} is not a bag directory (no metadata.yaml); for a killed recording run "
                          f"rpr-bag-recover first")
@@ -441,7 +566,8 @@ def _main(argv: Sequence[str] | None) -> int:
         sc = load_scenario(a.scenario)
     out = a.out or a.bag.parent
     out.mkdir(parents=True, exist_ok=True)
-    write_report(a.bag, out, sc)
+    metrics = write_report(a.bag, out, sc)
+    print("\n".join(format_parameter_changes(metrics["parameter_changes"])))
     print(f"figures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}")
     return EXIT_OK
 
