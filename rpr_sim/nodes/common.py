@@ -21,7 +21,7 @@ from typing import Any
 from rclpy.node import Node
 
 from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, PARENT_PID_ENV, STOP_SIGNALS, stop_with_parent
-from rpr_interfaces.topics import READY, STATUS
+from rpr_interfaces.topics import PARAMETER_EVENTS, READY, STATUS
 from rpr_sim.model.config import ConfigError, dds_environment, load_yaml, multi_host
 
 
@@ -279,15 +279,24 @@ class RprNode(Node):
     def wait_for_acks(self, timeout: float) -> list[str]:
         """Before the node goes: let every reliable subscriber acknowledge what was published.
         Destroying a publisher drops the samples still in flight (the last state, which a recorder
-        slower than the probe would then miss). Returns the topics not acknowledged in time."""
+        slower than the probe would then miss). Returns the topics not acknowledged in time.
+        rcl's own /parameter_events is waited for last, with the time left, and never returned: a change
+        published before the node goes should reach the recorder, but an acknowledgement the recorder
+        still owes for the node's declarations (it froze right after matching) is no data of the run lost."""
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + timeout
         missing = []
-        for pub in list(self.publishers):
+        events = [p for p in self.publishers if p.topic_name == PARAMETER_EVENTS]
+        for pub in [p for p in self.publishers if p.topic_name != PARAMETER_EVENTS]:
             left = max(deadline - time.monotonic(), 0.02)  # a zero timeout can report a false miss
             if not pub.wait_for_all_acked(Duration(seconds=left)):
                 missing.append(pub.topic_name)
+        for pub in events:
+            left = deadline - time.monotonic()
+            if left > 0.02 and not pub.wait_for_all_acked(Duration(seconds=left)):
+                self.get_logger().warning(f"{PARAMETER_EVENTS} not acknowledged by every subscriber within "
+                                          f"ack_timeout: a parameter change may be missing from the bag")
         return missing
 
     def write_summary(self) -> None:
