@@ -93,7 +93,7 @@ class RecorderNode(RprNode):
                 if name not in T.TOPICS and name != T.PARAMETER_EVENTS:
                     raise ConfigError(f"parameter 'topics': unknown topic '{name}' (give it as name=pkg/msg/Type)",
                                       file="node recorder")
-                type_name = T.TOPICS[name].type
+                type_name = T.TOPICS[name].type if name in T.TOPICS else T.PARAMETER_EVENTS_TYPE
             self.topics[name] = type_name
         self.parameter_events = bool(self.param("parameter_events"))
         if self.topics.pop(T.PARAMETER_EVENTS, None) is not None:  # always recorded by the rule below

@@ -40,13 +40,13 @@ MALFORMED = [b"", b"\x00\x01\x00\x00", encoded(0, "/x", changed=[("a", 1.0)])[:2
              b"\x00\x01\x00\x00" + b"\xff" * 40]
 
 
-def record(bag: Path, domain_id: int, feed) -> dict:
+def record(bag: Path, domain_id: int, feed, *args: str) -> dict:
     """A RecorderNode built in-process (no start: nothing subscribed), fed by ``feed(node)``, then closed."""
     import rclpy
 
     from rpr_sim.nodes.recorder import RecorderNode
 
-    rclpy.init(args=["--ros-args", "-p", f"bag_dir:={bag}"], domain_id=domain_id)
+    rclpy.init(args=["--ros-args", "-p", f"bag_dir:={bag}", *args], domain_id=domain_id)
     try:
         node = RecorderNode()
         try:
@@ -180,3 +180,12 @@ def test_a_gain_change_of_the_running_controller_is_in_the_bag_and_the_report(ro
         == (f"/{scheme}", "KP", before, good, "params file", "sim")
     assert listed["stamp_s"] == stamp / 1e9
     assert f"| /{scheme} | KP | {old} -> {new} |" in (out / "summary.md").read_text()
+
+
+def test_naming_the_topic_in_topics_records_it_by_the_same_rule(tmp_path, domain_id):
+    def check(node):
+        assert node.topics == {T.JOINT_STATES: T.TOPICS[T.JOINT_STATES].type} and node.parameter_events
+
+    for given in (T.PARAMETER_EVENTS, f"{T.PARAMETER_EVENTS}={EVENT}"):
+        record(tmp_path / given[-5:] / "bag", domain_id, check, "-p", "parameter_events:=false",
+               "-p", f"topics:=[{given}, {T.JOINT_STATES}]")
