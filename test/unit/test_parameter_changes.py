@@ -49,7 +49,8 @@ def test_each_change_has_its_old_value_new_value_and_time():
     got = [(c["node"], c["parameter"], c["old"], c["new"], c["old_from"], c["deleted"], c["stamp_s"], c["clock"],
             c["logged_at_s"]) for c in changes]
     assert got == [
-        ("/joint_pd_gravity", "KP", [400.0, 2000.0, 40.0], [800.0, 4000.0, 80.0], "params file", False, 2.0, "sim", 2.0),
+        ("/joint_pd_gravity", "KP", [400.0, 2000.0, 40.0], [800.0, 4000.0, 80.0], "params file", False, 2.0, "sim",
+         2.0),
         ("/joint_pd_gravity", "KP", [800.0, 4000.0, 80.0], [1.0, 2.0, 3.0], "changed", False, 3.000000005, "sim", 3.0),
         ("/joint_pd_gravity", "integral", None, True, None, False, 3.000000005, "sim", 3.0),  # declared unseen
         ("/plant", "dt", 0.001, 0.002, "declared", False, 1_800_000_000.0, "wall", 4.0),
