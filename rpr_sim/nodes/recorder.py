@@ -168,10 +168,14 @@ class RecorderNode(RprNode):
         sim_time = self.set_sim_time if topic == T.CLOCK and self.sim_time_from_input else None
 
         def on_message(data: bytes) -> None:
-            if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
+            # a buffer too short for its stamp (no message of its type) is recorded as it came, unstamped
+            if (stamped == 1 and len(data) >= 12) or (stamped == 2 and len(data) >= 16
+                                                      and _U32.unpack_from(data, 4)[0]):
                 sec, nsec = unpack(data, 4 if stamped == 1 else 8)
                 t = sec * 1_000_000_000 + nsec
-                if t > self.last_stamp:
+                if t < 0:  # before the epoch: an MCAP log time cannot say it, the newest stamp seen does
+                    t = self.last_stamp
+                elif t > self.last_stamp:
                     self.last_stamp = t
                 if sim_time is not None:
                     sim_time(t)
