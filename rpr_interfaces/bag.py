@@ -786,21 +786,32 @@ def read_bag(
 
     Messages are decoded by mcap_ros2 from the schemas stored in the bag (attribute access by
     field name; ``uint8[]`` fields come back as ``bytes``). ``topics`` limits the topics read;
-    requested topics without messages map to empty lists.
+    requested topics without messages map to empty lists. A message that is no message of its
+    channel's type (a process outside the graph published garbage, and the recorder kept it, as
+    rosbag2 does) is left out.
     """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     wanted = None if topics is None else list(topics)
     out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted} if wanted is not None else {}
+    factory = DecoderFactory()
     for file in _mcap_files(directory):
+        decoders: dict[int, Any] = {}  # channel id -> decoder, in this file
         with open(file, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            reader = make_reader(f)
             summary = reader.get_summary()
             if summary is not None and wanted is None:
                 for ch in summary.channels.values():
                     out.setdefault(ch.topic, [])
-            for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=wanted):
+            for schema, channel, message in reader.iter_messages(topics=wanted):
+                decode = decoders.get(channel.id)
+                if decode is None:
+                    decode = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                try:
+                    decoded = decode(message.data)
+                except Exception:  # mcap_ros2 raises what its reader meets: struct, Unicode, Index errors
+                    continue
                 out.setdefault(channel.topic, []).append((message.log_time, decoded))
     for msgs in out.values():
         msgs.sort(key=lambda m: m[0])
