@@ -570,24 +570,41 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         node = next(n for n in nodes if n.name == name)
         raise RunFailed(f"{sc.name}: node {name} exited with code {bad[name]}\n{_tail(node.log)}")
     if record:
-        verify_no_loss(out / "bag", summaries)
+        in_bag = verify_no_loss(out / "bag", summaries)
+        foreign = foreign_messages(in_bag, summaries)
+        if foreign:  # a process outside the graph published on its topics: recorded, as rosbag2 would
+            info["foreign_messages"] = foreign
+            print(f"rpr-run: warning: the bag holds messages no node of the graph published (another process "
+                  f"on domain {claim.domain_id}): {', '.join(f'{t} {n}' for t, n in foreign.items())}",
+                  file=sys.stderr)
     plant = summaries.get("plant", {})
     info["counters"] = plant.get("counters", {})
     return info
 
-def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
-    """Every message a node published is in the bag, or RunFailed names the topic and the counts."""
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    in_bag = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+def _published(summaries: dict[str, Any]) -> dict[str, int]:
     published: dict[str, int] = {}
     for s in summaries.values():
         for topic, count in s.get("published", {}).items():
             published[topic] = published.get(topic, 0) + count
-    lost = {t: (c, in_bag.get(t, 0)) for t, c in published.items() if t in in_bag and in_bag[t] != c}
+    return published
+
+
+def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
+    """Every message a node published is in the bag, or RunFailed names the topic and the counts. The
+    bag may hold more: what a process outside the graph published on its topics (foreign_messages)."""
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    in_bag = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    lost = {t: (c, in_bag.get(t, 0)) for t, c in _published(summaries).items() if t in in_bag and in_bag[t] < c}
     if lost:
         t, (pub, got) = sorted(lost.items())[0]
         raise RunFailed(f"the bag lost messages: {t} published {pub}, recorded {got}")
     return in_bag
+
+
+def foreign_messages(in_bag: dict[str, int], summaries: dict[str, Any]) -> dict[str, int]:
+    """Topic -> messages in the bag beyond what the graph's nodes published."""
+    published = _published(summaries)
+    return {t: n - published[t] for t, n in in_bag.items() if t in published and n > published[t]}
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
@@ -622,7 +639,10 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     info["sim_time"] = sc.steps * sc.period
     info["real_time_factor"] = info["sim_time"] / info["wall_time"] if info["wall_time"] > 0 else 0.0
     (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
-    if record:
+    if record and info.get("foreign_messages"):  # figures and metrics of the run's messages alone: not yet
+        print("rpr-run: warning: no metrics or figures: the bag holds messages from outside the graph "
+              "(foreign_messages in run.json)", file=sys.stderr)
+    elif record:
         from rpr_sim.tools import report
 
         report.write_report(out / "bag", out, sc, info, figures=figures)
