@@ -153,7 +153,8 @@ class PlantNode(RprNode):
         self.watchdog_command_step = -1  # at the latest trip: the newest command's step (-1: no trip yet)
         self.in_safe_hold = False
         self.status_text = "starting"
-        self.warnings = WarningThrottle()  # by kind: "command.<reason>", "contact.<what>"
+        self.warnings = WarningThrottle()  # by kind: "command.<reason>", "contact.<what>", "ready.<reason>"
+        self.refused_ready: dict[str, int] = {}  # /rpr/ready messages ignored, by reason
 
     # --- topics ---------------------------------------------------------------------------
     def start(self, executor) -> None:
@@ -189,7 +190,7 @@ class PlantNode(RprNode):
 
         self.create_subscription(String, T.READY, self.on_ready,
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
         self.set_status("waiting for peers")
         try:
             self.wait_until_matched(executor, self.pub, subs)
@@ -221,14 +222,30 @@ class PlantNode(RprNode):
         else:
             self.create_timer(0.1, self.check_lockstep_progress)
 
-    def on_ready(self, msg) -> None:
-        self.ready_peers.add(msg.data)
+    def on_ready(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+
+        try:
+            name = deserialize_message(data, String).data
+        except Exception as exc:  # rclpy's RMWError on a buffer that is no String
+            self.refuse_ready("malformed", f"{len(data)} bytes: {str(exc).split(', at ')[0]}")
+            return
+        if self.peers and name not in self.peers and name != self.get_name():
+            # with peers the graph is known: another name sends nothing again (the bag stays the same)
+            self.refuse_ready("not_a_peer", repr(name))
+            return
+        self.ready_peers.add(name)
         # each node announces once (transient local): after step 0 it is a node that joined late
-        if (self.started and msg.data != self.get_name() and not self.realtime and not self.done
+        if (self.started and name != self.get_name() and not self.realtime and not self.done
                 and not self.failure):
             # it may have dropped the current state (not ready yet) or joined after it: send it again
             self.resend_since = self.resend_since or time.monotonic()
             self.resend_state()
+
+    def refuse_ready(self, reason: str, what: str) -> None:
+        """A /rpr/ready message that names no peer (with ``peers``) or is no String: ignored, counted."""
+        self.refused_ready[reason] = self.refused_ready.get(reason, 0) + 1
+        self.warn(f"ready.{reason}", f"/rpr/ready message ignored ({reason}): {what}")
 
     def resend_state(self) -> None:
         """Lockstep: the current state again, for a node that announced ready after it went out, once
@@ -296,6 +313,8 @@ class PlantNode(RprNode):
             out.update({"latency_p50_ms": float(np.percentile(lat, 50)) * 1e3,
                         "latency_p99_ms": float(np.percentile(lat, 99)) * 1e3,
                         "latency_max_ms": float(lat.max()) * 1e3})
+        # only once one is refused: the diagnostics of a run without any stay those of core_loop
+        out.update({f"refused_ready.{k}": v for k, v in sorted(self.refused_ready.items())})
         if self.realtime:
             out.update({"deadline_misses": self.deadline_misses, "stale_commands": self.stale_commands,
                         "max_command_age_ms": self.max_command_age_steps * self.plant.period_ns / 1e6,
