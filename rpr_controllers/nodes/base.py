@@ -98,6 +98,9 @@ class ControllerNode(RprNode):
         self.force: dict[int, np.ndarray] = {}
         self.wrench: dict[int, np.ndarray] = {}
         self.latest: dict[str, Any] = {}
+        self.last_answered = -1  # the newest stamp answered
+        self.newest_valid: dict[str, int] = {}  # lockstep: kind -> the newest stamp of a valid input
+        self.pending_holds: dict[str, dict[int, Any]] = {}  # kind -> stamp refused -> the value to hold
         self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
         tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
         self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
@@ -187,10 +190,16 @@ class ControllerNode(RprNode):
 
     def hold_last(self, kind: str, table: dict, t: int) -> None:
         """Lockstep: answer step t with the last valid input of this kind, so that one bad message
-        does not stall the loop (before any valid one, nothing is answered)."""
-        if self.lockstep and kind in self.latest:
+        does not stall the loop (before any valid one, nothing is answered). Only once the valid inputs
+        of this kind have moved past t (a publisher's messages arrive in order): until then the valid
+        input for t may still come, and a bad message from another publisher must not take its place."""
+        if not self.lockstep or kind not in self.latest or t in table or t <= self.last_answered:
+            return  # a valid one for t stays; a step answered already is not answered again
+        if t < self.newest_valid.get(kind, -1):
             table[t] = self.latest[kind]
             self.try_compute(t, kind)
+        else:  # held once a valid input stamped after t arrives (store), if none for t came by then
+            self.pending_holds.setdefault(kind, {})[t] = self.latest[kind]
 
     def on_state(self, data: bytes) -> None:
         fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
@@ -198,13 +207,16 @@ class ControllerNode(RprNode):
             t, (q, qd, _effort) = fast
         else:
             try:
-                t, _names, q, qd, _effort = W.read_joint_state(data)
+                t, names, q, qd, _effort = W.read_joint_state(data)
             except ValueError as exc:
                 self.refuse("joint state", str(exc))
                 return
             n = self.model.nq
             if len(q) != n or len(qd) != n or not all(map(isfinite, q + qd)):
                 self.refuse("joint state", f"expected {n} finite positions and velocities", t)
+                return
+            if names != self.model.joint_names:
+                self.refuse("joint state", f"joint names {names}, expected {self.model.joint_names}", t)
                 return
         if t > self.last_t:
             self.last_t = t
@@ -227,7 +239,7 @@ class ControllerNode(RprNode):
                 self.store("joint", self.joint, t, (np.array(p), np.array(v), np.array(a)))
                 return
         try:
-            t, _names, points = W.read_joint_trajectory(data)
+            t, names, points = W.read_joint_trajectory(data)
         except ValueError as exc:
             t = W.stamp_of(data)  # lockstep: a readable stamp still gets its step answered
             self.refuse("joint reference", str(exc), t)
@@ -237,6 +249,8 @@ class ControllerNode(RprNode):
         n = self.model.nq
         if not points:
             problem = "no trajectory point"
+        elif names != self.model.joint_names:
+            problem = f"joint names {names}, expected {self.model.joint_names}"
         else:
             p, v, a, _effort = points[0]
             problem = ""
@@ -285,6 +299,13 @@ class ControllerNode(RprNode):
         if self.lockstep:
             table[t] = value
             self.try_compute(t, kind)
+            self.newest_valid[kind] = max(t, self.newest_valid.get(kind, t))
+            pending = self.pending_holds.get(kind)
+            for held_t in sorted(h for h in pending or () if h < t):  # passed without a valid input
+                held = pending.pop(held_t)
+                if held_t not in table and held_t > self.last_answered:
+                    table[held_t] = held
+                    self.try_compute(held_t, kind)
 
     def try_compute(self, t: int, by: str) -> None:
         """Answer state t once every input of step t is in (lockstep) or at once (realtime); ``by``: the
@@ -305,6 +326,7 @@ class ControllerNode(RprNode):
                               force=self.latest.get("force"))
             wrench = self.latest.get("wrench")
         state = self.states.pop(t)
+        self.last_answered = max(self.last_answered, t)
         self.completed_by[by] = self.completed_by.get(by, 0) + 1
         try:
             tau = self.controller.step(T.seconds(t), state, refs, wrench)
