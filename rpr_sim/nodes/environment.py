@@ -56,6 +56,7 @@ class EnvironmentNode(RprNode):
         self.twist: dict[int, np.ndarray] = {}
         self.published = 0
         self.malformed_inputs = 0
+        self.non_finite_inputs = 0
         self.no_twist = np.zeros(3)  # free space: the twist is not read
 
     def start(self, executor) -> None:
@@ -84,7 +85,14 @@ class EnvironmentNode(RprNode):
             self.get_logger().warning(f"{topic} message refused: {exc} ({self.malformed_inputs} so far)",
                                       throttle_duration_sec=1.0)
             return None
-        return t, np.array(values[:3])
+        v = np.array(values[:3])
+        if not np.all(np.isfinite(v)):  # no wrench from it: the step's own input may still come
+            self.non_finite_inputs += 1
+            self.get_logger().warning(f"{topic} message refused: non-finite values {v.tolist()} at t = "
+                                      f"{T.seconds(t):.6g} s ({self.non_finite_inputs} so far)",
+                                      throttle_duration_sec=1.0)
+            return None
+        return t, v
 
     def on_pose(self, data: bytes) -> None:
         got = self.read_input(data, self.read_pose, PoseStamped, T.EE_POSE, lambda m: m.pose.position)
@@ -124,6 +132,7 @@ class EnvironmentNode(RprNode):
         self.summary["published"] = {T.CONTACT_WRENCH: self.published, T.ENVIRONMENT_MARKERS: 1}
         self.summary["fixed_layout_reads"] = {T.EE_POSE: self.read_pose.hits, T.EE_TWIST: self.read_twist.hits}
         self.summary["malformed_inputs"] = self.malformed_inputs
+        self.summary["non_finite_inputs"] = self.non_finite_inputs
 
 
 EXAMPLES = (
