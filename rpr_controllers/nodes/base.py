@@ -10,6 +10,7 @@ the parameter services, validated by the law (a negative gain is refused with th
 from __future__ import annotations
 
 import sys
+import time
 from math import isfinite
 from typing import Any
 
@@ -33,6 +34,10 @@ from rpr_sim.model.config import ConfigError
 from rpr_sim.nodes.common import Param, RprNode, WarningThrottle, raw_publisher, run_node
 
 DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
+#: lockstep: a step whose state is in but whose input of some kind was refused, and no valid one came, is
+#: answered with the last valid input of that kind after this long (s, wall clock), if no valid input of
+#: a later step has come first (without the trajectory's lookahead that comes only after the step)
+HOLD_GRACE_S = 0.2
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
     Param("mode", "lockstep", "lockstep: wait for every input of step k; realtime: answer each state at once",
@@ -100,9 +105,11 @@ class ControllerNode(RprNode):
         self.latest: dict[str, Any] = {}
         self.last_answered = -1  # the newest stamp answered
         self.newest_valid: dict[str, int] = {}  # lockstep: kind -> the newest stamp of a valid input
-        self.pending_holds: dict[str, dict[int, Any]] = {}  # kind -> stamp refused -> the value to hold
+        # kind -> stamp refused -> (the value to hold, time.monotonic() at the refusal)
+        self.pending_holds: dict[str, dict[int, tuple[Any, float]]] = {}
         self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
-        tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force, "wrench": self.wrench}
+        self.tables = tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force,
+                                "wrench": self.wrench}
         self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
         names = self.model.joint_names
         self.read_state = W.joint_state_reader(names, len(names), len(names), len(names))
@@ -166,6 +173,10 @@ class ControllerNode(RprNode):
             self.markers_pub = pubs[T.CONTROLLER_MARKERS] = self.create_publisher(
                 MarkerArray, T.CONTROLLER_MARKERS, q)
         self.wait_until_matched(executor, pubs, subs)
+        if self.lockstep:  # on the wall clock: sim time stops while a step waits
+            from rclpy.clock import Clock, ClockType
+
+            self.create_timer(0.05, self.release_holds, clock=Clock(clock_type=ClockType.STEADY_TIME))
         doc = (sys.modules[self.law_cls.__module__].__doc__ or "").strip().splitlines()
         self.get_logger().info(f"{self.scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
         self.announce_ready()
@@ -191,15 +202,27 @@ class ControllerNode(RprNode):
     def hold_last(self, kind: str, table: dict, t: int) -> None:
         """Lockstep: answer step t with the last valid input of this kind, so that one bad message
         does not stall the loop (before any valid one, nothing is answered). Only once the valid inputs
-        of this kind have moved past t (a publisher's messages arrive in order): until then the valid
-        input for t may still come, and a bad message from another publisher must not take its place."""
+        of this kind have moved past t (a publisher's messages arrive in order), or the state of t has
+        waited HOLD_GRACE_S (release_holds): until then the valid input for t may still come, and a bad
+        message from another publisher must not take its place."""
         if not self.lockstep or kind not in self.latest or t in table or t <= self.last_answered:
             return  # a valid one for t stays; a step answered already is not answered again
         if t < self.newest_valid.get(kind, -1):
             table[t] = self.latest[kind]
             self.try_compute(t, kind)
         else:  # held once a valid input stamped after t arrives (store), if none for t came by then
-            self.pending_holds.setdefault(kind, {})[t] = self.latest[kind]
+            self.pending_holds.setdefault(kind, {})[t] = (self.latest[kind], time.monotonic())
+
+    def release_holds(self) -> None:
+        """Lockstep (a steady timer): hold the steps whose state has waited HOLD_GRACE_S since the refusal."""
+        now = time.monotonic()
+        for kind, pending in self.pending_holds.items():
+            due = [t for t, (_v, since) in pending.items() if t in self.states and now - since >= HOLD_GRACE_S]
+            for t in sorted(due):
+                held, _since = pending.pop(t)
+                if t not in self.tables[kind] and t > self.last_answered:
+                    self.tables[kind][t] = held
+                    self.try_compute(t, kind)
 
     def on_state(self, data: bytes) -> None:
         fast = self.read_state(data)  # the plant's layout: one unpack; anything else is read in full
@@ -297,15 +320,15 @@ class ControllerNode(RprNode):
     def store(self, kind: str, table: dict, t: int, value) -> None:
         self.latest[kind] = value
         if self.lockstep:
-            table[t] = value
-            self.try_compute(t, kind)
             self.newest_valid[kind] = max(t, self.newest_valid.get(kind, t))
             pending = self.pending_holds.get(kind)
             for held_t in sorted(h for h in pending or () if h < t):  # passed without a valid input
-                held = pending.pop(held_t)
+                held, _since = pending.pop(held_t)
                 if held_t not in table and held_t > self.last_answered:
                     table[held_t] = held
                     self.try_compute(held_t, kind)
+            table[t] = value
+            self.try_compute(t, kind)
 
     def try_compute(self, t: int, by: str) -> None:
         """Answer state t once every input of step t is in (lockstep) or at once (realtime); ``by``: the
