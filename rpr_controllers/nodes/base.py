@@ -36,7 +36,8 @@ from rpr_sim.nodes.common import Param, RprNode, WarningThrottle, raw_publisher,
 DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 #: lockstep: a step whose state is in but whose input of some kind was refused, and no valid one came, is
 #: answered with the last valid input of that kind after this long (s, wall clock), if no valid input of
-#: a later step has come first (without the trajectory's lookahead that comes only after the step)
+#: a later step has come first: only for a kind whose inputs never came ahead of their state (without the
+#: trajectory's lookahead, the next valid input comes only after the step)
 HOLD_GRACE_S = 0.2
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
@@ -104,6 +105,8 @@ class ControllerNode(RprNode):
         self.wrench: dict[int, np.ndarray] = {}
         self.latest: dict[str, Any] = {}
         self.last_answered = -1  # the newest stamp answered
+        self.state_seen, self.state_period = False, None  # lockstep: a valid state came; their period
+        self.ahead: set[str] = set()  # lockstep: the kinds of input that have come ahead of their state
         self.newest_valid: dict[str, int] = {}  # lockstep: kind -> the newest stamp of a valid input
         # kind -> stamp refused -> (the value to hold, time.monotonic() at the refusal)
         self.pending_holds: dict[str, dict[int, tuple[Any, float]]] = {}
@@ -217,6 +220,8 @@ class ControllerNode(RprNode):
         """Lockstep (a steady timer): hold the steps whose state has waited HOLD_GRACE_S since the refusal."""
         now = time.monotonic()
         for kind, pending in self.pending_holds.items():
+            if kind in self.ahead:  # its next valid input comes without the step: store() holds
+                continue
             due = [t for t, (_v, since) in pending.items() if t in self.states and now - since >= HOLD_GRACE_S]
             for t in sorted(due):
                 held, _since = pending.pop(t)
@@ -242,8 +247,11 @@ class ControllerNode(RprNode):
                 self.refuse("joint state", f"joint names {names}, expected {self.model.joint_names}", t)
                 return
         if t > self.last_t:
+            if self.state_seen:  # the control period, as the states' stamps give it
+                self.state_period = min(t - self.last_t, self.state_period or t - self.last_t)
             self.last_t = t
             self.set_sim_time(t)
+        self.state_seen = True
         if not self.live:  # a restart in realtime: no command before the recorder is matched too
             self.states_before_ready += 1
             return
@@ -320,6 +328,9 @@ class ControllerNode(RprNode):
     def store(self, kind: str, table: dict, t: int, value) -> None:
         self.latest[kind] = value
         if self.lockstep:
+            if kind not in self.ahead and ((not self.state_seen and t > 0) or (
+                    self.state_period and t >= self.last_t + 2 * self.state_period)):
+                self.ahead.add(kind)  # two steps ahead of the newest state, or past 0 before it: a lookahead
             self.newest_valid[kind] = max(t, self.newest_valid.get(kind, t))
             pending = self.pending_holds.get(kind)
             for held_t in sorted(h for h in pending or () if h < t):  # passed without a valid input
