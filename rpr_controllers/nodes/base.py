@@ -39,6 +39,9 @@ DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 #: a later step has come first: only for a kind whose inputs never came ahead of their state (without the
 #: trajectory's lookahead, the next valid input comes only after the step)
 HOLD_GRACE_S = 0.2
+#: lockstep: at most this many refused steps of one kind wait for a hold; beyond it the farthest stamp is
+#: dropped (garbage stamped far ahead must not grow the node's memory)
+MAX_PENDING_HOLDS = 64
 NODE_PARAMS = (
     Param("robot", "rpr", "the controller's model of the robot (a different YAML models a mismatch)"),
     Param("mode", "lockstep", "lockstep: wait for every input of step k; realtime: answer each state at once",
@@ -214,12 +217,17 @@ class ControllerNode(RprNode):
             table[t] = self.latest[kind]
             self.try_compute(t, kind)
         else:  # held once a valid input stamped after t arrives (store), if none for t came by then
-            self.pending_holds.setdefault(kind, {})[t] = (self.latest[kind], time.monotonic())
+            pending = self.pending_holds.setdefault(kind, {})
+            pending[t] = (self.latest[kind], time.monotonic())
+            if len(pending) > MAX_PENDING_HOLDS:
+                del pending[max(pending)]
 
     def release_holds(self) -> None:
         """Lockstep (a steady timer): hold the steps whose state has waited HOLD_GRACE_S since the refusal."""
         now = time.monotonic()
         for kind, pending in self.pending_holds.items():
+            for gone in [t for t in pending if t <= self.last_answered]:  # answered: never held
+                del pending[gone]
             if kind in self.ahead:  # its next valid input comes without the step: store() holds
                 continue
             due = [t for t, (_v, since) in pending.items() if t in self.states and now - since >= HOLD_GRACE_S]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import inspect
 
+import numpy as np
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -64,5 +65,26 @@ def test_a_node_is_built_in_process_and_can_be_subclassed(context):
         assert controller.get_name() == "joint_pd_gravity"
         assert [p.name for p in controller.PARAMS][:2] == ["robot", "mode"]
         assert controller.has_parameter("KP") and controller.law_cls.__name__ == type(controller.law).__name__
+    finally:
+        controller.destroy_node()
+
+
+@pytest.mark.ros
+def test_refused_inputs_stamped_far_ahead_do_not_grow_the_controllers_memory(context):
+    """A hostile publisher stamping bad references ever further ahead: the steps waiting for a hold are
+    bounded (MAX_PENDING_HOLDS, the farthest dropped), and those already answered are let go."""
+    from rpr_controllers.nodes.base import MAX_PENDING_HOLDS, ControllerNode
+
+    controller = ControllerNode("joint_pd_gravity")
+    try:
+        controller.latest["joint"] = (np.zeros(3), np.zeros(3), np.zeros(3))  # a valid reference came before
+        for k in range(10 * MAX_PENDING_HOLDS):
+            controller.hold_last("joint", controller.joint, 1_000_000 * (k + 1))
+        pending = controller.pending_holds["joint"]
+        assert len(pending) == MAX_PENDING_HOLDS
+        assert max(pending) == 1_000_000 * MAX_PENDING_HOLDS  # the nearest stamps are kept
+        controller.last_answered = 1_000_000 * 10
+        controller.release_holds()
+        assert min(pending) == 1_000_000 * 11
     finally:
         controller.destroy_node()
