@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, PARENT_PID_ENV, STOP_SIGNALS, stop_with_parent
 from rpr_interfaces.topics import READY, STATUS
 from rpr_sim.model.config import ConfigError, dds_environment, load_yaml, multi_host
+from rpr_sim.nodes.realtime import FifoGuard, thread_policies
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ COMMON_PARAMS = (
     Param("ack_timeout", 5.0, "on shutdown: wait this long at most for every reliable subscriber to acknowledge "
           "what was published (a subscriber that fell behind, e.g. a frozen recorder, gets the rest by DDS "
           "retransmission, which Fast DDS triggers with a 3 s heartbeat)", min=0.0, max=600.0),
+    Param("realtime_stall_timeout", 1.0, "under SCHED_FIFO (rpr-run --placement auto): when the control thread "
+          "(the one that spins the executor) makes no progress for this long, every SCHED_FIFO thread of the "
+          "process falls back to SCHED_OTHER, with one line in the log (docs/placement.md)", min=0.2, max=60.0),
 )
 
 
@@ -324,8 +328,9 @@ def read_stamped(data: bytes, reader: Callable[[bytes], Any], msg_type: Any,
 
 
 def process_placement() -> dict[str, Any] | None:
-    """The CPUs that some thread of this process may run on, and the scheduling policies of its threads
-    (Linux; None elsewhere): what rpr-run's --placement set, seen from inside."""
+    """The CPUs that some thread of this process may run on, the scheduling policies of its threads, and
+    each thread's (``threads``: tid, name, policy, priority) (Linux; None elsewhere): what rpr-run's
+    --placement set, seen from inside, after the node narrowed SCHED_FIFO to its control thread."""
     if not hasattr(os, "sched_getaffinity"):
         return None
     names = {getattr(os, n): n[len("SCHED_"):].lower() for n in ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE",
@@ -338,7 +343,7 @@ def process_placement() -> dict[str, Any] | None:
             policies.add(names.get(os.sched_getscheduler(tid), "?"))
         except (OSError, ValueError):  # a thread that ended meanwhile
             pass
-    return {"cpus": sorted(cpus), "policies": sorted(policies)}
+    return {"cpus": sorted(cpus), "policies": sorted(policies), "threads": thread_policies()}
 
 
 def _jsonable(x: Any) -> Any:
@@ -422,10 +427,17 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         print(f"{prog}: error: {reason}", file=sys.stderr)
         return EXIT_BAD_INPUT
     node = None
+    guard: FifoGuard | None = None
     code = EXIT_OK
     try:
         node = factory()
         stop["node"] = node
+        # the DDS threads exist now: under SCHED_FIFO, only this thread (it spins the executor) keeps it
+        try:
+            guard = FifoGuard(prog, node.param("realtime_stall_timeout"), log=node.get_logger().warning)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        guard.narrow()
         events = node.param("executor") == "events"
         if events:
             from rclpy.experimental import EventsExecutor
@@ -440,9 +452,12 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         if stop["signal"] is not None:
             node.request_stop()
         node.start(executor)
+        guard.arm()  # live: from here on the control thread makes progress at least every spin slice
         spin = spin_loop(executor, node.stop_future, events)
         while not node.stop_requested:
             spin()
+            guard.progress()
+        guard.disarm()  # the shutdown may wait seconds (ack_timeout) without a slice
         if node.failure:
             code = EXIT_FAILED
             print(f"{prog}: error: {node.failure}", file=sys.stderr)
@@ -463,6 +478,9 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
                 node.summary["stopped_by"] = None if stop["signal"] is None else signal.Signals(stop["signal"]).name
                 node.summary["sim_time"] = node.sim_time_summary()
                 node.summary["placement"] = process_placement()
+                if guard is not None:
+                    guard.disarm()
+                    node.summary["realtime"] = guard.summary()
                 unacked = node.wait_for_acks(node.param("ack_timeout"))
                 if unacked:
                     node.get_logger().warning(

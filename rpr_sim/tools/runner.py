@@ -32,6 +32,7 @@ from tqdm import tqdm
 from rpr_interfaces import topics as T
 from rpr_interfaces.process import PARENT_PID_ENV
 from rpr_sim.model.config import DDS_PROFILES_ENV, LOCALHOST_PROFILE, MULTI_HOST_ENV, ConfigError, dds_environment
+from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, demote_fifo
 from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, RunFailed, hold_stop_signals, parser, run_cli
 from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
 
@@ -314,15 +315,43 @@ def _tail(path: Path | None, lines: int = 6) -> str:
     text = path.read_text(errors="replace").strip().splitlines()
     return "\n".join("    " + ln for ln in text[-lines:])
 
-def stop_process(p: subprocess.Popen, timeout: float = 15.0) -> int:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-    return p.returncode
+#: the stop of a node: SIGINT, then this long for it to exit (its ack_timeout, 5 s, fits), then SIGKILL
+STOP_TIMEOUT_S = 15.0
+#: the recorder's, which drains and closes the bag after the others have gone
+RECORDER_STOP_TIMEOUT_S = 30.0
+#: after SIGKILL: how long to wait for the process to be gone before rpr-run gives up on it
+KILL_WAIT_S = 10.0
+#: realtime: a run whose plant reports no new step (/plant/diagnostics) for this long, or for ten of its
+#: diagnostics periods if that is longer, makes no progress: rpr-run stops it and names the plant
+REALTIME_STALL_S = 5.0
+
+
+def stop_node(p: subprocess.Popen, timeout: float = STOP_TIMEOUT_S) -> tuple[int | None, str]:
+    """Stop one node: SIGINT, ``timeout`` s for it to exit; then its SCHED_FIFO threads to SCHED_OTHER
+    and SIGKILL. A process starved by a SCHED_FIFO thread at its priority or above cannot even die of a
+    SIGKILL (it needs the CPU to exit), so it is demoted from outside first (which needs no privilege
+    for one's own processes). Returns (exit code, how): "exited" (by itself or on SIGINT), "killed",
+    or "not killed" (still there KILL_WAIT_S s after SIGKILL: its exit code is None)."""
+    if p.poll() is not None:
+        return p.returncode, "exited"
+    p.send_signal(signal.SIGINT)
+    try:
+        p.wait(timeout)
+        return p.returncode, "exited"
+    except subprocess.TimeoutExpired:
+        pass
+    demote_fifo(p.pid)
+    p.kill()
+    try:
+        p.wait(KILL_WAIT_S)
+        return p.returncode, "killed"
+    except subprocess.TimeoutExpired:
+        return None, "not killed"
+
+
+def stop_process(p: subprocess.Popen, timeout: float = STOP_TIMEOUT_S) -> int | None:
+    """stop_node's exit code (None: the process would not die)."""
+    return stop_node(p, timeout)[0]
 
 def write_params_file(directory: Path, n: NodeSpec) -> Path:
     """The params file rpr-run passes to node ``n``: <directory>/<name>.yaml, {name: {ros__parameters: ...}}."""
@@ -494,14 +523,18 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     wall0 = time.monotonic()
     interrupted: KeyboardInterrupt | None = None  # the signal that stopped the run, raised again after the stop
     failure = None
+    stalled = False  # no progress: every node is demoted from SCHED_FIFO before the stop
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
+    # realtime: a node under SCHED_FIFO narrows it to its control thread (rpr_sim.nodes.realtime); the
+    # lockstep environment keeps its whole process under it, as its rate was measured (docs/placement.md)
+    node_env = {**env, FIFO_SCOPE_ENV: "process" if mode == "lockstep" else "thread"}
     try:
         for n in nodes:
             pfile = write_params_file(out / "params", n)
             n.log = out / "logs" / f"{n.name}.log"
             with open(n.log, "w") as log:
                 n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
-                                             stdout=log, stderr=subprocess.STDOUT, env=env,
+                                             stdout=log, stderr=subprocess.STDOUT, env=node_env,
                                              start_new_session=True)
             if n.name in where:
                 try:
@@ -514,6 +547,11 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                     unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}; {then}"
                     print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
         last_step, last_change = -1, time.monotonic()
+        plant = next((n for n in nodes if n.exe == "plant"), None)
+        stall = timeout
+        if mode == "realtime" and plant is not None:  # the plant publishes its step on the wall clock
+            stall = min(timeout, max(REALTIME_STALL_S,
+                                     10 * plant.params.get("diagnostics_every", 100) * sc.period))
         while True:
             ex.spin_once(timeout_sec=0.05)
             if status["text"] == "done":
@@ -529,8 +567,11 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 break
             if status["step"] != last_step:
                 last_step, last_change = status["step"], time.monotonic()
-            elif time.monotonic() - last_change > timeout:
-                failure = f"no progress for {timeout:g} s at step {last_step} (see {out / 'logs'})"
+            elif time.monotonic() - last_change > (stall if last_step > 0 else timeout):
+                limit = stall if last_step > 0 else timeout
+                who = f"node {plant.name} reported no new step" if plant is not None else "no new step"
+                failure = f"no progress for {limit:g} s: {who} after step {last_step} (see {out / 'logs'})"
+                stalled = True
                 break
             progress.update(max(status["step"], 0))
     except KeyboardInterrupt as exc:
@@ -540,14 +581,18 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         progress.close(None if failure is None and interrupted is None else max(status["step"], 0))
         # stop the data producers first, the recorder last so that it drains everything; a second
         # signal meanwhile (Ctrl-C again, SIGTERM after SIGINT) is noted, not raised: the stop goes on
-        codes = {}
+        codes, how = {}, {}
         with hold_stop_signals() as held:
+            if stalled:  # a node starved under SCHED_FIFO could not handle SIGINT: demote every node first
+                for n in nodes:
+                    if n.process is not None and n.process.poll() is None:
+                        demote_fifo(n.process.pid)
             for n in nodes:
                 if n.process is not None and n.name != "recorder":
-                    codes[n.name] = stop_process(n.process)
+                    codes[n.name], how[n.name] = stop_node(n.process, STOP_TIMEOUT_S)
             for n in nodes:
                 if n.process is not None and n.name == "recorder":
-                    codes[n.name] = stop_process(n.process, timeout=30.0)
+                    codes[n.name], how[n.name] = stop_node(n.process, RECORDER_STOP_TIMEOUT_S)
             ex.shutdown()
             watcher.destroy_node()
             rclpy.shutdown(context=ctx)
@@ -560,10 +605,18 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                             "placement": {name: p.as_dict() for name, p in where.items()}}
     if unplaced:
         info["placement_refused"] = unplaced
+    forced = {name: h for name, h in how.items() if h != "exited"}
+    if forced:
+        info["stop_forced"] = forced
     summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
     info["summaries"] = summaries
+    killed = "; ".join(_forced_stop(name, h) for name, h in sorted(forced.items()))
     if failure:
-        raise RunFailed(f"{sc.name}: {failure}")
+        raise RunFailed(f"{sc.name}: {failure}" + (f"; {killed}" if killed else ""))
+    if forced:
+        name = sorted(forced)[0]
+        node = next(n for n in nodes if n.name == name)
+        raise RunFailed(f"{sc.name}: {killed}\n{_tail(node.log)}")
     bad = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
     if bad:
         name = sorted(bad)[0]
@@ -574,6 +627,12 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     plant = summaries.get("plant", {})
     info["counters"] = plant.get("counters", {})
     return info
+
+def _forced_stop(name: str, how: str) -> str:
+    wait = RECORDER_STOP_TIMEOUT_S if name == "recorder" else STOP_TIMEOUT_S
+    then = "killed (SIGKILL)" if how == "killed" else f"still there {KILL_WAIT_S:g} s after SIGKILL"
+    return f"node {name} did not exit within {wait:g} s of SIGINT: {then}"
+
 
 def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
     """Every message a node published is in the bag, or RunFailed names the topic and the counts."""

@@ -234,6 +234,11 @@ def fifo_permitted() -> bool:
     return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
+def placed(summary: dict[str, Any]) -> dict[str, Any]:
+    """A node's summary placement (CPUs, policies) without its per-thread list (``threads``)."""
+    return {k: v for k, v in summary["placement"].items() if k != "threads"}
+
+
 def refuse_sched_fifo(monkeypatch) -> None:
     """rpr-run's placement as an unprivileged user gets it: SCHED_FIFO refused (EPERM), the rest applied."""
     import errno

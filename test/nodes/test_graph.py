@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from faultkit import fifo_permitted, raw_messages, refuse_sched_fifo
+from faultkit import fifo_permitted, placed, raw_messages, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.report import load_run
@@ -108,7 +108,7 @@ def test_placement_auto_puts_plant_and_controller_on_one_cpu_under_sched_batch_r
     (a, info_a), (b, info_b) = demo_runs["graph_a"], demo_runs["graph_b"]
     reported = {}
     for out in (a, b):
-        reported[out] = {p.stem: json.loads(p.read_text())["placement"] for p in (out / "summaries").glob("*.json")}
+        reported[out] = {p.stem: placed(json.loads(p.read_text())) for p in (out / "summaries").glob("*.json")}
     assert {"plant", "trajectory", "joint_pd_gravity", "recorder"} <= set(reported[a])
     unplaced = {"cpus": cpus, "policies": ["other"]}
     if len(cpus) >= 2:
@@ -137,14 +137,18 @@ def test_placement_auto_runs_the_environment_beside_the_chain_under_sched_fifo_o
         refuse_sched_fifo(monkeypatch)
     scenario = demo_yaml(tmp_path, 0.5, name="demo_env_node", environment={"type": "none", "node": True})
     info = run_scenario(str(scenario), tmp_path / "graph", None, False, quiet=True, figures=False)
-    reported = {p.stem: json.loads(p.read_text())["placement"]
-                for p in (tmp_path / "graph" / "summaries").glob("*.json")}
+    summaries = {p.stem: json.loads(p.read_text()) for p in (tmp_path / "graph" / "summaries").glob("*.json")}
+    reported = {n: placed(s) for n, s in summaries.items()}
     assert sorted(reported) == ["environment", "joint_pd_gravity", "plant", "recorder", "trajectory"]
     refused = info.get("placement_refused", {})
     if len(cpus) < 2:
         assert info["placement"] == {} and not refused
     elif permitted:
+        # lockstep: the whole environment process under SCHED_FIFO (RPR_ARM_FIFO_SCOPE=process), the
+        # progress watchdog armed above it, and it did not fire
         assert reported["environment"] == {"cpus": cpus[:-1], "policies": ["fifo"]}, reported
+        rt = summaries["environment"]["realtime"]
+        assert rt["fifo"] and rt["scope"] == "process" and rt["fallbacks"] == 0 and rt["demoted_threads"] == 0, rt
         assert info["placement"]["environment"] == {"cpus": cpus[:-1], "policy": "fifo",
                                                     "priority": runner.REALTIME_PRIORITY["environment"],
                                                     "fallback": "batch", "fallback_cpus": cpus[-1:]}

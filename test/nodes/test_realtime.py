@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from faultkit import fifo_permitted, refuse_sched_fifo
+from faultkit import fifo_permitted, placed, refuse_sched_fifo
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.runner import run_scenario
@@ -72,13 +72,13 @@ def test_realtime_without_a_recorder_runs_every_thread_of_the_control_loop_under
         assert sorted(info["placement"]) == loop and "placement_refused" not in info, info
         for n in loop:
             assert info["placement"][n]["policy"] == "fifo", info["placement"]
-            assert summaries[n]["placement"]["policies"] == ["fifo"], (n, summaries[n]["placement"])
+            assert_only_the_control_thread_is_fifo(summaries[n], info["placement"][n]["priority"])
         prio = {n: p["priority"] for n, p in info["placement"].items()}
         assert prio["plant"] > max(p for n, p in prio.items() if n != "plant"), prio
     else:
         assert info["placement"] == {} and sorted(info["placement_refused"]) == loop, info
         assert all("Operation not permitted" in why for why in info["placement_refused"].values()), info
-        assert all(s["placement"]["policies"] == ["other"] for s in summaries.values())
+        assert all(s["placement"]["policies"] == ["other"] and not s["realtime"]["fifo"] for s in summaries.values())
     assert summaries["plant"]["counters"]["latency_p50_ms"] > 0  # commands came: the loop ran
 
 
@@ -101,7 +101,7 @@ def test_a_refused_sched_fifo_is_reported_for_each_process_and_the_run_goes_on_u
     assert sorted(info["placement_refused"]) == sorted(summaries), info
     assert all("'policy': 'fifo'" in why and "Operation not permitted" in why
                for why in info["placement_refused"].values()), info
-    assert all(s["placement"]["policies"] == ["other"] for s in summaries.values())
+    assert all(s["placement"]["policies"] == ["other"] and not s["realtime"]["fifo"] for s in summaries.values())
     err = capsys.readouterr().err
     assert err.count("rpr-run: warning: cannot place") == len(summaries), err
     assert json.loads((out / "run.json").read_text())["placement_refused"] == info["placement_refused"]
@@ -126,9 +126,25 @@ def assert_recording_realtime_placement(info, out) -> None:
         if n in refused:
             assert "Operation not permitted" in refused[n] and "runs under SCHED_BATCH instead" in refused[n], refused
         assert info["placement"][n]["cpus"] == [cpus[-1]] and info["placement"][n]["policy"] == policy, info
-        assert summaries[n]["placement"] == {"cpus": [cpus[-1]], "policies": [policy]}, (n, summaries[n])
+        policies = ["batch"] if n in refused else ["fifo", "other"]  # FIFO: the control thread only
+        assert placed(summaries[n]) == {"cpus": [cpus[-1]], "policies": policies}, (n, summaries[n])
+        if n not in refused:
+            assert_only_the_control_thread_is_fifo(summaries[n], info["placement"][n]["priority"])
     for n in ("recorder", "trajectory"):
-        assert summaries[n]["placement"] == {"cpus": cpus[:-1], "policies": ["other"]}, (n, summaries[n])
+        assert placed(summaries[n]) == {"cpus": cpus[:-1], "policies": ["other"]}, (n, summaries[n])
+
+
+def assert_only_the_control_thread_is_fifo(summary, priority: int) -> None:
+    """The node narrowed rpr-run's SCHED_FIFO to the thread that spins its executor (its main thread,
+    named after the process): its DDS threads and the rest are under SCHED_OTHER; the progress watchdog
+    armed, did not fire, and was gone by the summary."""
+    threads = summary["placement"]["threads"]
+    fifo = [t for t in threads if t["policy"] == "fifo"]
+    assert len(fifo) == 1 and fifo[0]["tid"] == threads[0]["tid"] and fifo[0]["priority"] == priority, threads
+    assert len(threads) > 3 and all(t["policy"] == "other" for t in threads[1:]), threads  # DDS threads
+    rt = summary["realtime"]
+    assert rt["fifo"] and rt["control_tid"] == fifo[0]["tid"] and rt["demoted_threads"] >= 3, rt
+    assert rt["fallbacks"] == 0 and rt["watchdog_priority"] == priority + 1, rt
 
 
 @pytest.mark.ros
