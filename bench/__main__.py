@@ -40,7 +40,7 @@ GRAPH_PAIRS = 5
 BAG_REPEATS = 5
 
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
-           "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0,
+           "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0, "realtime_series_hung": 0,
            "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -493,7 +493,8 @@ def _fmt_cpu(d: dict[str, float] | None) -> str:
 
 # ------------------------------------------------------------------------------------------------ 3 realtime
 
-def realtime_section(sc, work: Path, table: Table, duration: float) -> dict[str, Any]:
+def realtime_section(sc, work: Path, table: Table, duration: float, series_runs: int = 10,
+                     series_s: float = 30.0) -> dict[str, Any]:
     from bench import realtime
 
     r = realtime.run(sc, work / "realtime", duration)
@@ -501,7 +502,23 @@ def realtime_section(sc, work: Path, table: Table, duration: float) -> dict[str,
     bare = realtime.run(sc, work / "realtime_no_record", duration, record=False)
     how = _placed_how(bare, "the loop under SCHED_FIFO")
     _realtime_rows(table, bare, duration, f"no recorder (--no-record: {how})")
-    return {**r, "no_record": bare}
+    series = None
+    if series_runs > 0:
+        series = realtime.run_series(sc, work / "realtime_series", series_runs, series_s)
+        _series_row(table, series)
+    return {**r, "no_record": bare, "series": series}
+
+
+def _series_row(table: Table, s: dict[str, Any]) -> None:
+    n = s["runs"]
+    ok = s["hung"] == TARGETS["realtime_series_hung"] and s["bags_closed"] == n
+    errors = sorted({r["error"] for r in s["per_run"] if r["error"]})
+    misses = [r["deadline_misses"] for r in s["per_run"] if r["deadline_misses"] is not None]
+    table.add("3", f"realtime with recorder, --placement auto: {n} runs of {s['duration_s']:g} s in a row",
+              f"hung {s['hung']}/{n}, bags closed {s['bags_closed']}/{n}", "", "", f"hung 0/{n}, bags closed {n}/{n}",
+              _verdict(ok), f"failed {s['failed']}/{n}; SCHED_FIFO fallbacks {s['fallbacks']}"
+              + (f"; deadline misses {min(misses)}-{max(misses)} a run" if misses else "")
+              + (f"; {'; '.join(errors)}" if errors else ""))
 
 
 def _placed_how(r: dict[str, Any], fifo: str) -> str:
@@ -665,6 +682,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="interleaved repeats of the in-process runs")
     p.add_argument("--profile-seconds", type=float, default=4.0, help="py-spy per node (0: no profile run)")
     p.add_argument("--all-subset", type=int, default=2, help="rpr-run --all on this many scenarios (0: all)")
+    p.add_argument("--realtime-series", type=int, default=10, metavar="N",
+                   help="realtime: N runs in a row, recorder on, --placement auto (0: none; --quick: 2)")
+    p.add_argument("--realtime-series-seconds", type=float, default=30.0, metavar="S",
+                   help="the duration of each run of the realtime series (--quick: 5)")
     p.add_argument("--profile-core", choices=["off", "on"], help=argparse.SUPPRESS)
     p.add_argument("--seconds", type=float, default=5.0, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -685,9 +706,11 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True)
     sc = load_scenario(SCENARIO)
     repeats, realtime_s, scaling_s = a.repeats, 30.0, 1.0
+    series_runs, series_s = a.realtime_series, a.realtime_series_seconds
     if a.quick:
         sc = scenario_copy(sc, work, "quick", duration=2.0)
         repeats, realtime_s, scaling_s = 1, 5.0, 0.5
+        series_runs, series_s = min(series_runs, 2), min(series_s, 5.0)
     print(f"rpr_arm bench: {machine_line(info)}", file=sys.stderr)
     print(f"scenario {sc.name}: {sc.steps} steps; sections {', '.join(only)}; load average {info['loadavg_start']}",
           file=sys.stderr)
@@ -699,7 +722,7 @@ def main(argv: list[str] | None = None) -> int:
         "core": lambda: core_section(sc, work / "core", table, repeats),
         "graph": lambda: graph_section(sc, work / "graph", table, a.profile_seconds,
                                        work / "core" / "core_bag_0" if "core" in only else None),
-        "realtime": lambda: realtime_section(sc, work, table, realtime_s),
+        "realtime": lambda: realtime_section(sc, work, table, realtime_s, series_runs, series_s),
         "model": lambda: model_section(sc, table),
         "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
         "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),

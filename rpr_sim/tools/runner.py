@@ -526,8 +526,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     stalled = False  # no progress: every node is demoted from SCHED_FIFO before the stop
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
     # realtime: a node under SCHED_FIFO narrows it to its control thread (rpr_sim.nodes.realtime); the
-    # lockstep environment keeps its whole process under it, as its rate was measured (docs/placement.md)
-    node_env = {**env, FIFO_SCOPE_ENV: "process" if mode == "lockstep" else "thread"}
+    # lockstep environment keeps its whole process under it, as its rate was measured (docs/placement.md);
+    # RPR_ARM_FIFO_SCOPE set for rpr-run decides for every node
+    node_env = {**env, FIFO_SCOPE_ENV: env.get(FIFO_SCOPE_ENV) or ("process" if mode == "lockstep" else "thread")}
     try:
         for n in nodes:
             pfile = write_params_file(out / "params", n)
