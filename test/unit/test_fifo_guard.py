@@ -1,0 +1,52 @@
+"""rpr_sim.nodes.realtime without SCHED_FIFO (no privilege, no processes): what a node under the
+default policy does with it. The SCHED_FIFO cases are test/nodes/test_fifo_fallback.py."""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+
+import pytest
+
+from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, FifoGuard, demote_fifo, thread_policies
+
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and sched_* are Linux")
+
+
+@linux
+def test_thread_policies_list_every_thread_of_this_process_main_first():
+    done = threading.Event()
+    t = threading.Thread(target=done.wait, daemon=True)
+    t.start()
+    try:
+        threads = thread_policies()
+        assert threads[0]["tid"] == os.getpid()
+        assert t.native_id in {x["tid"] for x in threads}
+        assert all(x["policy"] in ("other", "batch", "idle", "fifo", "rr") for x in threads), threads
+    finally:
+        done.set()
+
+
+@linux
+def test_a_process_not_under_sched_fifo_arms_nothing_and_demotes_nothing():
+    if os.sched_getscheduler(0) == os.SCHED_FIFO:
+        pytest.skip("this test process runs under SCHED_FIFO")
+    guard = FifoGuard("probe", 1.0, scope="thread", log=lambda line: pytest.fail(line))
+    guard.narrow()
+    assert not guard.arm() and guard.control_tid is None
+    guard.progress()
+    guard.disarm()
+    assert guard.summary()["fifo"] is False and guard.summary()["fallbacks"] == 0
+    assert demote_fifo() == []
+
+
+def test_the_scope_comes_from_the_environment_and_a_bad_one_is_refused(monkeypatch):
+    monkeypatch.setenv(FIFO_SCOPE_ENV, "process")
+    assert FifoGuard("probe").scope == "process"
+    monkeypatch.delenv(FIFO_SCOPE_ENV)
+    assert FifoGuard("probe").scope == "thread"
+    monkeypatch.setenv(FIFO_SCOPE_ENV, "everything")
+    with pytest.raises(ValueError, match=FIFO_SCOPE_ENV):
+        FifoGuard("probe")
+    assert FifoGuard("probe", 0.2, scope="thread").check_period == pytest.approx(0.05)
