@@ -432,7 +432,8 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     try:
         node = factory()
         stop["node"] = node
-        # the DDS threads exist now: under SCHED_FIFO, only this thread (it spins the executor) keeps it
+        # the DDS threads exist now: under SCHED_FIFO, only this thread (it spins the executor) and the
+        # executor's own keep it
         try:
             guard = FifoGuard(prog, node.param("realtime_stall_timeout"), log=node.get_logger().warning)
         except ValueError as exc:
@@ -452,8 +453,10 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         if stop["signal"] is not None:
             node.request_stop()
         node.start(executor)
-        guard.arm()  # live: from here on the control thread makes progress at least every spin slice
         spin = spin_loop(executor, node.stop_future, events)
+        if not node.stop_requested:  # live: from here on the control thread makes progress every slice;
+            spin()  # armed after one slice, which starts the executor's timers thread (it keeps SCHED_FIFO)
+            guard.arm()
         while not node.stop_requested:
             spin()
             guard.progress()

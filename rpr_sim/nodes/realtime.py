@@ -7,10 +7,12 @@ every thread of its CPU at its priority or below: the node's own Python thread, 
 watchdog, its SIGINT handler, and the lower-priority processes on that CPU, which cannot even die of a
 SIGKILL. So, as ros2_control does for its update loop:
 
-- ``FifoGuard.arm`` (from ``run_node``, once the node's rclpy entities exist and it is live): where
-  the calling thread, the one that spins the executor and so runs every control step, is under
-  SCHED_FIFO, every other thread of the process goes back to SCHED_OTHER (``demote_fifo``), and again
-  at each check of the watchdog (a thread created later inherits FIFO from its creator).
+- ``FifoGuard.narrow`` (from ``run_node``, once the node exists, so its DDS threads too) and ``arm``
+  (once it is live): where the calling thread, the one that spins the executor and so runs every
+  control step, is under SCHED_FIFO, every other thread of the process goes back to SCHED_OTHER
+  (``demote_fifo``), and again at each check of the watchdog (a thread created later inherits FIFO
+  from its creator). The executor's own threads (the EventsExecutor's timers thread, started at its
+  first spin, times the plant's tick) keep it: they are the control step's.
   ``FIFO_SCOPE_ENV=process`` keeps the whole process under SCHED_FIFO (rpr-run's lockstep environment,
   whose rate was measured that way) and only arms the watchdog.
 - the **progress watchdog**: a thread at one FIFO priority above the control thread, asleep but for a
@@ -92,6 +94,13 @@ def demote_fifo(pid: int | str = "self", keep: Iterable[int] = ()) -> list[int]:
     return moved
 
 
+def _policy_of(tid: int) -> int | None:
+    try:
+        return os.sched_getscheduler(tid)
+    except OSError:
+        return None
+
+
 class FifoGuard:
     """The control thread's SCHED_FIFO, narrowed to it, and its progress watchdog (module docstring).
 
@@ -114,6 +123,8 @@ class FifoGuard:
         self.watchdog_priority: int | None = None
         self.watchdog_tid: int | None = None
         self.demoted: list[int] = []  # threads moved to SCHED_OTHER by the narrowing
+        self.executor_tids: set[int] = set()  # the executor's own threads: SCHED_FIFO with the control thread
+        self._before: set[int] | None = None  # the threads at narrow()
         self.fallbacks = 0
         self.fallback_line: str | None = None
         self._stop = threading.Event()
@@ -125,6 +136,9 @@ class FifoGuard:
             return False
         self.control_tid = threading.get_native_id()
         self.priority = os.sched_getparam(0).sched_priority
+        if self._before is not None:  # the executor's threads, started since narrow(), stay with it
+            self.executor_tids = {t for t in set(thread_ids()) - self._before
+                                  if _policy_of(t) == os.SCHED_FIFO}
         self._narrow()
         self.armed = True
         started = threading.Event()
@@ -134,11 +148,15 @@ class FifoGuard:
         return True
 
     def narrow(self) -> None:
-        """From the control thread, before ``arm`` (the DDS threads exist once the node does): under
-        SCHED_FIFO with scope "thread", every other thread to SCHED_OTHER."""
+        """From the control thread, once the node exists (its DDS threads with it) and before its
+        executor first spins: under SCHED_FIFO with scope "thread", every other thread to SCHED_OTHER.
+        The threads that appear from here to ``arm`` are the executor's own (the EventsExecutor starts
+        its timers thread at its first spin with a timer, which times the plant's tick): they keep
+        SCHED_FIFO. So ``arm`` comes after the first spin slice of the node's main loop."""
         if hasattr(os, "SCHED_FIFO") and os.sched_getscheduler(0) == os.SCHED_FIFO:
             self.control_tid = threading.get_native_id()
             self._narrow()
+            self._before = set(thread_ids())
 
     def progress(self) -> None:
         self.counter += 1
@@ -150,7 +168,7 @@ class FifoGuard:
 
     def _narrow(self) -> None:
         if self.scope == "thread":
-            keep = {self.control_tid} | ({self.watchdog_tid} if self.watchdog_tid else set())
+            keep = {self.control_tid, *self.executor_tids} | ({self.watchdog_tid} if self.watchdog_tid else set())
             self.demoted += demote_fifo(keep=keep)
 
     def _watch(self, started: threading.Event) -> None:
@@ -184,6 +202,7 @@ class FifoGuard:
 
     def summary(self) -> dict[str, Any]:
         return {"fifo": self.control_tid is not None, "scope": self.scope, "priority": self.priority,
-                "control_tid": self.control_tid, "watchdog_priority": self.watchdog_priority,
+                "control_tid": self.control_tid, "executor_tids": sorted(self.executor_tids),
+                "watchdog_priority": self.watchdog_priority,
                 "stall_timeout": self.stall_timeout, "demoted_threads": len(set(self.demoted)),
                 "fallbacks": self.fallbacks, "fallback": self.fallback_line}

@@ -136,14 +136,19 @@ def assert_recording_realtime_placement(info, out) -> None:
 
 def assert_only_the_control_thread_is_fifo(summary, priority: int) -> None:
     """The node narrowed rpr-run's SCHED_FIFO to the thread that spins its executor (its main thread,
-    named after the process): its DDS threads and the rest are under SCHED_OTHER; the progress watchdog
-    armed, did not fire, and was gone by the summary."""
+    named after the process) and the executor's own thread (its timers, started at its first spin):
+    its DDS threads (dds.*) and the rest are under SCHED_OTHER; the progress watchdog armed, did not
+    fire, and was gone by the summary."""
     threads = summary["placement"]["threads"]
-    fifo = [t for t in threads if t["policy"] == "fifo"]
-    assert len(fifo) == 1 and fifo[0]["tid"] == threads[0]["tid"] and fifo[0]["priority"] == priority, threads
-    assert len(threads) > 3 and all(t["policy"] == "other" for t in threads[1:]), threads  # DDS threads
     rt = summary["realtime"]
-    assert rt["fifo"] and rt["control_tid"] == fifo[0]["tid"] and rt["demoted_threads"] >= 3, rt
+    fifo = {t["tid"] for t in threads if t["policy"] == "fifo"}
+    main = threads[0]["tid"]
+    assert rt["fifo"] and rt["control_tid"] == main and len(rt["executor_tids"]) <= 1, rt
+    assert fifo == {main, *rt["executor_tids"]}, threads
+    assert all(t["priority"] == priority for t in threads if t["policy"] == "fifo"), threads
+    dds = [t for t in threads if t["name"].startswith("dds.")]
+    assert len(dds) >= 3 and all(t["policy"] == "other" for t in dds), threads
+    assert rt["demoted_threads"] >= len(dds), rt
     assert rt["fallbacks"] == 0 and rt["watchdog_priority"] == priority + 1, rt
 
 
