@@ -159,12 +159,14 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     make bench measures all three.
 
     Realtime, "auto": the control loop runs under SCHED_FIFO (REALTIME_PRIORITY), so that its processes
-    wake on time. Without a recorder it may use every CPU. With one, the chain (plant, controller,
-    environment) runs on the last CPU and the recorder and the trajectory under the default policy on
-    the others: unpinned, SCHED_FIFO would starve the recorder, its reliable writers would then spend
-    ever more CPU on a reader that lags, and the bag loses messages (README, Benchmarks). SCHED_FIFO
-    needs CAP_SYS_NICE or an RLIMIT_RTPRIO; rpr-run says when it is refused, and then runs the pinned
-    chain under SCHED_BATCH (its fallback), or the unpinned loop where the scheduler puts it. "pin"
+    wake on time; each node then narrows it to its control thread (rpr_sim.nodes.realtime: its DDS
+    threads under SCHED_OTHER, a progress watchdog that falls back; docs/placement.md). Without a
+    recorder it may use every CPU. With one, the chain (plant, controller, environment) runs on the last
+    CPU and the recorder and the trajectory under the default policy on the others: unpinned, SCHED_FIFO
+    would starve the recorder, its reliable writers would then spend ever more CPU on a reader that
+    lags, and the bag loses messages (README, Benchmarks). SCHED_FIFO needs CAP_SYS_NICE or an
+    RLIMIT_RTPRIO; rpr-run says when it is refused, and then runs the pinned chain under SCHED_BATCH
+    (its fallback), or the unpinned loop where the scheduler puts it. "pin"
     does nothing in realtime.
     """
     if policy not in PLACEMENT_CHOICES:
