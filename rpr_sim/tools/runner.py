@@ -355,6 +355,13 @@ def stop_process(p: subprocess.Popen, timeout: float = STOP_TIMEOUT_S) -> int | 
     """stop_node's exit code (None: the process would not die)."""
     return stop_node(p, timeout)[0]
 
+
+def _forced_stop(name: str, how: str) -> str:
+    wait = RECORDER_STOP_TIMEOUT_S if name == "recorder" else STOP_TIMEOUT_S
+    then = "killed (SIGKILL)" if how == "killed" else f"still there {KILL_WAIT_S:g} s after SIGKILL"
+    return f"node {name} did not exit within {wait:g} s of SIGINT: {then}"
+
+
 def write_params_file(directory: Path, n: NodeSpec) -> Path:
     """The params file rpr-run passes to node ``n``: <directory>/<name>.yaml, {name: {ros__parameters: ...}}."""
     pfile = directory / f"{n.name}.yaml"
@@ -630,12 +637,6 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     plant = summaries.get("plant", {})
     info["counters"] = plant.get("counters", {})
     return info
-
-def _forced_stop(name: str, how: str) -> str:
-    wait = RECORDER_STOP_TIMEOUT_S if name == "recorder" else STOP_TIMEOUT_S
-    then = "killed (SIGKILL)" if how == "killed" else f"still there {KILL_WAIT_S:g} s after SIGKILL"
-    return f"node {name} did not exit within {wait:g} s of SIGINT: {then}"
-
 
 def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
     """Every message a node published is in the bag, or RunFailed names the topic and the counts."""
