@@ -1263,7 +1263,9 @@ def encode(type_name: str, msg: Any, *, fast: bool = True) -> bytes:
 
 
 def decode(type_name: str, data: bytes) -> Any:
-    """Deserialise CDR bytes with mcap_ros2's decoder (attribute access by field name)."""
+    """Deserialise CDR bytes with mcap_ros2's decoder (attribute access by field name). A buffer that is
+    no ``type_name`` (truncated, an absurd sequence length, bad UTF-8, ...) raises ValueError, as the
+    fast readers below do: mcap_ros2 lets struct.error, IndexError and RuntimeError out."""
     name = normalize_type(type_name)
     dec = _dynamic_decoders.get(name)
     if dec is None:
@@ -1274,7 +1276,10 @@ def decode(type_name: str, data: bytes) -> Any:
         with _lock:
             dec = generate_dynamic(name, message_definition(name))[name]
         _dynamic_decoders[name] = dec
-    return dec(data)
+    try:
+        return dec(data)
+    except (struct.error, UnicodeDecodeError, IndexError, ValueError, RuntimeError, OverflowError) as exc:
+        raise ValueError(f"{name} CDR: malformed ({len(data)} bytes: {exc})") from None
 
 
 # --- reading: the hot inputs straight from the CDR bytes of a raw subscription --------------------

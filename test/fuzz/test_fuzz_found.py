@@ -1,0 +1,33 @@
+"""What the fuzz tier found, one plain example each (the regression tests of the fixes)."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+
+from rpr_interfaces import wire as W
+
+NAMES = ["joint1", "joint2", "joint3"]
+
+
+def _joint_state(sec: int, nsec: int) -> bytes:
+    b = bytearray(W.JointStateBytes(NAMES, 3, 3, 3)(0, [0.1, 0.2, 0.3], [0, 0, 0], [0, 0, 0]))
+    b[4:12] = struct.pack("<iI", sec, nsec)
+    return bytes(b)
+
+
+def test_generic_decode_of_a_truncated_buffer_raises_value_error_not_struct_error():
+    """Found: wire.decode let mcap_ros2's struct.error (and IndexError, RuntimeError) escape."""
+    for data in (b"\0\1\0\0", W.clock_bytes(5)[:-3], b""):
+        with pytest.raises(ValueError, match="malformed"):
+            W.decode("sensor_msgs/msg/JointState", data)
+
+
+def test_generic_decode_of_an_absurd_sequence_length_raises_value_error():
+    data = bytearray(W.JointStateBytes(NAMES, 3, 3, 3)(0, [0.1] * 3, [0] * 3, [0] * 3))
+    data[20:24] = struct.pack("<I", 2**32 - 1)  # the name count (after the stamp and frame_id "")
+    with pytest.raises(ValueError):
+        W.decode("sensor_msgs/msg/JointState", bytes(data))
+
+
