@@ -31,6 +31,7 @@ from rpr_sim.model.rotations import quaternion_from_matrix as _plant_quaternion
 __all__ = ["TF", "TF_STATIC", "TF_TYPE", "JointSpec", "TfTree", "kinematic_chain"]
 
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+_MAX_STAMP_NS = 2**31 * NS_PER_S  # a header stamp: int32 seconds
 
 
 def _quaternion(R) -> tuple[float, float, float, float]:
@@ -158,6 +159,10 @@ class TfTree:
         return self._static_bytes(int(t_ns), [(*p, *r) for _, _, p, r in self.static_transforms()])
 
     def encode_from_joint_state(self, data: bytes) -> tuple[int, bytes]:
-        """(stamp, /tf bytes) for a raw JointState CDR buffer: the recorder's per-message path."""
+        """(stamp, /tf bytes) for a raw JointState CDR buffer: the recorder's per-message path. ValueError
+        for a buffer that is no JointState, or whose stamp a /tf header cannot hold (before 0, or past
+        2^31 s once its nanoseconds are carried into the seconds)."""
         t_ns, q = self._read(data)
+        if not 0 <= t_ns < _MAX_STAMP_NS:
+            raise ValueError(f"stamp {t_ns} ns is outside [0, 2^31 s)")
         return t_ns, self.encode(t_ns, q)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import struct
 
 import pytest
+from test_fuzz_readers import tf_tree  # noqa: F401 (a fixture)
 
 from rpr_interfaces import wire as W
 
@@ -31,3 +32,12 @@ def test_generic_decode_of_an_absurd_sequence_length_raises_value_error():
         W.decode("sensor_msgs/msg/JointState", bytes(data))
 
 
+def test_tf_refuses_a_joint_state_stamp_that_overflows_the_tf_header(tf_tree):  # noqa: F811
+    """Found: nanosec >= 10^9 at sec = 2^31 - 1 carried past int32 seconds, and struct.error escaped
+    TfTree.encode_from_joint_state (the recorder catches ValueError only: it would have died)."""
+    with pytest.raises(ValueError, match="outside"):
+        tf_tree.encode_from_joint_state(_joint_state(2**31 - 1, 2**32 - 1))
+    with pytest.raises(ValueError, match="outside"):
+        tf_tree.encode_from_joint_state(_joint_state(-1, 0))
+    t, _ = tf_tree.encode_from_joint_state(_joint_state(7, 5))
+    assert t == 7_000_000_005
