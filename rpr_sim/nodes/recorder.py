@@ -168,14 +168,18 @@ class RecorderNode(RprNode):
         sim_time = self.set_sim_time if topic == T.CLOCK and self.sim_time_from_input else None
 
         def on_message(data: bytes) -> None:
-            if stamped == 1 or (stamped == 2 and len(data) >= 16 and _U32.unpack_from(data, 4)[0]):
+            t = -1
+            if (stamped == 1 and len(data) >= 12) or (stamped == 2 and len(data) >= 16
+                                                      and _U32.unpack_from(data, 4)[0]):
                 sec, nsec = unpack(data, 4 if stamped == 1 else 8)
-                t = sec * 1_000_000_000 + nsec
-                if t > self.last_stamp:
-                    self.last_stamp = t
-                if sim_time is not None:
-                    sim_time(t)
-            else:  # latched descriptions belong to the start of the run: deterministic, whenever they arrive
+                if sec >= 0:  # sim time starts at 0: an earlier stamp (a bag's log time is unsigned) is none
+                    t = sec * 1_000_000_000 + nsec
+                    if t > self.last_stamp:
+                        self.last_stamp = t
+                    if sim_time is not None:
+                        sim_time(t)
+            if t < 0:  # no stamp, or a buffer too short to hold one: logged at the newest stamp seen;
+                # latched descriptions belong to the start of the run: deterministic, whenever they arrive
                 t = 0 if latched else self.last_stamp
             write(topic, data, t, t)
             counts[topic] += 1

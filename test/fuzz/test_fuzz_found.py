@@ -5,8 +5,9 @@ from __future__ import annotations
 import struct
 
 import pytest
-from test_fuzz_readers import tf_tree  # noqa: F401 (a fixture)
+from test_fuzz_readers import RECORDED, bag_writer, recorder_callback, tf_tree  # noqa: F401 (fixtures)
 
+from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
 
 NAMES = ["joint1", "joint2", "joint3"]
@@ -41,3 +42,17 @@ def test_tf_refuses_a_joint_state_stamp_that_overflows_the_tf_header(tf_tree):  
         tf_tree.encode_from_joint_state(_joint_state(-1, 0))
     t, _ = tf_tree.encode_from_joint_state(_joint_state(7, 5))
     assert t == 7_000_000_005
+
+
+@pytest.mark.parametrize("data", [b"", b"\0\1\0\0\7", _joint_state(-5, 0), _joint_state(-(2**31), 2**32 - 1)],
+                         ids=["empty", "5 bytes", "sec -5", "sec -2^31"])
+def test_recorder_logs_a_buffer_without_a_usable_stamp_at_the_newest_stamp(tf_tree, bag_writer, data):  # noqa: F811
+    """Found: the recorder's callback raised struct.error on a stamped topic's buffer shorter than a
+    stamp, and the bag writer's on a negative stamp (MCAP log times are unsigned); either ended the
+    recorder. Now such a buffer is recorded at the newest stamp seen, like an unstamped message."""
+    node, written, callback = recorder_callback(tf_tree, bag_writer, T.JOINT_STATES)
+    node.last_stamp = 42
+    callback(data)
+    assert [(w[1], w[2]) for w in written if w[0] == T.JOINT_STATES] == [(data, 42)]
+    assert node.counts[T.JOINT_STATES] == 1 and node.last_stamp == 42
+    assert RECORDED  # the topics the bag_writer fixture added
