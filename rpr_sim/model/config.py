@@ -152,9 +152,15 @@ def evaluate(expression: str, symbols: Mapping[str, float] | None = None) -> flo
 
     try:
         tree = ast.parse(expression.strip(), mode="eval")
-    except SyntaxError:
+    except (SyntaxError, ValueError, RecursionError, MemoryError):  # ValueError: a NUL byte
         raise ValueError(f"'{expression}' is not an arithmetic expression") from None
-    return ev(tree)
+    try:
+        value = ev(tree)
+    except (ZeroDivisionError, OverflowError, RecursionError) as exc:  # 1/0, 10.0**400, a deep nesting
+        raise ValueError(f"'{expression}' cannot be evaluated ({exc})") from None
+    if not isinstance(value, float):  # (-8)**0.5 is complex
+        raise ValueError(f"'{expression}' is not a real number")
+    return value
 
 
 def _as_number(value: Any, symbols: Mapping[str, float] | None = None) -> float | None:
