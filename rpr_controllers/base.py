@@ -218,8 +218,11 @@ def load_law(scheme: str) -> type[ControlLaw]:
     try:
         module = importlib.import_module(f"rpr_controllers.{scheme}")
     except ModuleNotFoundError:
-        raise ValueError(f"unknown controller scheme '{scheme}' (known: {', '.join(known_schemes())})") from None
-    return module.LAW
+        module = None
+    law = getattr(module, "LAW", None)  # base, task_space, nodes, ...: modules of the package, no scheme
+    if law is None:
+        raise ValueError(f"unknown controller scheme '{scheme}' (known: {', '.join(known_schemes())})")
+    return law
 
 
 def known_schemes() -> list[str]:
