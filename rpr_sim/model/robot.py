@@ -27,6 +27,10 @@ from rpr_sim.model.config import ConfigError, Section, evaluate, load_yaml, reso
 __all__ = ["RobotModel", "UnreachableError", "load_robot"]
 
 
+#: rad (or m): the largest joint position an IK hint may hold
+_MAX_HINT = 1e9
+
+
 class UnreachableError(ValueError):
     """A Cartesian target that no configuration within the joint limits reaches."""
 
@@ -158,7 +162,10 @@ def parse_robot(path: str | os.PathLike) -> RobotDescription:
     gravity = np.array(s.vector("gravity", length=3))
     j = s.section("joints")
     if kind == "pendulum":
-        names = [str(x) for x in j.raw("names")]
+        names_raw = j.raw("names")
+        if not isinstance(names_raw, list) or not all(isinstance(x, str) for x in names_raw):
+            raise j.error("names", f"expected a list of joint names, got {names_raw!r}")
+        names = names_raw
         if len(names) != 1:
             raise j.error("names", "a pendulum has exactly one joint")
         vec = _joint_vectors(j, 1)
@@ -460,6 +467,10 @@ class RobotModel:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise UnreachableError(f"expected a finite 3-vector, got {p!r}")
         hint = 0.5 * (self.lower + self.upper) if q_hint is None else np.asarray(q_hint, dtype=float)
+        if hint.shape != (self.nq,) or not np.all(np.abs(hint) <= _MAX_HINT):  # NaN fails too
+            # beyond ~1e15 rad a 2π shift is lost in the rounding and the shifts below never end
+            raise UnreachableError(f"q_hint: expected {self.nq} joint positions within ±{_MAX_HINT:g}, "
+                                   f"got {hint.tolist()}")
         best, best_cost, rejected = None, math.inf, []
         for q in self.ik_all(p):
             q = q.copy()
