@@ -4,7 +4,7 @@
     figure: "3.2"                  # the report figure this reproduces (rpr-run --all runs these)
     figure_note: "..."             # optional: an explanation printed under the tracking figure
     robot: rpr                     # config/robots/<name>.yaml or a path
-    duration: 10.0                 # s of sim time
+    duration: 10.0                 # s of sim time, at most MAX_DURATION (an hour)
     mode: lockstep                 # or realtime
     physics: {dt: 0.001, substeps: 1, integrator: rk4}   # control period = dt * substeps
     initial: {q: [..], qd: [..]}   # or {position: [x, y, z], q_hint: [..]} solved by IK
@@ -25,6 +25,10 @@ from typing import Any
 import numpy as np
 
 from rpr_sim.model.config import ConfigError, Section, config_dir, load_yaml, resolve
+
+#: s of sim time: the references are validated every 10 ms of the run before it starts, so a duration
+#: must stay within what can be checked (3.6e5 samples; an hour at 1 kHz is 3.6e6 steps)
+MAX_DURATION = 3600.0
 
 
 @dataclass
@@ -72,6 +76,14 @@ class Scenario:
         return Section(self.environment, file=self.file, path="environment")
 
 
+def _mapping(section: Section, key: str) -> dict[str, Any]:
+    """An optional mapping of free keys (checked by their user): {} when absent or empty."""
+    value = section.raw(key, {}) or {}
+    if not isinstance(value, dict):
+        raise section.error(key, f"expected a mapping of names to values, got {value!r}")
+    return dict(value)
+
+
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Parse and validate a scenario, its references, environment and controller parameters."""
     from rpr_controllers.base import ParameterError, load_law
@@ -91,7 +103,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         model = load_robot(robot_name)
     except ConfigError as exc:
         raise ConfigError(f"robot: {exc}", file=path, key="robot") from None
-    duration = s.number("duration", min=0.0, exclusive_min=True)
+    duration = s.number("duration", min=0.0, exclusive_min=True, max=MAX_DURATION)
     mode = s.string("mode", "lockstep", choices=["lockstep", "realtime"])
     ph = s.section("physics", {})
     dt = ph.number("dt", 0.001, min=1e-6, max=0.1)
@@ -147,7 +159,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     cs = s.section("controller")
     scheme = cs.string("scheme")
     controller_robot = cs.string("robot", robot_name)
-    params = dict(cs.raw("params", {}) or {})
+    params = _mapping(cs, "params")
     cs.done()
     try:
         law_cls = load_law(scheme)
@@ -163,7 +175,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         "settle_tolerance": ms.number("settle_tolerance", 0.02, min=0.0),
         "steady_state_window": ms.number("steady_state_window", 1.0, min=0.0),
         "experiment": ms.string("experiment", ""),
-        "options": dict(ms.raw("options", {}) or {}),
+        "options": _mapping(ms, "options"),
     }
     if metrics["experiment"]:
         from rpr_sim.tools.experiments import EXPERIMENTS

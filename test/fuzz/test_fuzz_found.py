@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import re
 import struct
+from pathlib import Path
 
 import pytest
 from test_fuzz_readers import RECORDED, bag_writer, recorder_callback, tf_tree  # noqa: F401 (fixtures)
@@ -56,3 +58,66 @@ def test_recorder_logs_a_buffer_without_a_usable_stamp_at_the_newest_stamp(tf_tr
     assert [(w[1], w[2]) for w in written if w[0] == T.JOINT_STATES] == [(data, 42)]
     assert node.counts[T.JOINT_STATES] == 1 and node.last_stamp == 42
     assert RECORDED  # the topics the bag_writer fixture added
+
+
+# --- config files (rpr_sim.model.config, rpr_sim.tools.scenario, rpr_sim.model.robot) ----------------
+def _scenario_with(tmp_path, base: str, edit) -> Path:
+    import yaml
+
+    from rpr_sim.model.config import config_dir
+
+    tree = yaml.safe_load((config_dir() / "scenarios" / f"{base}.yaml").read_text())
+    edit(tree)
+    path = tmp_path / f"{base}_edit.yaml"
+    path.write_text(yaml.safe_dump(tree, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize(("expression", "words"), [
+    ("1/0", "cannot be evaluated"), ("10**400", "cannot be evaluated"), ("(-8)**0.5", "not a real number"),
+    ("1\0", "not an arithmetic expression"),
+])
+def test_a_number_expression_that_cannot_be_evaluated_is_a_value_error(expression, words):
+    """Found: evaluate() let ZeroDivisionError and OverflowError escape, and returned a complex number
+    for (-8)**0.5 (then TypeError in the range checks); the loaders turn ValueError into ConfigError."""
+    from rpr_sim.model.config import evaluate
+
+    with pytest.raises(ValueError, match=re.escape(words)):
+        evaluate(expression)
+    assert evaluate("-pi/2 + 3/20") == pytest.approx(-1.5707963267948966 + 0.15)
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (lambda t: t.__setitem__("duration", 1e13), "duration"),
+    (lambda t: t["controller"].__setitem__("params", 5), "controller.params"),
+    (lambda t: t["controller"].__setitem__("scheme", "task_space"), "controller"),
+    (lambda t: t["controller"].__setitem__("scheme", "base"), "controller"),
+    (lambda t: t.setdefault("metrics", {}).__setitem__("options", [1]), "metrics.options"),
+    (lambda t: t.__setitem__("initial", {"position": [0.5, 0.0, 0.3], "q_hint": [1e308] * 3}), "initial.position"),
+    (lambda t: t["initial"].__setitem__("q", "1/0"), "initial.q"),
+], ids=["duration_1e13", "params_not_a_mapping", "scheme_task_space", "scheme_base", "options_a_list",
+        "q_hint_1e308", "q_1_over_0"])
+def test_a_bad_scenario_value_is_a_config_error_naming_the_key(tmp_path, edit, key):
+    """Found: a duration of 1e13 s made the reference check allocate 1e15 samples (MemoryError) or run
+    for hours; params or options that are no mapping raised TypeError; a scheme name of a module without
+    a law (base, task_space, nodes) AttributeError; an IK hint of 1e308 spun for ever (2π shifts lost in
+    the rounding); 1/0 ZeroDivisionError. Each is now one ConfigError naming the file and the key."""
+    from rpr_sim.model.config import ConfigError
+    from rpr_sim.tools.scenario import load_scenario
+
+    path = _scenario_with(tmp_path, "compliance", edit)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{path}: key '{key}"), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_a_pendulum_whose_joint_names_are_no_list_is_a_config_error(tmp_path):
+    """Found: joints.names: 5 in a pendulum robot file raised TypeError (not iterable)."""
+    from rpr_sim.model import load_robot
+    from rpr_sim.model.config import ConfigError, config_dir
+
+    path = tmp_path / "pendulum_edit.yaml"
+    path.write_text((config_dir() / "robots" / "pendulum.yaml").read_text().replace("names: [joint1]", "names: 5"))
+    with pytest.raises(ConfigError, match=r"key 'joints.names': expected a list of joint names"):
+        load_robot(path)
