@@ -31,3 +31,23 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         tr.write_line(f"{name:<{width}}  {n:>8}  {bad:>6}")
     total, failed = sum(r[1] for r in rows), sum(r[2] for r in rows)
     tr.write_line(f"{'total':<{width}}  {total:>8}  {failed:>6}")
+
+
+def _node_tier_fixtures():
+    """The node tier's `ros` fixture (test/nodes/conftest.py: a probe node in its own ROS_DOMAIN_ID,
+    processes started through their entry points), for the parameter-services target."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    nodes = Path(__file__).resolve().parents[1] / "nodes"
+    if str(nodes) not in sys.path:
+        sys.path.insert(0, str(nodes))  # its conftest imports faultkit
+    spec = importlib.util.spec_from_file_location("rpr_node_tier_conftest", nodes / "conftest.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module.domain_id, module.ros
+
+
+domain_id, ros = _node_tier_fixtures()
