@@ -32,6 +32,7 @@ ROBOTS = sorted((CONFIG / "robots").glob("*.yaml"))
 #: values a mutation puts where a value was: every YAML type, non-finite, huge, out of range
 ODD_VALUES = st.one_of(
     st.sampled_from([None, True, False, "", "fast", "1/0", "10**400", "(-8)**0.5", "pi*1e308", "nan", ".inf",
+                     "base", "task_space", "nodes", "rpr", "pendulum",  # names of modules and robots
                      [], {}, [[]], {"a": 1}, 0, -1, 2**63, 1e308, -1e-300, math.inf, -math.inf, math.nan]),
     st.integers(), st.floats(), st.text(max_size=8),
     st.lists(st.floats(allow_nan=False), max_size=4),

@@ -139,8 +139,9 @@ def test_joint_state_reader_stream(stream):
     reader = W.JointStateReader()
     for data in stream:
         out = check(reader, data)
-        if out is not None:
-            assert out == W.joint_positions(data)  # the fast path reads what the full path reads
+        if out is not None:  # the fast path reads what the full path reads (NaN for NaN: compare the bits)
+            t, q = W.joint_positions(data)
+            assert out[0] == t and struct.pack(f"<{len(q)}d", *out[1]) == struct.pack(f"<{len(q)}d", *q)
 
 
 @settings(max_examples=fuzzkit.examples(60, 3000))
