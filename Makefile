@@ -10,12 +10,14 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit bench mutate lint figures docs clean help
+.PHONY: venv demo test test-unit fuzz bench mutate lint figures docs clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
 	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
 	@echo "make test    run every test tier (unit, nodes, scenarios)"
+	@echo "make fuzz    the long Hypothesis profile of test/fuzz (readers, laws, config files, parameter services;"
+	@echo "             about 20 min), then inputs and failures per target; make test runs its short profile"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make mutate  mutation testing of the laws, the world and the codec (installs test/mutation/requirements.txt;"
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
@@ -38,6 +40,11 @@ test: $(STAMP)
 
 test-unit: $(STAMP)
 	$(PY) -m pytest test/unit $(PYTEST_ARGS)
+
+# test/fuzz with the long profile (random, thousands of inputs per pure target; test/fuzz/conftest.py);
+# hypothesis is pinned in requirements.txt, so $(STAMP) installs it; pytest exits non-zero on a failed target
+fuzz: $(STAMP)
+	RPR_FUZZ_PROFILE=long $(PY) -m pytest test/fuzz -p no:cacheprovider $(PYTEST_ARGS)
 
 figures: $(STAMP)
 	$(VENV)/bin/rpr-run --all --out runs
