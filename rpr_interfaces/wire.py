@@ -1329,6 +1329,8 @@ class _Cdr:
         if not n:
             return ()
         self.o += -(self.o - 4) & 7
+        if self.o + 8 * n > len(self.data):  # before the cache: a count from the wire creates no struct
+            raise ValueError(f"{n} doubles do not fit in the buffer")
         unpack = _doubles_at.get(n)
         if unpack is None:
             unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from
@@ -1412,6 +1414,8 @@ def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
         if not n:
             return sec * NS_PER_S + nsec, ()
         o += (4 - o) & 7
+        if o + 8 * n > len(data):  # before the cache: a count from the wire creates no struct
+            raise ValueError(f"JointState CDR: {n} positions do not fit in {len(data)} bytes")
         unpack = _doubles_at.get(n)
         if unpack is None:
             unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from

@@ -121,3 +121,20 @@ def test_a_pendulum_whose_joint_names_are_no_list_is_a_config_error(tmp_path):
     path.write_text((config_dir() / "robots" / "pendulum.yaml").read_text().replace("names: [joint1]", "names: 5"))
     with pytest.raises(ConfigError, match=r"key 'joints.names': expected a list of joint names"):
         load_robot(path)
+
+
+def test_absurd_sequence_lengths_leave_the_readers_struct_cache_as_it_was():
+    """Found reviewing the readers target's allocation bound: each distinct position count read from the
+    wire (2^32 - 1, 2^32 - 2, ...) added a struct.Struct to wire._doubles_at before the unpack failed, so
+    garbage grew the cache without bound. The count is now checked against the buffer first."""
+    good = W.JointStateBytes(NAMES, 3, 3, 3)(0, [0.1] * 3, [0.0] * 3, [0.0] * 3)
+    offset = W._position_count_at(good)
+    W.read_joint_state(good), W.joint_positions(good)
+    before = len(W._doubles_at)
+    for k in range(200):
+        data = bytearray(good)
+        data[offset:offset + 4] = struct.pack("<I", 2**32 - 1 - k)
+        for reader in (W.read_joint_state, W.joint_positions, W.JointStateReader()):
+            with pytest.raises(ValueError):
+                reader(bytes(data))
+    assert len(W._doubles_at) == before
