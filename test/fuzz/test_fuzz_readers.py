@@ -304,3 +304,24 @@ def test_recorder_callback(tf_tree, bag_writer, topic, data):
     node, written, callback = recorder_callback(tf_tree, bag_writer, topic)
     check(callback, data, errors=(), none_ok=True)
     assert written and written[0][1] == data and node.counts[topic] == 1
+
+
+READERS = {"read_joint_state": W.read_joint_state, "joint_positions": W.joint_positions,
+           "read_joint_trajectory": W.read_joint_trajectory, "read_clock": W.read_clock,
+           "decode": lambda d: W.decode("sensor_msgs/msg/JointState", d)}
+
+
+@pytest.mark.parametrize("name", sorted(READERS))
+def test_a_length_of_2_32_minus_1_at_every_u32_slot_is_refused_quickly_within_the_allocation_bound(name):
+    """Not drawn: every 4-aligned u32 of a JointState and of a JointTrajectory set to 2^32 - 1, in turn."""
+    reader = READERS[name]
+    for good in (W.JointStateBytes(NAMES, 3, 3, 3)(5, [0.1] * 3, [0.2] * 3, [0.3] * 3),
+                 W.JointReferenceBytes(NAMES)(5, [0.1] * 3, [0.2] * 3, [0.3] * 3)):
+        try:  # once unmeasured: the generic decoder is generated on first use
+            reader(good)
+        except ValueError:
+            pass
+        for o in range(4, len(good) - 3, 4):
+            data = bytearray(good)
+            data[o:o + 4] = struct.pack("<I", 2**32 - 1)
+            check(reader, bytes(data))  # bounded: 64 bytes per input byte + 256 KiB, under 5 s
