@@ -38,7 +38,8 @@ class ConfigError(ValueError):
             where += f"{self.file}: "
         if key:
             where += f"key '{key}': "
-        super().__init__(where + message)
+        # one line whatever the file holds: a key or a value quoted in the message may hold a line break
+        super().__init__((where + message).replace("\r", "\\r").replace("\n", "\\n"))
 
 
 def config_dir() -> Path:

@@ -138,3 +138,19 @@ def test_absurd_sequence_lengths_leave_the_readers_struct_cache_as_it_was():
             with pytest.raises(ValueError):
                 reader(bytes(data))
     assert len(W._doubles_at) == before
+
+
+def test_a_config_error_quoting_a_line_break_stays_one_line(tmp_path):
+    """Found by the config target's long profile: type: '\\n' in a robot file gave the two-line error
+    "... expected one of dh, pendulum, got '" + "\\n" + "'" (a value quoted as it is); a key with a line
+    break did the same. ConfigError now writes line breaks as \\n."""
+    from rpr_sim.model import load_robot
+    from rpr_sim.model.config import ConfigError, config_dir
+
+    path = tmp_path / "pendulum_edit.yaml"
+    path.write_text((config_dir() / "robots" / "pendulum.yaml").read_text().replace("type: pendulum",
+                                                                                     "type: \"\\n\\n\""))
+    with pytest.raises(ConfigError) as err:
+        load_robot(path)
+    assert "\n" not in str(err.value) and str(err.value).startswith(f"{path}: key 'type': "), str(err.value)
+    assert "\n" not in str(ConfigError("unknown key", file="f.yaml", key="a\nb"))
