@@ -1436,7 +1436,7 @@ class JointStateReader:
 
     def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]]:
         pre = self._prefix
-        if pre is not None and data.startswith(pre, 12) and len(data) >= self._size:
+        if pre is not None and len(data) >= self._size and data[1] == 1 and data.startswith(pre, 12):
             vals = self._unpack(data, 0)
             if vals[2] == self._n:
                 return vals[0] * NS_PER_S + vals[1], vals[3:]

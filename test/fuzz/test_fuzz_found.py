@@ -154,3 +154,17 @@ def test_a_config_error_quoting_a_line_break_stays_one_line(tmp_path):
         load_robot(path)
     assert "\n" not in str(err.value) and str(err.value).startswith(f"{path}: key 'type': "), str(err.value)
     assert "\n" not in str(ConfigError("unknown key", file="f.yaml", key="a\nb"))
+
+
+def test_the_joint_state_readers_fast_path_refuses_what_the_full_path_refuses():
+    """Found by the readers target's long profile: once JointStateReader had learned a layout, a buffer
+    with the same bytes after the stamp but a big-endian encapsulation (byte 1 = 0) was read by the fast
+    path as little-endian, where joint_positions refuses it."""
+    good = W.JointStateBytes(NAMES, 3, 3, 3)(0, [0.1] * 3, [0.0] * 3, [0.0] * 3)
+    reader = W.JointStateReader()
+    assert reader(good) == W.joint_positions(good)
+    big_endian = good[:1] + b"\0" + good[2:]
+    with pytest.raises(ValueError, match="little-endian"):
+        W.joint_positions(big_endian)
+    with pytest.raises(ValueError, match="little-endian"):
+        reader(big_endian)
