@@ -270,6 +270,7 @@ def bag_writer(tmp_path_factory):
     writer = BagWriter(tmp_path_factory.mktemp("fuzz") / "bag")
     for topic in RECORDED:
         writer.add_topic(topic, T.TOPICS[topic].type, "")
+    writer.add_topic(T.TF, T.TOPICS[T.TF].type, "")  # the recorder's /tf of each joint state
     yield writer
     writer.close()
 
