@@ -17,7 +17,7 @@ help:
 	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
 	@echo "make test    run every test tier (unit, nodes, scenarios)"
 	@echo "make fuzz    the long Hypothesis profile of test/fuzz (readers, laws, config files, parameter services;"
-	@echo "             about 20 min), then inputs and failures per target; make test runs its short profile"
+	@echo "             about 10 min), then inputs and failures per target; make test runs its short profile"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make mutate  mutation testing of the laws, the world and the codec (installs test/mutation/requirements.txt;"
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
