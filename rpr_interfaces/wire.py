@@ -1263,7 +1263,9 @@ def encode(type_name: str, msg: Any, *, fast: bool = True) -> bytes:
 
 
 def decode(type_name: str, data: bytes) -> Any:
-    """Deserialise CDR bytes with mcap_ros2's decoder (attribute access by field name)."""
+    """Deserialise CDR bytes with mcap_ros2's decoder (attribute access by field name). A buffer that is
+    no ``type_name`` (truncated, an absurd sequence length, bad UTF-8, ...) raises ValueError, as the
+    fast readers below do: mcap_ros2 lets struct.error, IndexError and RuntimeError out."""
     name = normalize_type(type_name)
     dec = _dynamic_decoders.get(name)
     if dec is None:
@@ -1274,7 +1276,10 @@ def decode(type_name: str, data: bytes) -> Any:
         with _lock:
             dec = generate_dynamic(name, message_definition(name))[name]
         _dynamic_decoders[name] = dec
-    return dec(data)
+    try:
+        return dec(data)
+    except (struct.error, UnicodeDecodeError, IndexError, ValueError, RuntimeError, OverflowError) as exc:
+        raise ValueError(f"{name} CDR: malformed ({len(data)} bytes: {exc})") from None
 
 
 # --- reading: the hot inputs straight from the CDR bytes of a raw subscription --------------------
@@ -1324,6 +1329,8 @@ class _Cdr:
         if not n:
             return ()
         self.o += -(self.o - 4) & 7
+        if self.o + 8 * n > len(self.data):  # before the cache: a count from the wire creates no struct
+            raise ValueError(f"{n} doubles do not fit in the buffer")
         unpack = _doubles_at.get(n)
         if unpack is None:
             unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from
@@ -1407,6 +1414,8 @@ def joint_positions(data: bytes) -> tuple[int, tuple[float, ...]]:
         if not n:
             return sec * NS_PER_S + nsec, ()
         o += (4 - o) & 7
+        if o + 8 * n > len(data):  # before the cache: a count from the wire creates no struct
+            raise ValueError(f"JointState CDR: {n} positions do not fit in {len(data)} bytes")
         unpack = _doubles_at.get(n)
         if unpack is None:
             unpack = _doubles_at[n] = struct.Struct(f"<{n}d").unpack_from
@@ -1427,7 +1436,7 @@ class JointStateReader:
 
     def __call__(self, data: bytes) -> tuple[int, tuple[float, ...]]:
         pre = self._prefix
-        if pre is not None and data.startswith(pre, 12) and len(data) >= self._size:
+        if pre is not None and len(data) >= self._size and data[1] == 1 and data.startswith(pre, 12):
             vals = self._unpack(data, 0)
             if vals[2] == self._n:
                 return vals[0] * NS_PER_S + vals[1], vals[3:]

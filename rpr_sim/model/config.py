@@ -38,7 +38,8 @@ class ConfigError(ValueError):
             where += f"{self.file}: "
         if key:
             where += f"key '{key}': "
-        super().__init__(where + message)
+        # one line whatever the file holds: a key or a value quoted in the message may hold a line break
+        super().__init__((where + message).replace("\r", "\\r").replace("\n", "\\n"))
 
 
 def config_dir() -> Path:
@@ -152,9 +153,15 @@ def evaluate(expression: str, symbols: Mapping[str, float] | None = None) -> flo
 
     try:
         tree = ast.parse(expression.strip(), mode="eval")
-    except SyntaxError:
+    except (SyntaxError, ValueError, RecursionError, MemoryError):  # ValueError: a NUL byte
         raise ValueError(f"'{expression}' is not an arithmetic expression") from None
-    return ev(tree)
+    try:
+        value = ev(tree)
+    except (ZeroDivisionError, OverflowError, RecursionError) as exc:  # 1/0, 10.0**400, a deep nesting
+        raise ValueError(f"'{expression}' cannot be evaluated ({exc})") from None
+    if not isinstance(value, float):  # (-8)**0.5 is complex
+        raise ValueError(f"'{expression}' is not a real number")
+    return value
 
 
 def _as_number(value: Any, symbols: Mapping[str, float] | None = None) -> float | None:
