@@ -13,6 +13,7 @@ import pytest
 from test_admittance_ode import KDT, KPT, MT, H, step_response
 
 from rpr_controllers.base import ParameterError, References
+from rpr_controllers.op_inverse_dynamics import OpInverseDynamics
 from rpr_controllers.op_pd_gravity import OpPDGravity
 from rpr_controllers.task_space import (
     AdmittanceState,
@@ -21,7 +22,9 @@ from rpr_controllers.task_space import (
     as_matrix3,
     clamp_integral,
     dls_gain_bound,
+    dls_inverse,
     integrate_admittance,
+    position_error,
 )
 from rpr_sim.model import load_robot
 
@@ -150,3 +153,85 @@ def test_integrate_admittance_takes_times_as_a_column_too():
         column = integrate_admittance(t[:, None], F, MT, KDT, KPT)
     for a, b in zip(column, integrate_admittance(t, F, MT, KDT, KPT), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+# --- damped least squares at and near a rank loss -------------------------------------------------
+
+def with_singular_values(s, seed: int = 7) -> np.ndarray:
+    """A 3 x 3 matrix U diag(s) Vᵀ with random orthonormal U, V."""
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return U @ np.diag(s) @ V.T, U, V
+
+
+@pytest.mark.parametrize("s, kept", [
+    ((1.0, 0.5, 0.0), 2),          # an exact rank loss: the pseudo-inverse, finite
+    ((1.0, 1e-3, 5e-13), 2),       # below 1e-12 σ_1 (not σ_2): dropped
+    ((1e-3, 5e-4, 1e-13), 3),      # above 1e-12 σ_1 of a small matrix (not 1e-12 absolute): kept
+])
+def test_the_undamped_inverse_drops_only_directions_below_1e_12_sigma_1(s, kept):
+    J, U, V = with_singular_values(s)
+    Jinv, _, lam = dls_inverse(J, 0.08, 0.0)   # λ_max = 0: the plain inverse
+    assert lam == 0.0
+    gains = np.array([1.0 / x if i < kept else 0.0 for i, x in enumerate(s)])
+    np.testing.assert_allclose(Jinv, V @ np.diag(gains) @ U.T, rtol=1e-4, atol=1e-9 * max(gains))  # 1/σ_3 ~ 1e13
+    assert np.all(np.isfinite(Jinv))
+
+
+def test_the_damped_inverse_of_a_wide_jacobian():
+    """J (2 x 3): J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹, the reduced SVD."""
+    J = np.array([[0.3, 0.1, 0.0], [0.0, 0.02, 0.05]])
+    Jinv, sv, lam = dls_inverse(J, 0.08, 0.04)
+    assert Jinv.shape == (3, 2) and sv.shape == (2,)
+    assert lam > 0.0
+    np.testing.assert_allclose(Jinv, J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(2)), rtol=1e-10)
+
+
+def test_position_error_is_x_d_minus_x():
+    np.testing.assert_array_equal(position_error([1, 2, 3], [0.5, 0.5, 0.5]), [0.5, 1.5, 2.5])
+
+
+# --- the laws' force and wrench inputs, joint acceleration, torque --------------------------------
+
+def test_the_force_reference_is_the_force_part_and_zero_without_one(law):
+    np.testing.assert_array_equal(law.force_reference(References()), np.zeros(3))
+    np.testing.assert_array_equal(law.force_reference(References(force=[1, 2, 3, 4, 5, 6])), [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(law.force_reference(References(force=[[1, 2, 3]])), [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"^f_d: expected 3 values, got 2"):
+        law.force_reference(References(force=[1.0, 2.0]))
+
+
+def test_the_measured_wrench_pads_a_force_and_is_zero_without_one(law):
+    np.testing.assert_array_equal(law.measured_wrench(None), np.zeros(6))
+    np.testing.assert_array_equal(law.measured_wrench([1, 2, 3]), [1.0, 2.0, 3.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(law.measured_wrench([[1, 2, 3, 4, 5, 6]]), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    with pytest.raises(ValueError, match=r"^wrench: expected 6 values, got 4"):
+        law.measured_wrench([1.0, 2.0, 3.0, 4.0])
+
+
+def test_the_joint_acceleration_adds_the_singular_damping_only_where_the_inverse_is_damped():
+    law = OpInverseDynamics(load_robot("rpr"), {"singular_damping": 0.5})
+    a, qd, jdqd = np.array([0.3, -0.2, 0.1]), np.array([0.4, 0.1, -0.6]), np.array([0.01, 0.0, -0.02])
+    J, _, _ = with_singular_values((0.6, 0.3, 0.02))          # σ_3 < ε = 0.08: damped
+    y = law.joint_acceleration(J, a, qd, jdqd)
+    Jinv = law.inverse(J)
+    assert law.damping > 0.0
+    np.testing.assert_allclose(y, Jinv @ (a - jdqd) - 0.5 * (qd - Jinv @ (J @ qd)), rtol=1e-12)
+    law.set_param("damping_max", 0.0)                           # undamped: no joint damping, even at a rank loss
+    J0, _, _ = with_singular_values((0.6, 0.3, 0.0))
+    y0 = law.joint_acceleration(J0, a, qd, jdqd)
+    np.testing.assert_allclose(y0, law.inverse(J0) @ (a - jdqd), rtol=1e-12)
+
+
+def test_the_torque_adds_the_model_friction_only_with_friction_compensation(tmp_path):
+    from robotkit import write_robot
+
+    robot = load_robot(write_robot(tmp_path, "rubbing", viscous_friction=[0.3, 4.0, 0.1],
+                                   coulomb_friction=[0.8, 3.0, 0.25], coulomb_smoothing=0.5))
+    q, qd, qdd = np.array([0.2, 0.05, 0.4]), np.array([0.7, -0.3, 1.1]), np.array([1.0, -2.0, 0.5])
+    on = OpInverseDynamics(robot).torque(q, qd, qdd)
+    off = OpInverseDynamics(robot, {"friction_compensation": False}).torque(q, qd, qdd)
+    np.testing.assert_allclose(on, robot.inverse_dynamics(q, qd, qdd), rtol=1e-12)
+    np.testing.assert_allclose(on - off, robot.friction(qd), rtol=1e-12)
+    assert np.linalg.norm(robot.friction(qd)) > 1.0
