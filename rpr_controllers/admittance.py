@@ -36,6 +36,10 @@ from rpr_controllers.task_space import (
     labels3,
 )
 
+#: at most this many sub-steps of the admittance ODE per control step; a compliant frame that needs more
+#: (M_t tiny against K_Dt, K_Pt) is refused at that step instead of stalling the loop
+MAX_SUBSTEPS = 1000
+
 
 class Admittance(TaskSpaceLaw):
     NAME = "admittance"
@@ -77,6 +81,10 @@ class Admittance(TaskSpaceLaw):
         n = self._substeps.get(dt)
         if n is None:
             n = self._substeps[dt] = admittance_substeps(dt, self.Mt_inv, p["KDt"], p["KPt"])
+        if n > MAX_SUBSTEPS:
+            raise FloatingPointError(
+                f"admittance: M_t, K_Dt, K_Pt need {n} sub-steps of {dt:g} s (at most {MAX_SUBSTEPS}): the "
+                "compliant frame is too fast for the control period; raise M_t or lower K_Dt, K_Pt")
         self.adm = admittance_step(self.adm, h_e[:3], dt, self.Mt_inv, p["KDt"], p["KPt"], n)
         x_t = x_d - self.adm.z
         xd_t = xd_d - self.adm.zd

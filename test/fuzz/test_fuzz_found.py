@@ -168,3 +168,23 @@ def test_the_joint_state_readers_fast_path_refuses_what_the_full_path_refuses():
         W.joint_positions(big_endian)
     with pytest.raises(ValueError, match="little-endian"):
         reader(big_endian)
+
+
+def test_an_admittance_too_fast_for_the_period_is_refused_not_sub_stepped_for_ever():
+    """Found by the laws target in make test: M_t = 1e-9 kg against K_Dt = 1e6 N s/m asks semi-implicit
+    Euler for ~5e12 sub-steps of a 1 ms period; the step is refused (the node's FloatingPointError path)."""
+    import numpy as np
+
+    from rpr_controllers.admittance import MAX_SUBSTEPS, Admittance
+    from rpr_controllers.base import References, State
+    from rpr_sim.model import load_robot
+
+    law = Admittance(load_robot("rpr"), {"Mt": 1e-9, "KDt": 1e6, "KPt": 1e6})
+    q = np.array([0.2, 0.1, 0.3])
+    ref = References(cartesian=(np.array([0.4, 0.0, 0.6]), np.zeros(3), np.zeros(3)))
+    law.compute(0.0, State(q, np.zeros(3)), ref, np.zeros(6))  # the first step only evaluates
+    with pytest.raises(FloatingPointError, match=rf"sub-steps of 0.001 s \(at most {MAX_SUBSTEPS}\)"):
+        law.compute(0.001, State(q, np.zeros(3)), ref, np.zeros(6))
+    slow = Admittance(load_robot("rpr"), {"Mt": 1.0, "KDt": 60.0, "KPt": 500.0})   # the defaults: 1 sub-step
+    slow.compute(0.0, State(q, np.zeros(3)), ref, np.zeros(6))
+    assert np.all(np.isfinite(slow.compute(0.001, State(q, np.zeros(3)), ref, np.zeros(6))))
