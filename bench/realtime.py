@@ -87,12 +87,11 @@ def run_series(sc, workdir: Path, runs: int = SERIES_RUNS, duration: float = DUR
     counts it, and moves on. Per run: rpr-run's exit code and error line (a failure names the node),
     whether the bag is closed, SCHED_FIFO fallbacks (the nodes' summaries), deadline misses."""
     import json
-    import signal
     import subprocess
     import sys
     import time
 
-    from rpr_sim.tools.runner import find_executable
+    from rpr_sim.tools.runner import find_executable, stop_node
 
     rt = realtime_scenario(sc, workdir, duration)
     out: dict[str, Any] = {"runs": runs, "duration_s": duration, "hung": 0, "bags_closed": 0, "failed": 0,
@@ -109,12 +108,7 @@ def run_series(sc, workdir: Path, runs: int = SERIES_RUNS, duration: float = DUR
                 p.wait(duration + SERIES_SLACK_S)
             except subprocess.TimeoutExpired:
                 hung = True
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(30.0)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+                stop_node(p, 30.0)  # SIGINT, 30 s, then demoted and SIGKILL, as rpr-run stops a node
         wall = time.monotonic() - t0
         text = (workdir / f"series_{i}.log").read_text(errors="replace").splitlines()
         error = next((ln for ln in text if ln.startswith("rpr-run: error")), None)
