@@ -176,8 +176,10 @@ def test_a_gain_change_of_the_running_controller_is_in_the_bag_and_the_report(ro
     old, new = (f"[{', '.join(f'{v:g}' for v in vs)}]" for vs in (before, good))
     assert f"{old} -> {new}" in row and row.split()[-1] == "sim", row
     (listed,) = json.loads((out / "metrics.json").read_text())["parameter_changes"]
-    assert (listed["node"], listed["parameter"], listed["old"], listed["new"], listed["old_from"], listed["clock"]) \
-        == (f"/{scheme}", "KP", before, good, "params file", "sim")
+    assert (listed["node"], listed["parameter"], listed["old"], listed["new"], listed["clock"]) \
+        == (f"/{scheme}", "KP", before, good, "sim")
+    # the declaration is in the bag when the recorder matched the controller before it declared KP
+    assert listed["old_from"] in ("declared", "params file"), listed
     assert listed["stamp_s"] == stamp / 1e9
     assert f"| /{scheme} | KP | {old} -> {new} |" in (out / "summary.md").read_text()
 
