@@ -21,8 +21,19 @@ from rpr_interfaces.process import (
 )
 from rpr_sim.model.config import ConfigError
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "Interrupted", "RunFailed",
-           "error_line", "hold_stop_signals", "parser", "run_cli"]
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "Interrupted",
+    "RunFailed",
+    "error_line",
+    "hold_stop_signals",
+    "parser",
+    "run_cli",
+    "stop_signal_received",
+]
 
 
 class RunFailed(RuntimeError):
@@ -37,8 +48,20 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+#: the stop signals received by this process, newest last (``stop_signal_received``)
+_RECEIVED: list[int] = []
+
+
 def _interrupt(signum: int, _frame: Any) -> None:
+    _RECEIVED.append(signum)
     raise Interrupted(signum)
+
+
+def stop_signal_received() -> int | None:
+    """The newest stop signal ``_interrupt`` raised for, or None. Raised inside a call into rclpy's C++
+    (pybind11), the Interrupted can come out as another exception ("Unable to convert call argument"):
+    a caller that sees one after a stop signal treats it as that stop."""
+    return _RECEIVED[-1] if _RECEIVED else None
 
 
 class hold_stop_signals:  # noqa: N801 (a context manager, used like a function)
@@ -71,6 +94,7 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
     debug = "--debug" in args
     # SIGINT too: a background job of a script starts with it ignored, and kill -INT must still stop it
     old = {s: signal.signal(s, _interrupt) for s in STOP_SIGNALS}
+    _RECEIVED.clear()
     try:
         return int(main(args) or 0)
     except KeyboardInterrupt as exc:
@@ -90,6 +114,9 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
     except Exception as exc:
         if debug:
             traceback.print_exc()
+        if (signum := stop_signal_received()) is not None:  # the signal's Interrupted, mangled in C++
+            print(f"{prog}: interrupted ({signal_name(signum)})", file=sys.stderr)
+            return exit_code_of(signum)
         print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         if not debug:
             print(f"{prog}: hint: run again with --debug for the traceback", file=sys.stderr)

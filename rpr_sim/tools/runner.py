@@ -33,7 +33,16 @@ from rpr_interfaces import topics as T
 from rpr_interfaces.process import PARENT_PID_ENV
 from rpr_sim.model.config import DDS_PROFILES_ENV, LOCALHOST_PROFILE, MULTI_HOST_ENV, ConfigError, dds_environment
 from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, demote_fifo
-from rpr_sim.tools.cli import EXIT_INTERRUPTED, EXIT_OK, Interrupted, RunFailed, hold_stop_signals, parser, run_cli
+from rpr_sim.tools.cli import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    Interrupted,
+    RunFailed,
+    hold_stop_signals,
+    parser,
+    run_cli,
+    stop_signal_received,
+)
 from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
 
 EPILOG = """examples:
@@ -586,6 +595,11 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
             progress.update(max(status["step"], 0))
     except KeyboardInterrupt as exc:
         interrupted = exc
+    except Exception as exc:
+        if stop_signal_received() is None:
+            raise
+        interrupted = Interrupted(stop_signal_received())  # the signal's exception, mangled by pybind11
+        interrupted.__cause__ = exc
     finally:
         wall = time.monotonic() - wall0
         progress.close(None if failure is None and interrupted is None else max(status["step"], 0))
