@@ -63,3 +63,68 @@ def test_divergence_reports_the_step_and_the_state_to_six_digits(rpr):
     assert info.value.step == 1
     with pytest.raises(DivergenceError, match=r"^a joint velocity exceeded 1000 at physics step 2: "):
         integ.step(np.zeros(3), np.zeros(3), np.array([0.0, 0.0, 1e6]))
+
+
+# --- the fused acceleration: acceleration's operations inlined, so the same bits ----------------------
+
+def stroke_states(model, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Inside every stroke, and each joint in turn 2 mm past each of its limits, moving both ways."""
+    lo, hi = np.asarray(model.lower, dtype=float), np.asarray(model.upper, dtype=float)
+    mid = 0.5 * (lo + hi)
+    out = []
+    for _ in range(3):
+        qd = rng.uniform(-0.8, 0.8, model.nq)
+        out.append((mid + rng.uniform(-0.2, 0.2, model.nq) * (hi - lo), qd))
+        for j in range(model.nq):
+            for edge, past in ((lo[j], -0.002), (hi[j], 0.002)):
+                q = mid.copy()
+                q[j] = edge + past
+                out.append((q, qd.copy()))
+                out.append((q, -qd))
+    return out
+
+
+def fused_matches(model, wrench: np.ndarray | None) -> int:
+    """Checks _acc against acceleration bit for bit over stroke_states; returns how many states."""
+    integ = Integrator(model, 1e-3)
+    rng = np.random.default_rng(7)
+    states = stroke_states(model, rng)
+    for q, qd in states:
+        tau = rng.uniform(-5.0, 5.0, model.nq)
+        np.testing.assert_array_equal(integ._acc(q, qd, tau, wrench), integ.acceleration(q, qd, tau, wrench),
+                                      err_msg=f"q = {q}, qd = {qd}")
+    return len(states)
+
+
+@pytest.mark.parametrize("wrench", [None, np.array([3.0, -2.0, 5.0, 0.2, -0.1, 0.3])], ids=["free", "wrench"])
+def test_the_fused_acceleration_is_acceleration_bit_for_bit_at_and_beyond_the_stops(rpr, wrench):
+    assert rpr._has_stops
+    assert fused_matches(rpr, wrench) == 3 * (1 + 4 * rpr.nq)
+    # and the stops do push: past a limit the acceleration differs from the free one
+    integ = Integrator(rpr, 1e-3)
+    q = np.array([0.4, rpr.upper[1] + 0.002, -0.3])
+    free = rpr.forward_dynamics(q, np.zeros(3), np.zeros(3), wrench)
+    assert integ._acc(q, np.zeros(3), np.zeros(3), wrench)[1] < free[1] - 10.0
+
+
+def test_the_fused_acceleration_subtracts_the_friction():
+    m = load_robot("rpr")
+    m.viscous_friction = np.array([0.5, 4.0, 0.2])
+    m.coulomb_friction = np.array([0.3, 2.0, 0.1])
+    m._has_friction = True
+    fused_matches(m, None)
+    integ = Integrator(m, 1e-3)
+    q, qd = 0.5 * (np.asarray(m.lower) + np.asarray(m.upper)), np.array([0.3, -0.2, 0.6])  # inside every stroke
+    np.testing.assert_array_equal(integ._acc(q, qd, np.zeros(3), None),
+                                  m.forward_dynamics(q, qd, np.zeros(3), None))
+    assert not np.allclose(integ._acc(q, qd, np.zeros(3), None), load_robot("rpr").forward_dynamics(q, qd, np.zeros(3)))
+
+
+def test_the_fused_acceleration_of_a_one_joint_arm_with_stops_checks_every_state():
+    m = load_robot("pendulum")
+    m.stop_stiffness, m.stop_damping = np.array([1e3]), np.array([5.0])
+    m._has_stops = True
+    assert fused_matches(m, None) == 3 * 5
+    integ = Integrator(m, 1e-3)
+    q = np.array([m.upper[0] + 0.002])
+    assert integ._acc(q, np.zeros(1), np.zeros(1), None)[0] < m.forward_dynamics(q, np.zeros(1), np.zeros(1))[0] - 0.5
