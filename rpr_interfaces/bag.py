@@ -41,6 +41,13 @@ from typing import Any
 
 import yaml
 
+from rpr_interfaces.columns import (  # noqa: F401 (public here, as before they moved)
+    arrays_from_messages,
+    bag_info,
+    mcap_files,
+    message_counts,
+    read_columns,
+)
 from rpr_interfaces.topics import qos_profile_yaml
 from rpr_interfaces.wire import encoder, message_definition, normalize_type, type_description_hash
 
@@ -761,24 +768,6 @@ _module_hash = type_description_hash
 # --------------------------------------------------------------------------------------------------
 
 
-def _mcap_files(directory: str | os.PathLike[str]) -> list[Path]:
-    path = Path(directory)
-    if path.is_file():
-        return [path]
-    meta = path / "metadata.yaml"
-    if meta.is_file():
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-        files = [path / Path(p).name for p in info.get("relative_file_paths", [])]
-        missing = [str(f) for f in files if not f.is_file()]
-        if missing:
-            raise FileNotFoundError(f"bag {path}: files listed in metadata.yaml are missing: {missing}")
-        return files
-    files = sorted(path.glob("*.mcap"))
-    if not files:
-        raise FileNotFoundError(f"{path} is not a bag: no metadata.yaml and no .mcap file")
-    return files
-
-
 def read_bag(
     directory: str | os.PathLike[str], topics: Iterable[str] | None = None
 ) -> dict[str, list[tuple[int, Any]]]:
@@ -796,7 +785,7 @@ def read_bag(
     wanted = None if topics is None else list(topics)
     out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted} if wanted is not None else {}
     factory = DecoderFactory()
-    for file in _mcap_files(directory):
+    for file in mcap_files(directory):
         decoders: dict[int, Any] = {}  # channel id -> decoder, in this file
         with open(file, "rb") as f:
             reader = make_reader(f)
@@ -818,32 +807,6 @@ def read_bag(
     return out
 
 
-def _is_time(obj: Any) -> bool:
-    slots = getattr(type(obj), "__slots__", None)
-    return slots is not None and list(slots) == ["sec", "nanosec"]
-
-
-def _flatten(prefix: str, obj: Any, row: dict[str, Any]) -> None:
-    if _is_time(obj):
-        row[prefix] = int(obj.sec) * 1_000_000_000 + int(obj.nanosec)
-        return
-    slots = getattr(type(obj), "__slots__", None)
-    if slots is not None and not isinstance(obj, str | bytes):
-        for name in slots:
-            _flatten(f"{prefix}.{name}" if prefix else name, getattr(obj, name), row)
-        return
-    if isinstance(obj, bytes | bytearray):
-        row[prefix] = list(obj)
-    elif isinstance(obj, list | tuple | array.array):
-        if obj and getattr(type(obj[0]), "__slots__", None) is not None:
-            for i, e in enumerate(obj):
-                _flatten(f"{prefix}[{i}]", e, row)
-        else:
-            row[prefix] = list(obj)
-    else:
-        row[prefix] = obj
-
-
 def read_arrays(directory: str | os.PathLike[str], topic: str) -> dict[str, Any]:
     """One topic of a bag as numpy arrays, one row per message.
 
@@ -851,50 +814,12 @@ def read_arrays(directory: str | os.PathLike[str], topic: str) -> dict[str, Any]
     ``pose.position.x``, ``position``...). Numeric arrays become 2-D (NaN-padded if their length
     varies), strings object arrays; elements of message arrays are flattened as
     ``points[0].positions``. For JointState this gives ``name`` (N, J) and ``position``/``velocity``/
-    ``effort`` (N, J) float arrays.
+    ``effort`` (N, J) float arrays. The arrays of :func:`arrays_from_messages` over :func:`read_bag`'s
+    messages, cut straight from the bytes where a topic has one layout (:mod:`rpr_interfaces.columns`).
     """
-
-    return arrays_from_messages(read_bag(directory, [topic]).get(topic, []))
+    return read_all_arrays(directory, [topic])[topic]
 
 
 def read_all_arrays(directory: str | os.PathLike[str], topics: Iterable[str]) -> dict[str, dict[str, Any]]:
     """:func:`read_arrays` for several topics in one pass over the file."""
-    msgs = read_bag(directory, list(topics))
-    return {t: arrays_from_messages(m) for t, m in msgs.items()}
-
-
-def arrays_from_messages(msgs: list[tuple[int, Any]]) -> dict[str, Any]:
-    """The arrays of :func:`read_arrays` from already decoded (log_time_ns, message) pairs."""
-    import numpy as np
-
-    rows: list[dict[str, Any]] = []
-    keys: dict[str, None] = {}
-    for _t, m in msgs:
-        row: dict[str, Any] = {}
-        _flatten("", m, row)
-        rows.append(row)
-        for k in row:
-            keys.setdefault(k, None)
-    result: dict[str, Any] = {"log_time_ns": np.array([t for t, _ in msgs], dtype=np.int64)}
-    missing = object()
-    for k in keys:
-        vals = [r.get(k, missing) for r in rows]
-        present = [v for v in vals if v is not missing]
-        if present and isinstance(present[0], list):
-            width = max(len(v) for v in present)
-            is_str = any(isinstance(x, str) for v in present for x in v)
-            if is_str:
-                arr = np.full((len(vals), width), "", dtype=object)
-            else:
-                arr = np.full((len(vals), width), np.nan, dtype=np.float64)
-            for i, v in enumerate(vals):
-                if v is not missing and v:
-                    arr[i, : len(v)] = v
-            result[k] = arr
-        elif present and isinstance(present[0], str):
-            result[k] = np.array(["" if v is missing else v for v in vals], dtype=object)
-        elif len(present) == len(vals) and all(isinstance(v, int | bool) and not isinstance(v, float) for v in present):
-            result[k] = np.array(vals, dtype=np.int64)
-        else:
-            result[k] = np.array([np.nan if v is missing else float(v) for v in vals], dtype=np.float64)
-    return result
+    return read_columns(directory, topics)

@@ -14,6 +14,7 @@ import ctypes
 import os
 import signal
 import sys
+import time
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: the signals every rpr_arm process answers with a clean stop
@@ -23,7 +24,15 @@ PARENT_PID_ENV = "RPR_ARM_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "PARENT_PID_ENV", "STOP_SIGNALS",
-           "exit_code_of", "signal_name", "stop_with_parent"]
+           "exit_code_of", "process_start", "signal_name", "stop_with_parent"]
+
+
+def process_start() -> float:
+    """time.monotonic() when this process started (to the kernel's clock tick, 10 ms)."""
+    with open("/proc/self/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    started = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22, starttime: seconds after boot
+    return time.monotonic() - (time.clock_gettime(time.CLOCK_BOOTTIME) - started)
 
 
 def exit_code_of(signum: int) -> int:

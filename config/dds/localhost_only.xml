@@ -42,5 +42,16 @@
         </userTransports>
       </rtps>
     </participant>
+    <!-- every writer: a heartbeat every 50 ms instead of Fast DDS's 3 s. A node's shutdown waits until its
+         reliable subscribers acknowledge everything (wait_for_acks); a reader acknowledges on a heartbeat,
+         so with 3 s the last samples of a run waited up to 3 s for theirs (rpr-run's stop phase). -->
+    <data_writer profile_name="rpr_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

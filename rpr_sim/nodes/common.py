@@ -271,6 +271,11 @@ class RprNode(Node):
             self._ready_pub = self.latched_publisher(String, READY)
         self._ready_pub.publish(String(data=self.get_name()))
         self.live = True
+        if "startup" not in self.summary:  # the process start to ready: what a run's start phase is made of
+            from rpr_interfaces.process import process_start
+
+            self.summary["startup"] = {"wall_s": time.monotonic() - process_start(), "cpu_s": time.process_time(),
+                                       "ready": time.monotonic()}
         self.get_logger().info("ready: every topic matched")
 
     # --- lifecycle hooks --------------------------------------------------------------
@@ -307,7 +312,9 @@ class RprNode(Node):
         path = self.param("summary_file")
         if path:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(json.dumps(self.summary, indent=2, default=_jsonable) + "\n")
+            tmp = Path(f"{path}.tmp")  # whole or absent: rpr-run reads it as soon as it exists
+            tmp.write_text(json.dumps(self.summary, indent=2, default=_jsonable) + "\n")
+            os.replace(tmp, path)
 
 
 

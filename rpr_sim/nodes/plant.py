@@ -132,6 +132,7 @@ class PlantNode(RprNode):
         self.duplicate_answers = 0
         self.started = False
         self.done = False
+        self.wall = {"created": time.monotonic()}  # then matched, first_step, done (rpr_sim.tools.phases)
         self.cmd: dict[int, np.ndarray] = {}
         self.contact: dict[int, np.ndarray] = {}
         self.last_progress = time.monotonic()
@@ -197,6 +198,7 @@ class PlantNode(RprNode):
         except NodeExit as exc:  # name the peers that never came, not only the topics
             missing = sorted(self.peers - self.ready_peers)
             raise NodeExit(exc.code, f"{exc}; not ready: {', '.join(missing)}" if missing else str(exc)) from None
+        self.wall["matched"] = time.monotonic()
         deadline = time.monotonic() + self.param("ready_timeout")
         while not self.stop_requested and not self.peers <= self.ready_peers:
             if time.monotonic() > deadline:
@@ -208,7 +210,8 @@ class PlantNode(RprNode):
             return
         self.announce_ready()
         self.started = True
-        self.last_progress = time.monotonic()  # the lockstep timeout counts from state 0, not the wait
+        # the lockstep timeout counts from state 0, not the wait
+        self.last_progress = self.wall["first_step"] = time.monotonic()
         self.set_status("running")
         self.get_logger().info(
             f"{self.param('mode')}: robot {self.model.name}, period {self.plant.period_ns / 1e6:g} ms "
@@ -301,6 +304,7 @@ class PlantNode(RprNode):
     def finish_run(self) -> None:
         if not self.done:
             self.done = True
+            self.wall["done"] = time.monotonic()
             self.set_status("done")
             self.get_logger().info(f"done: {self.plant.k} steps, t = {self.plant.t_ns / 1e9:.3f} s")
 
@@ -510,7 +514,7 @@ class PlantNode(RprNode):
                                                     **({T.CONTACT_WRENCH: self.read_contact.hits}
                                                        if self.use_contact else {})},
                              "resent_states": self.resent_states, "duplicate_answers": self.duplicate_answers,
-                             "mode": self.param("mode"), "steps": self.plant.k, "done": self.done,
+                             "mode": self.param("mode"), "steps": self.plant.k, "done": self.done, "wall": self.wall,
                              "failure": self.failure})
 
 

@@ -22,6 +22,7 @@ ParameterEvent is refused and counted (``parameter_events_refused`` in the summa
 
 from __future__ import annotations
 
+import json
 import struct
 import sys
 import time
@@ -48,6 +49,9 @@ PARAMS = (
     Param("flush_period", 1.0, "seconds between chunk flushes (bounds what a SIGKILL loses)", min=0.01),
     Param("drain_idle", 0.3, "on shutdown: close once no message arrived for this long (s)", min=0.0, max=60.0),
     Param("drain_timeout", 10.0, "on shutdown: close after this long at most (s)", min=0.0, max=600.0),
+    Param("expected_counts_file", "", "on shutdown: a JSON file {topic: messages published} (rpr-run writes it "
+          "once the producers are gone): close as soon as every count is in, without waiting drain_idle; "
+          "missing or unreadable: drain_idle as without it"),
     Param("compression", "none", "chunk compression", choices=("none", "zstd", "lz4")),
     Param("robot", "", "robot name or YAML: write /tf per /joint_states message and /tf_static for it "
           "(empty: no TF)"),
@@ -256,20 +260,52 @@ class RecorderNode(RprNode):
             what = ", ".join(changed + [f"{n} (deleted)" for n in deleted])
             self.get_logger().info(f"parameter change on record: {node}: {what}")
 
+    def expected_counts(self) -> dict[str, int] | None:
+        """What the producers published, of the topics recorded (expected_counts_file), or None."""
+        path = self.param("expected_counts_file")
+        if not path:
+            return None
+        try:
+            with open(path, encoding="utf-8") as f:
+                counts = json.load(f)
+            expected = {str(t): int(n) for t, n in counts.items() if t in self.counts}
+        except FileNotFoundError:  # a graph started by hand: nobody wrote it
+            self.get_logger().info(f"no {path}: draining until idle for {self.param('drain_idle'):g} s")
+            return None
+        except (OSError, ValueError, TypeError, AttributeError) as exc:
+            self.get_logger().warning(f"expected_counts_file {path}: {exc}; draining until idle for "
+                                      f"{self.param('drain_idle'):g} s")
+            return None
+        return expected
+
     def finish(self) -> None:
         if self.closed:
             return
         executor = getattr(self, "executor", None)
+        start = time.monotonic()
         if executor is not None:
-            start = time.monotonic()
             # idle counts from the later of the drain's start and the last message: samples that DDS
             # has already acknowledged to their writer may still wait in the executor's queue
             self.last_receive = max(self.last_receive, start)
-            while (time.monotonic() - self.last_receive < self.param("drain_idle")
-                   and time.monotonic() - start < self.param("drain_timeout")):
-                executor.spin_once(timeout_sec=0.05)
+            expected = self.expected_counts()
+            counts = self.counts
+
+            def drained() -> bool:
+                if expected is not None:
+                    return all(counts.get(t, 0) >= n for t, n in expected.items())
+                return time.monotonic() - self.last_receive >= self.param("drain_idle")
+
+            while not drained() and time.monotonic() - start < self.param("drain_timeout"):
+                executor.spin_once(timeout_sec=0.05 if expected is None else 0.01)
+            by = "timeout" if not drained() else "idle" if expected is None else "expected_counts"
+            self.summary["drain"] = {"by": by, "waited_s": time.monotonic() - start}
+            if expected is not None and by == "timeout":
+                short = sorted(t for t, n in expected.items() if counts.get(t, 0) < n)
+                self.get_logger().warning(f"closing after drain_timeout={self.param('drain_timeout'):g} s "
+                                          f"without every message published on {', '.join(short)}")
         self.writer.close()
         self.closed = True
+        self.summary["wall"] = {"drain_started": start, "closed": time.monotonic()}
         total = sum(self.counts.values())
         self.get_logger().info(f"bag closed: {total} messages on {len(self.counts)} topics")
         self.summary.update({"received": dict(self.counts), "bag_dir": self.param("bag_dir")})

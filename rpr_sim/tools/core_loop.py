@@ -87,6 +87,8 @@ class RunResult:
     bag_dir: str | None
     published: dict[str, int] = field(default_factory=dict)
     final_q: np.ndarray | None = None
+    loop_started: float = 0.0  # time.monotonic() at the first step
+    loop_time: float = 0.0  # the steps alone; wall_time adds the bag's close
 
     @property
     def real_time_factor(self) -> float:
@@ -133,7 +135,9 @@ def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=
             counts[T.ENVIRONMENT_MARKERS] = 1
         marker_model = load_robot(sc.controller_robot)  # fk for the markers, apart from the law's model
         recorder = StepRecorder(writer, model, tf, block_steps=block_steps)
+    loop_started = time.monotonic()
     start = time.perf_counter()
+    loop_time = None
     try:
         for k in range(N + 1):
             o = plant.outputs()
@@ -160,6 +164,7 @@ def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=
                 plant.apply(tau, plant.check_contact(contact_w) if contact_w is not None else None)
             if progress is not None and k % 1000 == 0:
                 progress(k, N)
+        loop_time = time.perf_counter() - start
     finally:
         if recorder is not None:
             try:
@@ -169,5 +174,6 @@ def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=
                 counts.update(recorder.counts)
     wall = time.perf_counter() - start
     return RunResult(steps=N, wall_time=wall, bag_dir=str(bag_dir) if writer else None, published=counts,
-                     final_q=plant.q.copy(), sim_time=N * plant.period_ns / 1e9)
+                     final_q=plant.q.copy(), sim_time=N * plant.period_ns / 1e9, loop_started=loop_started,
+                     loop_time=wall if loop_time is None else loop_time)
 

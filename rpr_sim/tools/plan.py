@@ -35,6 +35,8 @@ MODES = ("lockstep", "realtime")
 REFERENCE_KINDS = ("joint", "cartesian", "force")
 
 #: the roles in the order rpr-run starts their nodes: the plant last, as it waits for every other one
+#: in the run's folder: what the producers published, written by rpr-run before it stops the recorder
+EXPECTED_COUNTS = "expected_counts.json"
 START_ORDER = ("trajectory", "environment", "controller", "recorder", "plant")
 
 #: lockstep: the trajectory answers /clock t_k with the references of t_(k+2). Beside the busy recorder it
@@ -178,7 +180,8 @@ def _params(role: str, sc: Scenario, mode: str, out: Path, expected: list[str], 
                 **law_ros_params(sc.scheme, sc.controller_params)}
     if role == "recorder":
         return {"bag_dir": str(out / "bag"), "topics": subscribes, "use_sim_time": True, "robot": sc.robot,
-                "latched_topics": [t for t in subscribes if t in T.LATCHED_TOPICS] or [""]}
+                "latched_topics": [t for t in subscribes if t in T.LATCHED_TOPICS] or [""],
+                "expected_counts_file": str(out / EXPECTED_COUNTS)}
     return {"robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
             "substeps": sc.substeps, "integrator": sc.integrator, "mode": mode, "duration": sc.duration,
             "effort_limit": _floats(sc.plant["effort_limit"]), "watchdog_timeout": sc.plant["watchdog_timeout"],

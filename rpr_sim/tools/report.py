@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,18 +76,16 @@ def _xyz(arr: dict[str, Any], prefix: str) -> np.ndarray:
 
 def load_run(bag_dir: str | Path) -> RunData:
     """Read a bag written by the recorder or core_loop."""
-    import yaml
-
-    from rpr_interfaces.bag import arrays_from_messages, read_bag
+    from rpr_interfaces.bag import message_counts, read_bag
+    from rpr_interfaces.columns import read_columns
 
     bag_dir = Path(bag_dir)
-    meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    counts = message_counts(bag_dir)
     wanted = [T.JOINT_STATES, T.EE_POSE, T.JOINT_REFERENCE, T.CARTESIAN_REFERENCE, T.FORCE_REFERENCE, T.EE_WRENCH,
               T.CONTACT_WRENCH, T.EFFORT_COMMAND, T.CONTROLLER_STATE]
     read = [t for t in wanted if counts.get(t)]
-    messages = read_bag(bag_dir, read + ([T.PARAMETER_EVENTS] if counts.get(T.PARAMETER_EVENTS) else []))
-    arrays = {t: arrays_from_messages(messages[t]) for t in read}
+    arrays = read_columns(bag_dir, read)  # one pass, fixed layouts cut by numpy (rpr_interfaces.columns)
+    messages = read_bag(bag_dir, [T.PARAMETER_EVENTS]) if counts.get(T.PARAMETER_EVENTS) else {}
 
     def read_arrays(_bag, topic):
         return arrays[topic]
@@ -463,8 +462,12 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
 
 
 def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None = None,
-                 figures: bool = True) -> dict[str, Any]:
+                 figures: bool = True, phases=None) -> dict[str, Any]:
+    """metrics.json, the figures and summary.md of a bag. With ``phases`` (rpr_sim.tools.phases.Phases of
+    the run), summary.md says where the run's time went, this report included."""
+    t0 = time.monotonic()
     d = load_run(bag_dir)
+    t_read = time.monotonic()
     tol = sc.metrics["settle_tolerance"] if sc is not None else 0.02
     window = sc.metrics["steady_state_window"] if sc is not None else 1.0
     metrics = compute_metrics(d, tol, window)
@@ -486,6 +489,7 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         robot = load_robot(sc.robot)
         true = dict(zip(robot.parameter_names(), robot.parameters().tolist(), strict=True))
     title = name + (f" (report figure {sc.figure})" if sc and sc.figure else "")
+    t_metrics = time.monotonic()
     paths = draw_figures(d, out / "figures", title, true, sc.figure_note if sc else "") if figures else []
     lines = [f"# {name}", ""]
     if sc is not None:
@@ -508,6 +512,15 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         lines += [f"| {k} | {v:.4g} |" if isinstance(v, float) else f"| {k} | {v} |" for k, v in counters.items()]
         lines.append("")
     lines += ["## parameter changes", "", *format_parameter_changes(metrics["parameter_changes"], markdown=True), ""]
+    if phases is not None:
+        from rpr_sim.tools.phases import markdown_table
+
+        now = time.monotonic()
+        phases.detail("report.read", t_read - t0)
+        phases.detail("report.metrics", t_metrics - t_read)
+        phases.detail("report.figures", now - t_metrics)
+        phases.mark("reported", now)  # summary.md's own writing is the rest
+        lines += ["## where the time went", "", *markdown_table(phases.as_dict()), ""]
     lines += [f"![{p.stem}](figures/{p.name})" for p in paths]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return metrics

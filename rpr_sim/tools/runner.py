@@ -43,7 +43,8 @@ from rpr_sim.tools.cli import (
     run_cli,
     stop_signal_received,
 )
-from rpr_sim.tools.plan import FORMATS, MODES, format_plan, plan_of
+from rpr_sim.tools.phases import Phases, format_phases
+from rpr_sim.tools.plan import EXPECTED_COUNTS, FORMATS, MODES, format_plan, plan_of
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -343,21 +344,34 @@ def stop_node(p: subprocess.Popen, timeout: float = STOP_TIMEOUT_S) -> tuple[int
     SIGKILL (it needs the CPU to exit), so it is demoted from outside first (which needs no privilege
     for one's own processes). Returns (exit code, how): "exited" (by itself or on SIGINT), "killed",
     or "not killed" (still there KILL_WAIT_S s after SIGKILL: its exit code is None)."""
-    if p.poll() is not None:
-        return p.returncode, "exited"
-    p.send_signal(signal.SIGINT)
-    try:
-        p.wait(timeout)
-        return p.returncode, "exited"
-    except subprocess.TimeoutExpired:
-        pass
-    demote_fifo(p.pid)
-    p.kill()
-    try:
-        p.wait(KILL_WAIT_S)
-        return p.returncode, "killed"
-    except subprocess.TimeoutExpired:
-        return None, "not killed"
+    return stop_nodes([p], timeout)[0]
+
+
+def stop_nodes(procs: Sequence[subprocess.Popen], timeout: float = STOP_TIMEOUT_S,
+               interrupted: bool = False) -> list[tuple[int | None, str]]:
+    """stop_node for several nodes at once: SIGINT to every one (unless ``interrupted``: sent already),
+    then each gets what is left of the same ``timeout`` before it is demoted and killed. Their shutdowns
+    (acknowledgements, DDS teardown) overlap."""
+    for p in procs:
+        if p.poll() is None and not interrupted:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    out: list[tuple[int | None, str]] = []
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+            out.append((p.returncode, "exited"))
+            continue
+        except subprocess.TimeoutExpired:
+            pass
+        demote_fifo(p.pid)
+        p.kill()
+        try:
+            p.wait(KILL_WAIT_S)
+            out.append((p.returncode, "killed"))
+        except subprocess.TimeoutExpired:
+            out.append((None, "not killed"))
+    return out
 
 
 def stop_process(p: subprocess.Popen, timeout: float = STOP_TIMEOUT_S) -> int | None:
@@ -497,8 +511,10 @@ def emit_graph(sc, directory: Path, mode: str, *, scenario_arg: str, domain_id: 
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
               timeout: float = 60.0, quiet: bool = False, placement: str = "auto",
-              multi_host: bool = False) -> dict[str, Any]:
-    """Start the graph, follow it to 'done', stop it, verify it. Returns run information."""
+              multi_host: bool = False, phases: Phases | None = None) -> dict[str, Any]:
+    """Start the graph, follow it to 'done', stop it, verify it. Returns run information; ``phases``
+    gets the marks first_step, done (the plant's) and stopped."""
+    phases = Phases(time.monotonic()) if phases is None else phases
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -511,6 +527,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     where = placement_of(nodes, mode, placement)
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
+    for stale in [n.summary for n in nodes] + [out / EXPECTED_COUNTS]:  # a rerun's, into the same out
+        if stale is not None:
+            stale.unlink(missing_ok=True)
     env = child_env(claim.domain_id, multi_host)
     env[PARENT_PID_ENV] = str(os.getpid())  # each node stops (SIGTERM) when this process dies
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", DDS_PROFILES_ENV):  # the watcher joins as the nodes do
@@ -565,6 +584,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                         where[n.name] = fallback
                     unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}; {then}"
                     print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
+        phases.detail("start.launched", time.monotonic() - phases.t0)  # the runner's own set-up, nodes spawned
         last_step, last_change = -1, time.monotonic()
         plant = next((n for n in nodes if n.exe == "plant"), None)
         stall = timeout
@@ -611,16 +631,35 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 for n in nodes:
                     if n.process is not None and n.process.poll() is None:
                         demote_fifo(n.process.pid)
-            for n in nodes:
-                if n.process is not None and n.name != "recorder":
-                    codes[n.name], how[n.name] = stop_node(n.process, STOP_TIMEOUT_S)
-            for n in nodes:
-                if n.process is not None and n.name == "recorder":
-                    codes[n.name], how[n.name] = stop_node(n.process, RECORDER_STOP_TIMEOUT_S)
+            stop0 = time.monotonic()
+            producers = [n for n in nodes if n.process is not None and n.name != "recorder"]
+            recorders = [n for n in nodes if n.process is not None and n.name == "recorder"]
+            for n in producers:
+                if n.process.poll() is None:
+                    n.process.send_signal(signal.SIGINT)
+            if recorders:
+                # a producer writes its summary once every reliable subscriber acknowledged its messages
+                # (wait_for_acks): from then on the recorder has them, while the producer still tears down
+                deadline = stop0 + STOP_TIMEOUT_S
+                while time.monotonic() < deadline and not all(
+                        n.process.poll() is not None or n.summary.exists() for n in producers):
+                    time.sleep(0.005)
+                write_expected_counts(nodes, out / EXPECTED_COUNTS)
+                recorders[0].process.send_signal(signal.SIGINT)
+            for n, (code, how_) in zip(producers, stop_nodes([n.process for n in producers], STOP_TIMEOUT_S,
+                                                             interrupted=True), strict=True):
+                codes[n.name], how[n.name] = code, how_
+            phases.detail("stop.producers_exited", time.monotonic() - stop0)
+            for n, (code, how_) in zip(recorders, stop_nodes([n.process for n in recorders], RECORDER_STOP_TIMEOUT_S,
+                                                             interrupted=True), strict=True):
+                codes[n.name], how[n.name] = code, how_
+            if recorders:
+                phases.detail("stop.recorder_exited", time.monotonic() - stop0)
             ex.shutdown()
             watcher.destroy_node()
             rclpy.shutdown(context=ctx)
             claim.release()
+            phases.mark("stopped")
         if interrupted is None and held.signum is not None:
             interrupted = Interrupted(held.signum)
     if interrupted is not None:
@@ -634,6 +673,15 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         info["stop_forced"] = forced
     summaries = {n.name: json.loads(n.summary.read_text()) for n in nodes if n.summary.exists()}
     info["summaries"] = summaries
+    info["startup"] = {name: s["startup"] for name, s in summaries.items() if "startup" in s}  # to ready
+    if info["startup"]:
+        phases.detail("start.nodes_ready", max(s["ready"] for s in info["startup"].values()) - phases.t0)
+    marks = summaries.get("plant", {}).get("wall", {})
+    for mark in ("first_step", "done"):
+        if mark in marks:
+            phases.mark(mark, marks[mark])
+    if "matched" in marks:
+        phases.detail("start.discovery", marks["matched"] - marks.get("created", marks["matched"]))
     killed = "; ".join(_forced_stop(name, h) for name, h in sorted(forced.items()))
     if failure:
         raise RunFailed(f"{sc.name}: {failure}" + (f"; {killed}" if killed else ""))
@@ -658,6 +706,21 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     info["counters"] = plant.get("counters", {})
     return info
 
+def write_expected_counts(nodes: Sequence[NodeSpec], path: Path) -> None:
+    """The producers' published counts (their summaries), for the recorder's drain (expected_counts_file).
+    A producer without a summary (it was killed) leaves the file out: the recorder then drains until idle."""
+    summaries = {}
+    for n in nodes:
+        if n.name == "recorder":
+            continue
+        try:
+            summaries[n.name] = json.loads(n.summary.read_text())
+        except (OSError, ValueError):
+            path.unlink(missing_ok=True)
+            return
+    path.write_text(json.dumps(_published(summaries), indent=1) + "\n")
+
+
 def _published(summaries: dict[str, Any]) -> dict[str, int]:
     published: dict[str, int] = {}
     for s in summaries.values():
@@ -669,8 +732,9 @@ def _published(summaries: dict[str, Any]) -> dict[str, int]:
 def verify_no_loss(bag: Path, summaries: dict[str, Any]) -> dict[str, int]:
     """Every message a node published is in the bag, or RunFailed names the topic and the counts. The
     bag may hold more: what a process outside the graph published on its topics (foreign_messages)."""
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    in_bag = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    from rpr_interfaces.bag import message_counts
+
+    in_bag = message_counts(bag)
     lost = {t: (c, in_bag.get(t, 0)) for t, c in _published(summaries).items() if t in in_bag and in_bag[t] < c}
     if lost:
         t, (pub, got) = sorted(lost.items())[0]
@@ -685,9 +749,12 @@ def foreign_messages(in_bag: dict[str, int], summaries: dict[str, Any]) -> dict[
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
-                 placement: str = "auto", multi_host: bool = False) -> dict[str, Any]:
+                 placement: str = "auto", multi_host: bool = False, phases: Phases | None = None) -> dict[str, Any]:
+    """Run one scenario, then its report. ``phases`` (default: from now) gets every mark; run.json and
+    summary.md say where the time went (rpr_sim.tools.phases)."""
     from rpr_sim.tools.scenario import load_scenario
 
+    phases = Phases(time.monotonic()) if phases is None else phases
     sc = load_scenario(name)
     mode = mode or sc.mode
     out = Path(out) if out is not None else Path("runs") / sc.name
@@ -707,14 +774,18 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
             progress.close(progress.bar.n if progress.bar is not None else 0)
             raise
         progress.close()
+        phases.mark("first_step", res.loop_started)
+        phases.mark("done", res.loop_started + res.loop_time)
+        phases.mark("stopped", res.loop_started + res.wall_time)  # the bag closed
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
         info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement,
-                         multi_host=multi_host)
+                         multi_host=multi_host, phases=phases)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
     info["real_time_factor"] = info["sim_time"] / info["wall_time"] if info["wall_time"] > 0 else 0.0
+    info["phases"] = phases.as_dict()
     (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     if record and info.get("foreign_messages"):  # figures and metrics of the run's messages alone: not yet
         print("rpr-run: warning: no metrics or figures: the bag holds messages from outside the graph "
@@ -722,7 +793,11 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     elif record:
         from rpr_sim.tools import report
 
-        report.write_report(out / "bag", out, sc, info, figures=figures)
+        report.write_report(out / "bag", out, sc, info, figures=figures, phases=phases)
+    if record:
+        phases.mark("reported")
+        info["phases"] = phases.as_dict()
+        (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     return info
 
 def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto") -> int:
@@ -837,10 +912,12 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"start the graph with {a.emit.resolve() / 'start.sh'}, or one node per terminal (README.txt)")
         return EXIT_OK
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
-                        figures=not a.no_figures, placement=a.placement, multi_host=a.multi_host)
+                        figures=not a.no_figures, placement=a.placement, multi_host=a.multi_host,
+                        phases=Phases())  # from the command's start
     out = a.out or Path("runs") / info["scenario"]
     print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
           f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")
+    print(f"where the time went: {format_phases(info['phases'])}")
     if not a.no_record:
         print(f"bag:     {out / 'bag'}\nfigures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}\n"
               f"summary: {out / 'summary.md'}")

@@ -287,6 +287,16 @@ def test_no_message_lost_at_1khz_over_10_s(tmp_path, demo_yaml):
     for topic in (T.EFFORT_COMMAND, T.CONTROLLER_STATE):
         assert in_meta[topic] in (steps, steps + 1), topic  # the plant is done at step N; a last answer may follow
     assert summaries["plant"]["steps"] == steps
+    # the recorder closed once it held what the producers said they published (expected_counts.json)
+    assert summaries["recorder"]["drain"]["by"] == "expected_counts"
+    assert json.loads((out / "expected_counts.json").read_text()) == {
+        t: n for t, (node, n) in published.items() if node != "recorder"}
+    # and the run says where its time went (the report: metrics.json without figures)
+    phases = info["phases"]
+    assert all(phases[p] > 0 for p in ("start", "stepping", "stop", "report"))
+    assert sum(phases[p] for p in ("start", "stepping", "stop", "report")) == pytest.approx(phases["total"])
+    assert phases["detail"]["stop.recorder_exited"] >= phases["detail"]["stop.producers_exited"]
+    assert json.loads((out / "run.json").read_text())["phases"] == phases
     # every input of the lockstep loop came in its publisher's fixed layout, and was read by the fast path
     assert summaries["plant"]["fixed_layout_reads"] == {T.EFFORT_COMMAND: in_meta[T.EFFORT_COMMAND]}
     assert summaries["joint_pd_gravity"]["fixed_layout_reads"] == {

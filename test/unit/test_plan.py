@@ -25,10 +25,25 @@ SCENARIOS = sorted(p.stem for p in (config_dir() / "scenarios").glob("*.yaml"))
 RUNS = [(mode, record) for mode in ("lockstep", "realtime") for record in (True, False)]
 
 
+#: parameters added since the fixture was recorded (each with its own test below)
+ADDED_SINCE = {"recorder": ("expected_counts_file",)}
+
+
 def params_files(sc, mode: str, record: bool) -> list[list[str]]:
-    """[name, executable, params file text] of each node, as runner.run_graph writes them (out runs/<name>)."""
-    return [[n.name, n.exe, yaml.safe_dump({n.name: {"ros__parameters": n.params}}, sort_keys=False)]
-            for n in graph_spec(sc, Path("runs") / sc.name, mode, record)]
+    """[name, executable, params file text] of each node, as runner.run_graph writes them (out runs/<name>),
+    without the parameters added since (ADDED_SINCE)."""
+    out = []
+    for n in graph_spec(sc, Path("runs") / sc.name, mode, record):
+        params = {k: v for k, v in n.params.items() if k not in ADDED_SINCE.get(n.name, ())}
+        out.append([n.name, n.exe, yaml.safe_dump({n.name: {"ros__parameters": params}}, sort_keys=False)])
+    return out
+
+
+def test_the_recorder_is_told_where_rpr_run_writes_the_expected_counts():
+    for name in SCENARIOS:
+        (rec,) = [n for n in graph_spec(load_scenario(name), Path("runs") / name, "lockstep", True)
+                  if n.name == "recorder"]
+        assert rec.params["expected_counts_file"] == str(Path("runs") / name / "expected_counts.json")
 
 
 def differences(got: list[list[str]], want: list[list[str]]) -> list[str]:
