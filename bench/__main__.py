@@ -1,13 +1,15 @@
 """python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
 
     python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
 2 the node graph against a minimal rclpy lockstep ceiling; 3 realtime mode; 4 RobotModel call overhead;
 5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and the
-codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer).
+codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
+7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
+rpr-report's reading against rosbags (bench.wait).
 A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
 and 1 when one of them crashed.
 """
@@ -32,7 +34,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -41,7 +43,10 @@ BAG_REPEATS = 5
 
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
            "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0, "realtime_series_hung": 0,
-           "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5}
+           "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5,
+           # 7, the time a user waits (issue 19)
+           "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
+           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -671,6 +676,63 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     return r
 
 
+def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
+    from bench import wait
+
+    r = wait.run(sc.name if sc.name == SCENARIO else str(sc.file), work, repeats)
+    sim = sc.steps * sc.period
+    for kind, label in (("graph", "node graph"), ("in_process", "in-process")):
+        m = r[kind].get("median")
+        failed = r[kind]["failed"]
+        why = f"; {len(failed)} of {repeats} runs FAILED: {failed[0]}" if failed else ""
+        if m is None:
+            table.add("7", f"{label}: {sc.name}, the whole command", "-", "", "", "runs complete", "MISS",
+                      f"every run failed{why}")
+            continue
+        table.add("7", f"(phases) {label}: start / stepping / stop / report / whole command, s",
+                  " / ".join(f"{m[k]:.2f}" for k in ("start", "stepping", "stop", "report", "total")), "", "", "(info)",
+                  "-", f"medians of {repeats - len(failed)} runs of `rpr-run {sc.name}"
+                       f"{' --in-process' if kind == 'in_process' else ''}`, from run.json{why}")
+        if kind == "graph":
+            t = TARGETS["wait_graph_stepping_share"]
+            table.add("7", "node graph: stepping's share of the whole command", f"{m['stepping_share']:.0%}", "", "",
+                      f">= {t:.0%}", _verdict(not failed and m["stepping_share"] >= t), f"29 % at d25b25a{why}")
+            t = TARGETS["wait_graph_whole_vs_sim"]
+            ratio = m["total"] / sim
+            table.add("7", "node graph: the whole command vs the scenario's sim time", f"{m['total']:.2f} s",
+                      f"{sim:g} s", _x(ratio), f"<= {t:.1f}x", _verdict(not failed and ratio <= t), why.lstrip("; "))
+            for key, name in (("start", "start (rpr-run to the first step)"), ("stop", "stop (done to exit)")):
+                t = TARGETS[f"wait_{key}_s"]
+                table.add("7", f"node graph: {name}", f"{m[key]:.2f} s", "", "", f"< {t:g} s",
+                          _verdict(not failed and m[key] < t), why.lstrip("; "))
+        else:
+            t = TARGETS["wait_in_process_whole_vs_loop"]
+            ratio = m["total"] / m["stepping"] if m["stepping"] > 0 else math.inf
+            table.add("7", "in-process: the whole command vs the loop's own time", f"{m['total']:.2f} s",
+                      f"{m['stepping']:.2f} s", _x(ratio), f"<= {t:.1f}x", _verdict(not failed and ratio <= t),
+                      why.lstrip("; "))
+    rep = r["report"]
+    t = TARGETS["wait_report_s"]
+    failed = rep["failed"]
+    table.add("7", "rpr-report of the bench bag, figures included", _n(rep["median_wall_s"], 2) + " s"
+              if rep["median_wall_s"] is not None else "-", "", "", f"< {t:g} s",
+              _verdict(not failed and rep["median_wall_s"] is not None and rep["median_wall_s"] < t),
+              f"the whole command, median of {repeats}" + (f"; FAILED: {failed[0]}" if failed else ""))
+    rd = r["read"]
+    t = TARGETS["wait_read_vs_rosbags"]
+    if rd is None:
+        table.add("7", "reading the report's topics: columns vs rosbags", "-", "-", "-", f">= {t:.0f}x", "MISS",
+                  "no bag: every graph run failed")
+    else:
+        ratio = rd["ratio_rosbags_vs_columns"]
+        table.add("7", "reading the report's topics into arrays vs rosbags deserialising them, s",
+                  f"{rd['median_s']['columns']:.3f}", f"{rd['median_s']['rosbags']:.3f}", _x(ratio), f">= {t:.0f}x",
+                  _verdict(ratio is not None and ratio >= t),
+                  f"{sum(rd['messages'].values()) // 2:,} messages on {len(rd['topics'])} topics, alternating, "
+                  f"median of {repeats}")
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ main
 
 def main(argv: list[str] | None = None) -> int:
@@ -726,6 +788,7 @@ def main(argv: list[str] | None = None) -> int:
         "model": lambda: model_section(sc, table),
         "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
         "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
+        "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
     }
     for name in SECTIONS:
         if name not in only:
