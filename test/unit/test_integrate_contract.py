@@ -53,10 +53,10 @@ def test_acceleration_beyond_the_stop_with_a_wrench_is_eq_2_4(rpr):
 
 
 def test_divergence_reports_the_step_and_the_state_to_six_digits(rpr):
-    err = DivergenceError("boom", step=3, q=np.array([1.23456789, 0.0, -2.0]), qd=np.array([0.1, 7.654321987, 0.0]))
+    err = DivergenceError("boom", step=3, q=np.array([1.23456789, 0.0, -2.0]), qd=np.array([0.1, 7.65432187, 0.0]))
     assert str(err).startswith("boom at physics step 3: q = [")
     assert "1.234568" in str(err) and "1.2345679" not in str(err)
-    assert "7.654322" in str(err) and "7.6543220" not in str(err)
+    assert "7.654322" in str(err) and "7.6543219" not in str(err)
     integ = Integrator(rpr, 1e-3)
     with pytest.raises(DivergenceError, match=r"^the state became non-finite at physics step 1: ") as info:
         integ.step(np.zeros(3), np.zeros(3), np.array([np.nan, 0.0, 0.0]))
