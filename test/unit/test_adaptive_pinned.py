@@ -34,8 +34,9 @@ def test_a_non_finite_estimate_is_refused_with_its_time(pendulum):
     law = Adaptive(pendulum, {"gamma": 1e308})
     state = State(np.array([0.3]), np.array([0.1]))
     law.compute(0.0, state, reference(0.0), None)
-    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(FloatingPointError, match=r"^adaptive: the parameter estimate became non-finite at "
-                                                 r"t = 0\.002000 s \(lower gamma, or set theta_bound\)$"):
+    message = (r"^adaptive: the parameter estimate became non-finite at t = 0\.002000 s "
+               r"\(lower gamma, or set theta_bound\)$")
+    with np.errstate(over="ignore", invalid="ignore"), pytest.raises(FloatingPointError, match=message):
         law.compute(0.002, state, reference(0.002), None)
 
 
