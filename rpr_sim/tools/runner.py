@@ -800,16 +800,19 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     return info
 
-def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto") -> int:
-    """Run every scenario that reproduces a report figure, then print a table of their metrics."""
+def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto",
+            names: Sequence[str] | None = None) -> int:
+    """Run every scenario that reproduces a report figure (or ``names``), then print a table of their
+    runs with where their time went, and the totals."""
     from concurrent.futures import ProcessPoolExecutor
 
     from rpr_sim.model.config import config_dir, load_yaml
 
-    names = [p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"))
-             if load_yaml(p).get("figure")]
+    if names is None:
+        names = [p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml")) if load_yaml(p).get("figure")]
     results: dict[str, Any] = {}
     failed: dict[str, str] = {}
+    t0 = time.monotonic()
     bar = tqdm(total=len(names), desc="rpr-run --all", unit="scenario", smoothing=0.0,
                bar_format="{desc} |{bar:24}| {n}/{total} scenarios [{elapsed}<{remaining}]{postfix}",
                **{**bar_options(), "mininterval": 0.0})  # every scenario done shows
@@ -824,14 +827,28 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
             bar.set_postfix_str(n + (" FAILED" if n in failed else ""), refresh=False)
             bar.update(1)
     bar.close()
-    print("\n| scenario | figure | mode | wall [s] | RTF | status |\n|---|---|---|---|---|---|")
+    print("\n| scenario | figure | mode | wall [s] | RTF | start | stepping | stop | report [s] | status |\n"
+          "|---|---|---|---|---|---|---|---|---|---|")
+    totals = dict.fromkeys(("sim", "start", "stepping", "stop", "report"), 0.0)
     for n in names:
         fig = load_yaml(config_dir() / "scenarios" / f"{n}.yaml").get("figure", "")
         if n in results:
             r = results[n]
-            print(f"| {n} | {fig} | {r['mode']} | {r['wall_time']:.1f} | {r['real_time_factor']:.2f} | ok |")
+            ph = r.get("phases", {})
+            totals["sim"] += r["sim_time"]
+            for k in ("start", "stepping", "stop", "report"):
+                totals[k] += ph.get(k, 0.0)
+            cells = " | ".join(f"{ph[k]:.1f}" if k in ph else "-" for k in ("start", "stepping", "stop", "report"))
+            print(f"| {n} | {fig} | {r['mode']} | {r['wall_time']:.1f} | {r['real_time_factor']:.2f} | {cells} | ok |")
         else:
-            print(f"| {n} | {fig} | - | - | - | FAILED: {failed[n]} |")
+            print(f"| {n} | {fig} | - | - | - | - | - | - | - | FAILED: {failed[n]} |")
+    wall = time.monotonic() - t0
+    busy = sum(totals[k] for k in ("start", "stepping", "stop", "report"))
+    print(f"\nrpr-run --all: {len(results)} of {len(names)} scenarios, {totals['sim']:.1f} s of sim time in "
+          f"{wall:.1f} s ({wall / totals['sim']:.2f}x the sim time, {jobs} job{'s' if jobs > 1 else ''}); "
+          f"the runs' phases add up to start {totals['start']:.1f} s, stepping {totals['stepping']:.1f} s "
+          f"({totals['stepping'] / busy:.0%}), stop {totals['stop']:.1f} s, report {totals['report']:.1f} s"
+          if totals["sim"] > 0 and busy > 0 else f"\nrpr-run --all: {len(results)} of {len(names)} scenarios ran")
     return 1 if failed else EXIT_OK
 
 
