@@ -316,6 +316,15 @@ def _min_span(ax, values: np.ndarray, span: float) -> None:
         ax.set_ylim(mid - span, mid + span)
 
 
+def preload_figures() -> None:
+    """Import what draw_figures needs (matplotlib, about half a second): rpr-run calls it in a thread
+    while the graph steps, so that the report does not wait for it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot
+
+
 def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
                  note: str = "") -> list[Path]:
     import matplotlib

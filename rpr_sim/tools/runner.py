@@ -20,8 +20,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -511,9 +512,11 @@ def emit_graph(sc, directory: Path, mode: str, *, scenario_arg: str, domain_id: 
 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
               timeout: float = 60.0, quiet: bool = False, placement: str = "auto",
-              multi_host: bool = False, phases: Phases | None = None) -> dict[str, Any]:
+              multi_host: bool = False, phases: Phases | None = None,
+              preload: Callable[[], None] | None = None) -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information; ``phases``
-    gets the marks first_step, done (the plant's) and stopped."""
+    gets the marks first_step, done (the plant's) and stopped. ``preload`` runs in a thread once the
+    plant steps (the report's imports, while this process only waits)."""
     phases = Phases(time.monotonic()) if phases is None else phases
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -593,6 +596,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                                      10 * plant.params.get("diagnostics_every", 100) * sc.period))
         while True:
             ex.spin_once(timeout_sec=0.05)
+            if preload is not None and status["step"] > 0:
+                threading.Thread(target=preload, name="rpr-run-preload", daemon=True).start()
+                preload = None
             if status["text"] == "done":
                 break
             if status["text"].startswith("failed"):
@@ -779,8 +785,11 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         phases.mark("stopped", res.loop_started + res.wall_time)  # the bag closed
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
+        preload = None
+        if record and figures:
+            from rpr_sim.tools.report import preload_figures as preload
         info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement,
-                         multi_host=multi_host, phases=phases)
+                         multi_host=multi_host, phases=phases, preload=preload)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
