@@ -1,7 +1,9 @@
 """Under make mutate only: run the cheapest test modules first, so that a mutant dies in the first fast test
 that catches it (mutmut runs the tests that reach the mutated function with -x, in no useful order; a
 mutant of the integrator reaches every closed-loop test). The modules keep their own order inside, so
-module fixtures are built once. Outside mutmut nothing changes."""
+module fixtures are built once. Tests that call rclpy.init in the test process are left out under mutmut:
+mutmut forks its workers from a process whose rcl is initialised already (its stats run), and rcl's init
+deadlocks in such a child. Outside mutmut nothing changes."""
 
 from __future__ import annotations
 
@@ -10,12 +12,18 @@ import os
 from pathlib import Path
 
 STATS = Path("mutants") / "mutmut-stats.json"  # mutmut runs from the project root
+#: rclpy.init in the test process (see the module doc); they check help texts and rcl's argument parsing
+NOT_UNDER_MUTMUT = ("test/unit/test_help_examples.py",)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
     mutant = os.environ.get("MUTANT_UNDER_TEST", "")
     if not mutant or mutant in ("stats", "list_all_tests", "fail") or not STATS.is_file():
         return
+    left_out = [item for item in items if item.nodeid.startswith(NOT_UNDER_MUTMUT)]
+    if left_out:
+        config.hook.pytest_deselected(items=left_out)
+        items[:] = [item for item in items if not item.nodeid.startswith(NOT_UNDER_MUTMUT)]
     try:
         durations = json.loads(STATS.read_text())["duration_by_test"]
     except (OSError, ValueError, KeyError):
