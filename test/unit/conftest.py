@@ -11,21 +11,25 @@ import json
 import os
 from pathlib import Path
 
-STATS = Path("mutants") / "mutmut-stats.json"  # mutmut runs from the project root
+#: mutmut's test durations: its workers run in mutants/, its own process in the project root
+STATS = (Path("mutmut-stats.json"), Path("mutants") / "mutmut-stats.json")
 #: rclpy.init in the test process (see the module doc); they check help texts and rcl's argument parsing
 NOT_UNDER_MUTMUT = ("test/unit/test_help_examples.py",)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
     mutant = os.environ.get("MUTANT_UNDER_TEST", "")
-    if not mutant or mutant in ("stats", "list_all_tests", "fail") or not STATS.is_file():
+    if not mutant or mutant in ("stats", "list_all_tests", "fail"):
         return
     left_out = [item for item in items if item.nodeid.startswith(NOT_UNDER_MUTMUT)]
     if left_out:
         config.hook.pytest_deselected(items=left_out)
         items[:] = [item for item in items if not item.nodeid.startswith(NOT_UNDER_MUTMUT)]
+    stats = next((p for p in STATS if p.is_file()), None)
+    if stats is None:
+        return
     try:
-        durations = json.loads(STATS.read_text())["duration_by_test"]
+        durations = json.loads(stats.read_text())["duration_by_test"]
     except (OSError, ValueError, KeyError):
         return
     cost: dict[str, float] = {}
