@@ -44,7 +44,7 @@ BAG_REPEATS = 5
 TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, "graph_vs_ceiling": 0.75,
            "graph_rtf": 1.5, "deadline_miss_fraction": 0.01, "latency_p99_ms": 2.0, "realtime_series_hung": 0,
            "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5,
-           # 7, the time a user waits (issue 19)
+           # 7, the time a user waits (bench.wait)
            "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
            "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0}
 
