@@ -155,3 +155,20 @@ def test_saturation_flags_only_what_it_clamps_and_a_later_free_step_clears_the_f
     assert mask.tolist() == [True, False, False] and s.events.tolist() == [1, 0, 0] and s.last is True
     tau, mask = s(np.array([1.0, 2.0, 3.0]))
     assert s.last is False and not mask.any()
+
+
+def test_a_controller_takes_the_given_effort_limit_and_starts_from_zero_torque(rpr):
+    c = Controller(Fixed(rpr), effort_limit=np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(c.saturation.limit, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(c.last_tau, np.zeros(3))
+    default = Controller(Fixed(rpr))
+    np.testing.assert_array_equal(default.saturation.limit, rpr.effort_limit)
+
+
+def test_saturation_keeps_float_limits_integer_counts_and_a_boolean_mask():
+    s = Saturation([10, 20, 5])  # integers, as a YAML may give them
+    assert s.limit.dtype == np.float64 and s.events.dtype == np.int64
+    _, mask = s(np.array([1.0, 2.0, 3.0]))
+    assert mask.dtype == bool and not mask.any()
+    s(np.array([11.0, 0.0, 0.0]))
+    assert s.events.dtype == np.int64 and s.events.tolist() == [1, 0, 0]
