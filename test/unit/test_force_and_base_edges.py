@@ -172,3 +172,23 @@ def test_saturation_keeps_float_limits_integer_counts_and_a_boolean_mask():
     assert mask.dtype == bool and not mask.any()
     s(np.array([11.0, 0.0, 0.0]))
     assert s.events.dtype == np.int64 and s.events.tolist() == [1, 0, 0]
+
+
+def test_a_fresh_saturation_has_clamped_nothing_and_its_free_mask_is_read_only():
+    s = Saturation(np.array([10.0, 20.0, 5.0]))
+    assert s.last is False
+    _, mask = s(np.array([1.0, 2.0, 3.0]))
+    with pytest.raises(ValueError, match="read-only"):
+        mask[0] = True  # shared by every free step: a law cannot change it for the next
+
+
+def test_coerce_param_refuses_with_messages_that_name_the_parameter():
+    from rpr_controllers.base import ParameterError, ParamSpec, coerce_param
+
+    with pytest.raises(ParameterError, match=r"^adapt: expected true or false, got 'yes'$"):
+        coerce_param(ParamSpec("adapt", "bool", True, ""), "yes", 3)
+    with pytest.raises(ParameterError, match=r"^variant: expected one of P, PI, got 'PD'$"):
+        coerce_param(ParamSpec("variant", "choice", "P", "", choices=("P", "PI")), "PD", 3)
+    with pytest.raises(ParameterError, match=r"^gamma: expected numbers, got \[1\.0, 2\.0\]$"):
+        coerce_param(ParamSpec("gamma", "scalar", 1.0, ""), [1.0, 2.0], 3)  # a scalar is one number
+    assert coerce_param(ParamSpec("gamma", "scalar", 1.0, ""), 2, 3) == 2.0
