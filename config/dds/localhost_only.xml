@@ -35,17 +35,6 @@
     <participant profile_name="rpr_localhost_only" is_default_profile="true">
       <rtps>
         <!-- no built-in transports: they are shared memory plus UDPv4 on every interface -->
-        <!-- a participant announces itself 20 times, every 50 ms, when it starts (Fast DDS: 5 times every
-             100 ms), so that the nodes of a run, which start together, find each other before their
-             announcements end; the start of rpr-run's bench scenario: 5.1-5.7 s -> 3.3-3.7 s, A/B -->
-        <builtin>
-          <discovery_config>
-            <initialAnnouncements>
-              <count>20</count>
-              <period><sec>0</sec><nanosec>50000000</nanosec></period>
-            </initialAnnouncements>
-          </discovery_config>
-        </builtin>
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>
           <transport_id>rpr_shm</transport_id>

@@ -70,6 +70,9 @@ _U32 = struct.Struct("<I")
 #: declaration-only ParameterEvents held until the first change (then written): enough for every node of
 #: the graph and a few restarts; past it they are counted (parameter_events_dropped), not kept
 PENDING_EVENTS_MAX = 1000
+#: with expected_counts_file: once the counts are in, close after this long without a message (s), so that
+#: what the executor holds already (acknowledged, not yet dispatched) is written too
+EXPECTED_SETTLE_S = 0.02
 
 
 def _import_type(type_name: str):
@@ -291,8 +294,10 @@ class RecorderNode(RprNode):
             counts = self.counts
 
             def drained() -> bool:
-                if expected is not None:
-                    return all(counts.get(t, 0) >= n for t, n in expected.items())
+                if expected is not None:  # and what is queued already: a process outside the graph may
+                    # have published on these topics too, so reaching the counts may come early
+                    return (all(counts.get(t, 0) >= n for t, n in expected.items())
+                            and time.monotonic() - self.last_receive >= EXPECTED_SETTLE_S)
                 return time.monotonic() - self.last_receive >= self.param("drain_idle")
 
             while not drained() and time.monotonic() - start < self.param("drain_timeout"):

@@ -813,6 +813,7 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
             names: Sequence[str] | None = None) -> int:
     """Run every scenario that reproduces a report figure (or ``names``), then print a table of their
     runs with where their time went, and the totals."""
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     from rpr_sim.model.config import config_dir, load_yaml
@@ -825,7 +826,8 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
     bar = tqdm(total=len(names), desc="rpr-run --all", unit="scenario", smoothing=0.0,
                bar_format="{desc} |{bar:24}| {n}/{total} scenarios [{elapsed}<{remaining}]{postfix}",
                **{**bar_options(), "mininterval": 0.0})  # every scenario done shows
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+    # spawned, not forked: a fork of a process that has used rclpy (its DDS threads) deadlocks in rclpy.init
+    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
                                placement=placement if jobs <= 1 else "off"): n for n in names}
         for fut, n in futures.items():
