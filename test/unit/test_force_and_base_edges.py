@@ -192,3 +192,12 @@ def test_coerce_param_refuses_with_messages_that_name_the_parameter():
     with pytest.raises(ParameterError, match=r"^gamma: expected numbers, got \[1\.0, 2\.0\]$"):
         coerce_param(ParamSpec("gamma", "scalar", 1.0, ""), [1.0, 2.0], 3)  # a scalar is one number
     assert coerce_param(ParamSpec("gamma", "scalar", 1.0, ""), 2, 3) == 2.0
+
+
+def test_coerce_param_gives_float_vectors_and_names_the_sizes_a_matrix_takes():
+    from rpr_controllers.base import ParameterError, ParamSpec, coerce_param
+
+    v = coerce_param(ParamSpec("KP", "vector", 1.0, ""), [1, 2, 3], 3)
+    assert v.dtype == np.float64 and v.tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(ParameterError, match=r"^KD: expected 1, 3 \(diagonal\) or 9 \(row-major\) values, got 4$"):
+        coerce_param(ParamSpec("KD", "matrix", 1.0, "", size=3), [1.0, 2.0, 3.0, 4.0], 3)
