@@ -201,3 +201,29 @@ def test_coerce_param_gives_float_vectors_and_names_the_sizes_a_matrix_takes():
     assert v.dtype == np.float64 and v.tolist() == [1.0, 2.0, 3.0]
     with pytest.raises(ParameterError, match=r"^KD: expected 1, 3 \(diagonal\) or 9 \(row-major\) values, got 4$"):
         coerce_param(ParamSpec("KD", "matrix", 1.0, "", size=3), [1.0, 2.0, 3.0, 4.0], 3)
+
+
+def test_coerce_param_bounds_and_kinds():
+    from rpr_controllers.base import ParameterError, ParamSpec, coerce_param
+
+    with pytest.raises(ParameterError, match=r"^gamma: must be <= 1, got 5\.0$"):
+        coerce_param(ParamSpec("gamma", "scalar", 1.0, "", max=1.0), 5.0, 3)
+    with pytest.raises(ParameterError, match=r"^x: unknown parameter kind bogus$"):
+        coerce_param(ParamSpec("x", "bogus", 1.0, ""), 1.0, 3)
+    # a matrix's bounds hold for its diagonal: coupling terms may be negative
+    m = coerce_param(ParamSpec("KD", "matrix", 1.0, "", min=0.0, size=3), [1, -0.5, 0, -0.5, 1, 0, 0, 0, 1], 3)
+    assert m[0, 1] == -0.5
+
+
+def test_a_law_names_an_unknown_parameter_and_the_known_ones_and_starts_unsaturated(rpr):
+    law = Fixed(rpr)
+    assert law.saturated.dtype == bool and not law.saturated.any()
+
+    from rpr_controllers.base import ParameterError, ParamSpec
+
+    class Gains(Fixed):
+        NAME = "gains"
+        PARAMS = (ParamSpec("KP", "scalar", 1.0, ""), ParamSpec("KD", "scalar", 1.0, ""))
+
+    with pytest.raises(ParameterError, match=r"^gains: unknown parameter 'Kp' \(known: KP, KD\)$"):
+        Gains(rpr, {"Kp": 2.0})
