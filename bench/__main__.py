@@ -1,7 +1,7 @@
-"""python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
+"""python -m bench: every benchmark, side by side in one run, one table, bench/results.json.
 
-    python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait
+    python -m bench                       # everything (make bench): about 20 minutes on 2 shared cores
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait, figures
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
@@ -9,9 +9,13 @@ Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and 
 5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and the
 codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
 7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
-rpr-report's reading against rosbags (bench.wait).
-A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
-and 1 when one of them crashed.
+rpr-report's reading against rosbags (bench.wait); 8 ``make figures``: ``rpr-run --all`` end to end, on the
+graph and in-process, with the phase totals.
+Each section runs in a child process bounded by SECTION_BOUNDS_S (bench.bounded): one that hangs is
+killed with everything it started and is a MISS with the reason, and a failed run is a MISS too. The
+machine's state (its cross-CPU wake-up cost) is measured first and printed next to the ratios; targets
+that depend on it are marked [state]. A miss is reported as MISS, never hidden; the exit code is 0 when
+every section ran (misses included) and 1 when one of them crashed.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "figures")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -46,7 +50,9 @@ TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, 
            "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5,
            # 7, the time a user waits (bench.wait)
            "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
-           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0}
+           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0,
+           # 8, make figures: rpr-run --all end to end
+           "figures_graph_whole_vs_sim": 1.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -62,7 +68,10 @@ class Table:
         self.rows: list[dict[str, str]] = []
 
     def add(self, section: str, name: str, ours: str = "", ref: str = "", ratio: str = "", target: str = "",
-            result: str = "", notes: str = "") -> None:
+            result: str = "", notes: str = "", state: bool = False) -> None:
+        """``state``: the target depends on the machine's state (its cross-CPU wake-up cost): marked [state]."""
+        if state:
+            target += " [state]"
         self.rows.append(dict(zip(self.COLUMNS, (section, name, ours, ref, ratio, target, result, notes),
                                   strict=True)))
 
@@ -366,8 +375,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     lost = {k: v for c in ceilings for k, v in c.get("lost", {}).items()}
     table.add("2", f"node graph lockstep steps/s vs minimal ping-pong ceiling ({procs} processes)", _n(rate),
               _n(ceiling), _x(ratio), f">= {TARGETS['graph_vs_ceiling']:.2f}x",
-              _verdict(None if ratio is None else ratio >= TARGETS["graph_vs_ceiling"]),
-              (f"the median of {len(pairs)} back-to-back pairs (graph, ceiling at its fastest placement), "
+              _verdict(ratio is not None and ratio >= TARGETS["graph_vs_ceiling"]), state=True,
+              notes=(f"the median of {len(pairs)} back-to-back pairs (graph, ceiling at its fastest placement), "
                f"ratios {', '.join(_x(x) for x in pair_ratios)}; graph "
                f"{', '.join(_n(pr['graph'].get('steps_per_s')) for pr in pairs)}, ceiling "
                f"{', '.join(_n(pr['ceiling'].get('steps_per_s')) for pr in pairs)} steps/s (medians shown); "
@@ -382,8 +391,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
                + (f"; rpr-run's report step after the run failed: {graph['report_error']}"
                   if graph.get("report_error") else "")))
     table.add("2", "node graph real-time factor at 1 kHz (steady stepping)", _n(rtf, 2), "", "",
-              f">= {TARGETS['graph_rtf']:.1f}", _verdict(None if rtf is None else rtf >= TARGETS["graph_rtf"]),
-              f"the median graph run of the pairs; the full run (with its report step) {_n(graph.get('rtf'), 2)} "
+              f">= {TARGETS['graph_rtf']:.1f}", _verdict(rtf is not None and rtf >= TARGETS["graph_rtf"]), state=True,
+              notes=f"the median graph run of the pairs; the full run (with its report step) {_n(graph.get('rtf'), 2)} "
               f"steady, end to end as rpr-run reports it (start-up and shutdown included): "
               f"{_n(graph.get('runner_rtf'), 2)} "
               f"in {_n(graph.get('runner_wall_s'), 1)} s")
@@ -544,13 +553,15 @@ def _realtime_rows(table: Table, r: dict[str, Any], duration: float, what: str) 
     fail = "" if ok_run else f"; the run FAILED: {r.get('error')}"
     table.add("3", f"realtime 1 kHz, {duration:g} s, {what}: deadline misses",
               f"{r.get('deadline_misses')} ({_n(None if frac is None else 100 * frac, 2)}%)", f"{steps:,} ticks", "",
-              "< 1%", _verdict(None if frac is None else (frac < TARGETS["deadline_miss_fraction"] and ok_run)),
-              f"stale commands {r.get('stale_commands')}, safe-hold steps {r.get('safe_hold_steps')}" + fail)
+              "< 1%",
+              _verdict(False if not ok_run else None if frac is None else frac < TARGETS["deadline_miss_fraction"]),
+              f"stale commands {r.get('stale_commands')}, safe-hold steps {r.get('safe_hold_steps')}" + fail,
+              state=True)
     p50, p99 = r.get("latency_p50_ms"), r.get("latency_p99_ms")
     table.add("3", f"{what}: command latency (state stamp published -> command received) p50 / p99",
               f"{_n(p50, 2)} / {_n(p99, 2)} ms", "", "", "p99 < 2 ms",
-              _verdict(None if p99 is None else p99 < TARGETS["latency_p99_ms"]),
-              f"max {_n(r.get('latency_max_ms'), 2)} ms")
+              _verdict(False if not ok_run else None if p99 is None else p99 < TARGETS["latency_p99_ms"]),
+              f"max {_n(r.get('latency_max_ms'), 2)} ms" + fail, state=True)
     if r.get("record"):
         missing, n = r.get("bag_missing"), r.get("bag_messages")
         table.add("3", f"{what}: every message in the bag", "all" if missing == {} else "NOT all", "", "", "all",
@@ -676,6 +687,8 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     return r
 
 
+# ------------------------------------------------------------------------------------------------ 7 wait
+
 def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     from bench import wait
 
@@ -696,15 +709,17 @@ def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
         if kind == "graph":
             t = TARGETS["wait_graph_stepping_share"]
             table.add("7", "node graph: stepping's share of the whole command", f"{m['stepping_share']:.0%}", "", "",
-                      f">= {t:.0%}", _verdict(not failed and m["stepping_share"] >= t), f"29 % at d25b25a{why}")
+                      f">= {t:.0%}", _verdict(not failed and m["stepping_share"] >= t), f"29 % at d25b25a{why}",
+                      state=True)
             t = TARGETS["wait_graph_whole_vs_sim"]
             ratio = m["total"] / sim
             table.add("7", "node graph: the whole command vs the scenario's sim time", f"{m['total']:.2f} s",
-                      f"{sim:g} s", _x(ratio), f"<= {t:.1f}x", _verdict(not failed and ratio <= t), why.lstrip("; "))
+                      f"{sim:g} s", _x(ratio), f"<= {t:.1f}x", _verdict(not failed and ratio <= t), why.lstrip("; "),
+                      state=True)
             for key, name in (("start", "start (rpr-run to the first step)"), ("stop", "stop (done to exit)")):
                 t = TARGETS[f"wait_{key}_s"]
                 table.add("7", f"node graph: {name}", f"{m[key]:.2f} s", "", "", f"< {t:g} s",
-                          _verdict(not failed and m[key] < t), why.lstrip("; "))
+                          _verdict(not failed and m[key] < t), why.lstrip("; "), state=key == "start")
         else:
             t = TARGETS["wait_in_process_whole_vs_loop"]
             ratio = m["total"] / m["stepping"] if m["stepping"] > 0 else math.inf
@@ -733,7 +748,97 @@ def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     return r
 
 
+# ------------------------------------------------------------------------------------------------ 8 figures
+
+def figures_section(work: Path, table: Table, quick: bool) -> dict[str, Any]:
+    """``rpr-run --all`` (every report scenario, one job) end to end, on the graph and in-process."""
+    from bench.bounded import timed
+    from bench.scaling import subset_config_env
+
+    r: dict[str, Any] = {}
+    work.mkdir(parents=True, exist_ok=True)
+    env = subset_config_env(work, ["joint_pd_gravity", "force_p"]) if quick else None
+    for kind, label in (("graph", "node graph"), ("in_process", "in-process")):
+        out = work / kind
+        cmd = [str(Path(sys.executable).with_name("rpr-run")), "--all", "--jobs", "1", "--out", str(out)]
+        cmd += ["--in-process"] if kind == "in_process" else []
+        run = timed(cmd, FIGURES_BOUND_S, work / f"{kind}.log", env=env)
+        try:
+            summary = json.loads((out / "all.json").read_text())
+        except (OSError, ValueError) as exc:
+            summary = None
+            run["failed"] = run["failed"] or f"no all.json: {exc}"
+        r[kind] = {**run, "summary": summary}
+        said = f"FAILED {run['failed']}" if run["failed"] else f"{run['wall_s']:.0f} s"
+        print(f"[bench] figures: {kind}: {said}", file=sys.stderr, flush=True)
+        if summary is None:
+            table.add("8", f"`rpr-run --all`, {label}: the whole command", "-", "", "", "runs complete", "MISS",
+                      run["failed"] or "", state=kind == "graph")
+            continue
+        tot, n = summary["totals"], len(summary["scenarios"])
+        failed = summary["failed"]
+        why = f"; {len(failed)} of {n} FAILED: {next(iter(failed.items()))}" if failed else ""
+        wall, sim = run["wall_s"], tot["sim"]
+        busy = sum(tot[k] for k in ("start", "stepping", "stop", "report"))
+        table.add("8", f"(phases) `rpr-run --all`, {label}: start / stepping / stop / report, s (sums)",
+                  " / ".join(f"{tot[k]:.1f}" for k in ("start", "stepping", "stop", "report")), "", "", "(info)", "-",
+                  f"{n} scenarios, stepping {tot['stepping'] / busy:.0%} of the phases" if busy > 0 else "")
+        if kind == "graph":
+            t = TARGETS["figures_graph_whole_vs_sim"]
+            ratio = wall / sim if sim > 0 else math.inf
+            table.add("8", f"`rpr-run --all` on the node graph ({n} scenarios, 1 job): the whole command vs sim time",
+                      f"{wall:.1f} s", f"{sim:.1f} s", _x(ratio), f"<= {t:.1f}x",
+                      _verdict(not failed and not run["failed"] and ratio <= t),
+                      f"247 s for 102 s of sim time at d25b25a{why}", state=True)
+        else:
+            table.add("8", f"`rpr-run --all --in-process` ({n} scenarios): the whole command vs the sim time",
+                      f"{wall:.1f} s", f"{sim:.1f} s", _x(wall / sim if sim > 0 else None), "(info)",
+                      "-" if not (failed or run["failed"]) else "MISS", why.lstrip("; ") or (run["failed"] or ""))
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ main
+
+#: a section still running after this many seconds is hung: it and everything it started are killed
+#: (bench.bounded) and it counts as a miss with that reason. Each is several times the section's usual
+#: wall time on this machine, and each section's own runs are bounded more tightly inside it.
+SECTION_BOUNDS_S = {"core": 900, "graph": 1200, "realtime": 1800, "model": 300, "scaling": 900, "bag": 600,
+                    "wait": 1200, "figures": 2 * 900 + 120}
+FIGURES_BOUND_S = 900.0
+
+
+def _section_args(a: argparse.Namespace) -> list[str]:
+    """The options a section child is given: the parent's own, so that it runs the same section."""
+    out = ["--work", str(a.work), "--repeats", str(a.repeats), "--profile-seconds", str(a.profile_seconds),
+           "--all-subset", str(a.all_subset), "--realtime-series", str(a.realtime_series),
+           "--realtime-series-seconds", str(a.realtime_series_seconds)]
+    return out + (["--quick"] if a.quick else [])
+
+
+def run_section_bounded(name: str, a: argparse.Namespace, work: Path, bound_s: float) -> dict[str, Any]:
+    """One section in a child process (``--section-child``), bounded: its result, its table rows, and
+    ``hung``/``error`` when it did not finish."""
+    from bench.bounded import kill_tree
+
+    part = work / name / "section.json"
+    cmd = [sys.executable, "-m", "bench", "--section-child", name, "--out", str(part), *_section_args(a)]
+    log = work / name / "section.log"
+    with open(log, "w") as out:  # stdout to the log; stderr (the progress lines) to the user's terminal
+        p = subprocess.Popen(cmd, cwd=REPO, stdout=out, start_new_session=True)
+        try:
+            p.wait(bound_s)
+        except subprocess.TimeoutExpired:
+            left = kill_tree(p)
+            return {"hung": f"hung: killed after {bound_s:g} s with everything it started"
+                            + (f" ({len(left)} needed SIGKILL)" if left else "") + f"; see {log}"}
+        except KeyboardInterrupt:
+            kill_tree(p, 5.0)
+            raise
+    try:
+        return json.loads(part.read_text())
+    except (OSError, ValueError) as exc:
+        return {"error": f"the section exited {p.returncode} without its results ({exc}); see {log}"}
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.strip().splitlines()[0])
@@ -750,6 +855,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the duration of each run of the realtime series (--quick: 5)")
     p.add_argument("--profile-core", choices=["off", "on"], help=argparse.SUPPRESS)
     p.add_argument("--seconds", type=float, default=5.0, help=argparse.SUPPRESS)
+    p.add_argument("--section-child", choices=SECTIONS, help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.profile_core:
         return _profile_core_child(a.profile_core, a.seconds)
@@ -760,50 +866,48 @@ def main(argv: list[str] | None = None) -> int:
 
     from rpr_sim.tools.scenario import load_scenario
 
+    work = a.work
+    if a.section_child:
+        return _section_child(a, work)
     t_start = time.monotonic()
     info = machine_info()
-    work = a.work
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
     sc = load_scenario(SCENARIO)
-    repeats, realtime_s, scaling_s = a.repeats, 30.0, 1.0
-    series_runs, series_s = a.realtime_series, a.realtime_series_seconds
     if a.quick:
         sc = scenario_copy(sc, work, "quick", duration=2.0)
-        repeats, realtime_s, scaling_s = 1, 5.0, 0.5
-        series_runs, series_s = min(series_runs, 2), min(series_s, 5.0)
+    from bench import wakeup
+
+    info["wakeup"] = wakeup.measure(5_000)
+    state = _state_line(info["wakeup"])
     print(f"rpr_arm bench: {machine_line(info)}", file=sys.stderr)
-    print(f"scenario {sc.name}: {sc.steps} steps; sections {', '.join(only)}; load average {info['loadavg_start']}",
-          file=sys.stderr)
+    print(f"scenario {sc.name}: {sc.steps} steps; sections {', '.join(only)}; load average {info['loadavg_start']}; "
+          f"{state}", file=sys.stderr)
     table = Table()
     results: dict[str, Any] = {"machine": info, "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
                                "scenario": sc.name, "quick": a.quick, "targets": TARGETS, "sections": {}}
     crashed = []
-    runners = {
-        "core": lambda: core_section(sc, work / "core", table, repeats),
-        "graph": lambda: graph_section(sc, work / "graph", table, a.profile_seconds,
-                                       work / "core" / "core_bag_0" if "core" in only else None),
-        "realtime": lambda: realtime_section(sc, work, table, realtime_s, series_runs, series_s),
-        "model": lambda: model_section(sc, table),
-        "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
-        "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
-        "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
-    }
     for name in SECTIONS:
         if name not in only:
             continue
         t0 = time.monotonic()
+        number = str(SECTIONS.index(name) + 1)
         print(f"[bench] {name} ... (load average {loadavg()})", file=sys.stderr, flush=True)
         (work / name).mkdir(parents=True, exist_ok=True)
-        try:
-            results["sections"][name] = runners[name]()
-        except Exception as exc:
+        part = run_section_bounded(name, a, work, SECTION_BOUNDS_S[name])
+        table.rows.extend(part.get("rows", []))
+        if "hung" in part:
+            table.add(number, f"{name}: the section finished", "no", "", "", f"< {SECTION_BOUNDS_S[name]} s", "MISS",
+                      part["hung"])
+            results["sections"][name] = {"hung": part["hung"]}
+        elif "error" in part:
             crashed.append(name)
-            results["sections"][name] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
-            table.add(str(SECTIONS.index(name) + 1), f"{name}: the benchmark crashed", result="ERROR",
-                      notes=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
-        results["sections"].setdefault(name, {})
+            table.add(number, f"{name}: the benchmark crashed", result="ERROR",
+                      notes=part["error"].splitlines()[0] if part["error"] else "")
+            results["sections"][name] = {k: part[k] for k in ("error", "traceback") if k in part}
+        else:
+            results["sections"][name] = part["result"]
         if isinstance(results["sections"][name], dict):
             results["sections"][name]["section_wall_s"] = time.monotonic() - t0
         print(f"[bench] {name} done in {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
@@ -824,6 +928,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average (1/5/15 min): {info['loadavg_start']} at start, {info['loadavg_end']} at end"
           + ("  -- the machine was busy: the absolute numbers are pessimistic" if max(info["loadavg_start"] or [0])
              > 1.0 else ""))
+    print(f"machine state: {state}; [state] marks a target that depends on it")
     print()
     print(table.render())
     print()
@@ -834,6 +939,52 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sections that crashed: {', '.join(crashed)} (see {a.out})")
     print(f"results: {a.out}; bags, logs and profiles: {work}; bench wall time {wall:.0f} s")
     return 1 if crashed else 0
+
+
+def _state_line(wake: dict[str, Any]) -> str:
+    if "error" in wake:
+        return f"cross-CPU wake-up not measured ({wake['error']})"
+    across, same = wake["across_cpus"]["round_trip_us"], wake["same_cpu"]["round_trip_us"]
+    return (f"cross-CPU wake-up {across:.0f} us against {same:.0f} us on one CPU ({across / same:.1f}x; "
+            f"1.4x on a quiet VM, 13x on a busy one)")
+
+
+def _section_child(a: argparse.Namespace, work: Path) -> int:
+    """Run one section (the parent bounds it) and write its result and table rows to ``a.out``."""
+    from rpr_sim.tools.scenario import load_scenario
+
+    name = a.section_child
+    sc = load_scenario(SCENARIO)
+    repeats, realtime_s, scaling_s = a.repeats, 30.0, 1.0
+    series_runs, series_s = a.realtime_series, a.realtime_series_seconds
+    if a.quick:
+        sc = scenario_copy(sc, work, "quick", duration=2.0)
+        repeats, realtime_s, scaling_s = 1, 5.0, 0.5
+        series_runs, series_s = min(series_runs, 2), min(series_s, 5.0)
+    table = Table()
+    runners = {
+        "core": lambda: core_section(sc, work / "core", table, repeats),
+        "graph": lambda: graph_section(sc, work / "graph", table, a.profile_seconds,
+                                       work / "core" / "core_bag_0"),
+        "realtime": lambda: realtime_section(sc, work, table, realtime_s, series_runs, series_s),
+        "model": lambda: model_section(sc, table),
+        "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
+        "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
+        "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
+        "figures": lambda: figures_section(work / "figures", table, a.quick),
+    }
+    (work / name).mkdir(parents=True, exist_ok=True)
+    try:
+        part: dict[str, Any] = {"result": runners[name]()}
+        code = 0
+    except Exception as exc:
+        part = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+        code = 1
+    part["rows"] = table.rows
+    tmp = a.out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(part, indent=1, default=_json_default) + "\n")
+    tmp.replace(a.out)
+    return code
 
 
 def _json_default(x: Any) -> Any:

@@ -70,13 +70,12 @@ def _figure_scenarios(config: Path) -> list[tuple[float, str]]:
     return sorted(out)
 
 
-def run_all(workdir: Path, subset: int = SUBSET, jobs=(1, 2), timeout: float = 600.0) -> dict[str, Any]:
-    """Time ``rpr-run --all --jobs J`` on the ``subset`` shortest figure scenarios."""
+def subset_config_env(workdir: Path, names: list[str]) -> dict[str, str]:
+    """An environment whose RPR_ARM_CONFIG is a copy of config/ with only the scenarios ``names`` (the
+    rest linked), so that ``rpr-run --all`` runs just those."""
     from rpr_sim.model.config import config_dir
 
     config = config_dir()
-    figures = _figure_scenarios(config)
-    chosen = figures[:subset] if subset else figures
     cfg = workdir / "config"
     if cfg.exists():
         shutil.rmtree(cfg)
@@ -84,10 +83,20 @@ def run_all(workdir: Path, subset: int = SUBSET, jobs=(1, 2), timeout: float = 6
     for entry in config.iterdir():
         if entry.name != "scenarios":
             (cfg / entry.name).symlink_to(entry.resolve())
-    for _, name in chosen:
+    for name in names:
         shutil.copy(config / "scenarios" / f"{name}.yaml", cfg / "scenarios" / f"{name}.yaml")
+    return dict(os.environ, RPR_ARM_CONFIG=str(cfg))
+
+
+def run_all(workdir: Path, subset: int = SUBSET, jobs=(1, 2), timeout: float = 600.0) -> dict[str, Any]:
+    """Time ``rpr-run --all --jobs J`` on the ``subset`` shortest figure scenarios."""
+    from rpr_sim.model.config import config_dir
+
+    config = config_dir()
+    figures = _figure_scenarios(config)
+    chosen = figures[:subset] if subset else figures
+    env = subset_config_env(workdir, [n for _, n in chosen])
     exe = Path(sys.executable).parent / "rpr-run"
-    env = dict(os.environ, RPR_ARM_CONFIG=str(cfg))
     out: dict[str, Any] = {"scenarios": [n for _, n in chosen], "sim_s": sum(d for d, _ in chosen),
                            "all_figure_scenarios": len(figures), "all_sim_s": sum(d for d, _ in figures),
                            "subset": bool(subset) and len(chosen) < len(figures), "runs": {}}

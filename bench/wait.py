@@ -2,8 +2,8 @@
 
 Each run is the whole command, as a user types it (``rpr-run <scenario> --out ...`` on the node graph,
 then with ``--in-process``, then ``rpr-report`` of the graph's bag), started through its entry point in a
-new session and bounded: past ``timeout`` its whole process group is killed (SIGTERM, then SIGKILL) and
-the run counts as failed, with the reason. The phases come from each run's run.json
+new session and bounded (bench.bounded): past ``timeout`` it and everything it started are killed
+(SIGTERM, then SIGKILL) and the run counts as failed, with the reason. The phases come from each run's run.json
 (rpr_sim.tools.phases); the medians are over the runs, interleaved graph / in-process / report.
 
 Reading the bag into arrays (what the report does, rpr_interfaces.columns) is measured side by side with
@@ -13,15 +13,13 @@ rosbags deserialising the same topics' messages, alternating, the median of each
 from __future__ import annotations
 
 import json
-import os
-import signal
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from bench.bounded import timed
 from rpr_interfaces import topics as T
 
 #: what the report reads (rpr_sim.tools.report.load_run)
@@ -31,29 +29,6 @@ REPORT_TOPICS = (T.JOINT_STATES, T.EE_POSE, T.JOINT_REFERENCE, T.CARTESIAN_REFER
 
 def _bin(exe: str) -> str:
     return str(Path(sys.executable).with_name(exe))
-
-
-def timed(cmd: list[str], timeout: float, log: Path) -> dict[str, Any]:
-    """Run one command in its own session; wall time, exit code, and why it failed (if it did)."""
-    t0 = time.monotonic()
-    with open(log, "w") as out:
-        p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-        try:
-            code = p.wait(timeout)
-            why = None if code == 0 else f"exit {code} (see {log})"
-        except subprocess.TimeoutExpired:
-            for sig, wait in ((signal.SIGTERM, 20.0), (signal.SIGKILL, 10.0)):
-                try:
-                    os.killpg(p.pid, sig)
-                except ProcessLookupError:
-                    break
-                try:
-                    p.wait(wait)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
-            code, why = None, f"hung: killed after {timeout:g} s (see {log})"
-    return {"cmd": cmd, "wall_s": time.monotonic() - t0, "exit_code": code, "failed": why}
 
 
 def read_side_by_side(bag: Path, repeats: int) -> dict[str, Any]:

@@ -812,7 +812,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
 def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto",
             names: Sequence[str] | None = None) -> int:
     """Run every scenario that reproduces a report figure (or ``names``), then print a table of their
-    runs with where their time went, and the totals."""
+    runs with where their time went, and the totals; the same in ``out/all.json``."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -855,6 +855,12 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
             print(f"| {n} | {fig} | - | - | - | - | - | - | - | FAILED: {failed[n]} |")
     wall = time.monotonic() - t0
     busy = sum(totals[k] for k in ("start", "stepping", "stop", "report"))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "all.json").write_text(json.dumps({
+        "scenarios": {n: {"phases": results[n].get("phases", {}), "sim_time": results[n]["sim_time"],
+                          "wall_time": results[n]["wall_time"], "mode": results[n]["mode"]} for n in results},
+        "failed": failed, "jobs": jobs, "in_process": in_process, "wall_s": wall, "totals": totals},
+        indent=2) + "\n")
     print(f"\nrpr-run --all: {len(results)} of {len(names)} scenarios, {totals['sim']:.1f} s of sim time in "
           f"{wall:.1f} s ({wall / totals['sim']:.2f}x the sim time, {jobs} job{'s' if jobs > 1 else ''}); "
           f"the runs' phases add up to start {totals['start']:.1f} s, stepping {totals['stepping']:.1f} s "
