@@ -3,6 +3,7 @@ command (sim time, wall time, each phase and stepping's share), in-process and o
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -29,3 +30,8 @@ def test_the_table_has_each_runs_phases_and_the_totals(tmp_path, capsys, in_proc
     sim, wall = float(total[1]), float(total[2])
     assert sim > 0 and wall > 0 and float(total[3]) == pytest.approx(wall / sim, abs=0.01)
     assert sum(float(total[i]) for i in (4, 5, 7, 8)) <= wall + 0.5  # the phases are inside the command
+    summary = json.loads((tmp_path / "all.json").read_text())  # what make bench's section 8 reads
+    assert sorted(summary["scenarios"]) == sorted(NAMES) and summary["failed"] == {}
+    assert summary["in_process"] is in_process and summary["totals"]["sim"] == pytest.approx(sim, abs=0.05)
+    for name, r in summary["scenarios"].items():
+        assert r["phases"]["stepping"] > 0.0 and r["sim_time"] > 0.0, name
