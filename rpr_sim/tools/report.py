@@ -317,70 +317,112 @@ def _min_span(ax, values: np.ndarray, span: float) -> None:
 
 
 def preload_figures() -> None:
-    """Import what draw_figures needs (matplotlib, about half a second): rpr-run calls it in a thread
-    while the graph steps, so that the report does not wait for it."""
+    """Import what the figures need (matplotlib, about half a second): each FigurePool worker does it
+    as it starts, while the caller is still stepping or reading the bag."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot
 
 
-def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
-                 note: str = "") -> list[Path]:
-    import matplotlib
+def _save(fig, out: Path, name: str) -> Path:
+    import matplotlib.pyplot as plt
 
-    matplotlib.use("Agg")
+    p = out / name
+    fig.savefig(p, dpi=150)
+    plt.close(fig)
+    return p
+
+
+def _tracking(d: RunData, out: Path, title: str, note: str, actual, ref, labels, units, name, what,
+              extra=None) -> Path:
+    import matplotlib.pyplot as plt
+
+    n = len(labels)
+    fig, axes = plt.subplots(n, 2, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
+    for i in range(n):
+        ax = axes[i, 0]
+        if ref is not None:
+            ax.plot(d.t, ref[:, i], "--", color="C1", label="reference")
+        if extra is not None:
+            ax.plot(d.t, extra[1][:, i], ":", color="C2", label=extra[0])
+        ax.plot(d.t, actual[:, i], color="C0", label="actual")
+        ax.set_ylabel(f"{labels[i]} [{units[i]}]")
+        ax.grid(alpha=0.3)
+        _min_span(ax, actual[:, i], 1e-3)
+        ax2 = axes[i, 1]
+        if ref is not None:
+            ax2.plot(d.t, ref[:, i] - actual[:, i], color="C3")
+            _min_span(ax2, ref[:, i] - actual[:, i], 1e-6)
+        ax2.set_ylabel(f"error {labels[i]} [{units[i]}]")
+        ax2.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[0, 0].set_title(f"{what}: reference and actual")
+    axes[0, 1].set_title(f"{what}: error = reference - actual")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(title)
+    if note:
+        import textwrap
+
+        fig.tight_layout(rect=(0, 0.07, 1, 1))
+        fig.text(0.01, 0.01, textwrap.fill(note, 170), fontsize=7.5, va="bottom", wrap=True)
+    else:
+        fig.tight_layout()
+    return _save(fig, out, name)
+
+
+def _controller_groups(d: RunData) -> list[tuple[str, list[int]]]:
+    """The /controller/state figure's panels: labels grouped by what they are, the estimates left out."""
+    suffixes = {*d.joint_names, "x", "y", "z", "fx", "fy", "fz"}
+    groups: dict[str, list[int]] = {}
+    for i, lab in enumerate(d.controller.labels):
+        groups.setdefault(_label_group(lab, suffixes), []).append(i)
+    groups.pop("theta", None)  # the estimates get their own figure
+    return list(groups.items())[:10]
+
+
+def _theta_indices(d: RunData) -> list[int]:
+    return [i for i, lab in enumerate(d.controller.labels) if lab.startswith("theta_") and lab != "theta_error_norm"]
+
+
+def figure_names(d: RunData) -> list[str]:
+    """The figures a run's data makes, in the order draw_figures returns them."""
+    names = []
+    if d.joint_ref is not None:
+        names.append("joint_tracking.png")
+    if d.ee is not None and (d.cart_ref is not None or d.force_ref is not None):
+        names.append("cartesian_tracking.png")
+    if d.ee_wrench is not None and (np.nanmax(np.abs(d.ee_wrench)) > 0 or d.force_ref is not None):
+        names.append("forces.png")
+    if d.command is not None:
+        names.append("efforts.png")
+    if d.controller is not None and d.controller.labels:
+        if _controller_groups(d):
+            names.append("controller_state.png")
+        if _theta_indices(d):
+            names.append("parameters.png")
+    return names
+
+
+def draw_figure(name: str, d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
+                note: str = "") -> Path:
+    """One of figure_names(d), written to out/name."""
+    preload_figures()
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
-
-    def tracking(actual, ref, labels, units, name, what, extra=None):
-        n = len(labels)
-        fig, axes = plt.subplots(n, 2, figsize=(11, 2.4 * n + 0.6), sharex=True, squeeze=False)
-        for i in range(n):
-            ax = axes[i, 0]
-            if ref is not None:
-                ax.plot(d.t, ref[:, i], "--", color="C1", label="reference")
-            if extra is not None:
-                ax.plot(d.t, extra[1][:, i], ":", color="C2", label=extra[0])
-            ax.plot(d.t, actual[:, i], color="C0", label="actual")
-            ax.set_ylabel(f"{labels[i]} [{units[i]}]")
-            ax.grid(alpha=0.3)
-            _min_span(ax, actual[:, i], 1e-3)
-            ax2 = axes[i, 1]
-            if ref is not None:
-                ax2.plot(d.t, ref[:, i] - actual[:, i], color="C3")
-                _min_span(ax2, ref[:, i] - actual[:, i], 1e-6)
-            ax2.set_ylabel(f"error {labels[i]} [{units[i]}]")
-            ax2.grid(alpha=0.3)
-        axes[0, 0].legend(loc="best", fontsize=8)
-        axes[0, 0].set_title(f"{what}: reference and actual")
-        axes[0, 1].set_title(f"{what}: error = reference - actual")
-        for ax in axes[-1]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(title)
-        if note:
-            import textwrap
-
-            fig.tight_layout(rect=(0, 0.07, 1, 1))
-            fig.text(0.01, 0.01, textwrap.fill(note, 170), fontsize=7.5, va="bottom", wrap=True)
-        else:
-            fig.tight_layout()
-        p = out / name
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
-        paths.append(p)
-
-    if d.joint_ref is not None:
-        tracking(d.q, d.joint_ref, d.joint_names, _units(d.joint_names), "joint_tracking.png", "joint space")
-    x_t = None
-    if d.controller is not None and all(f"x_t_{a}" in d.controller.labels for a in "xyz"):
-        idx = [d.controller.labels.index(f"x_t_{a}") for a in "xyz"]
-        x_t = ("compliant frame x_t", d.controller.values[:, idx])
-    if d.ee is not None and (d.cart_ref is not None or d.force_ref is not None):
-        tracking(d.ee, d.cart_ref, ["x", "y", "z"], ["m"] * 3, "cartesian_tracking.png", "operational space", x_t)
-    if d.ee_wrench is not None and (np.nanmax(np.abs(d.ee_wrench)) > 0 or d.force_ref is not None):
+    if name == "joint_tracking.png":
+        return _tracking(d, out, title, note, d.q, d.joint_ref, d.joint_names, _units(d.joint_names), name,
+                         "joint space")
+    if name == "cartesian_tracking.png":
+        x_t = None
+        if d.controller is not None and all(f"x_t_{a}" in d.controller.labels for a in "xyz"):
+            idx = [d.controller.labels.index(f"x_t_{a}") for a in "xyz"]
+            x_t = ("compliant frame x_t", d.controller.values[:, idx])
+        return _tracking(d, out, title, note, d.ee, d.cart_ref, ["x", "y", "z"], ["m"] * 3, name,
+                         "operational space", x_t)
+    if name == "forces.png":
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for i, a in enumerate("xyz"):
             ax = axes[i]
@@ -396,11 +438,8 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         axes[-1].set_xlabel("t [s]")
         fig.suptitle(f"{title}: forces")
         fig.tight_layout()
-        p = out / "forces.png"
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
-        paths.append(p)
-    if d.command is not None:
+        return _save(fig, out, name)
+    if name == "efforts.png":
         fig, ax = plt.subplots(figsize=(9, 3.2))
         for i, n in enumerate(d.joint_names):
             ax.plot(d.t, d.command[:, i], label=f"{n} [{'N' if '2' in n else 'N m'}]")
@@ -410,70 +449,99 @@ def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, f
         ax.legend(fontsize=8)
         ax.set_title(f"{title}: /effort_command")
         fig.tight_layout()
-        p = out / "efforts.png"
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
-        paths.append(p)
-    if d.controller is not None and d.controller.labels:
-        labels = d.controller.labels
-        suffixes = {*d.joint_names, "x", "y", "z", "fx", "fy", "fz"}
-        groups: dict[str, list[int]] = {}
-        for i, lab in enumerate(labels):
-            groups.setdefault(_label_group(lab, suffixes), []).append(i)
-        groups.pop("theta", None)  # the estimates get their own figure
-        g = list(groups.items())[:10]
-        if g:
-            fig, axes = plt.subplots(len(g), 1, figsize=(9, 1.9 * len(g) + 0.6), sharex=True, squeeze=False)
-            for ax, (key, idx) in zip(axes[:, 0], g, strict=False):
-                for i in idx:
-                    ax.plot(d.controller.t, d.controller.values[:, i], label=labels[i])
-                ax.set_ylabel(key, fontsize=8)
-                ax.grid(alpha=0.3)
-                ax.legend(fontsize=6, ncol=3, loc="best")
-            axes[-1, 0].set_xlabel("t [s]")
-            fig.suptitle(f"{title}: /controller/state")
-            fig.tight_layout()
-            p = out / "controller_state.png"
-            fig.savefig(p, dpi=150)
-            plt.close(fig)
-            paths.append(p)
-        theta = [i for i, lab in enumerate(labels) if lab.startswith("theta_") and lab != "theta_error_norm"]
-        if theta:
-            norm = labels.index("theta_error_norm") if "theta_error_norm" in labels else None
-            fig, axes = plt.subplots(2 if norm is not None else 1, 1, figsize=(9, 6), sharex=True, squeeze=False)
-            ax = axes[0, 0]
-            true = true_parameters or {}
-            if len(theta) <= 6:
-                shown = theta
-            else:  # the arm's 33: the ones whose true value is not zero, largest first, at most 8
-                shown = sorted((i for i in theta if abs(true.get(labels[i][6:], 0.0)) > 1e-9),
-                               key=lambda i: -abs(true.get(labels[i][6:], 0.0)))[:8]
-            for c, i in enumerate(shown):
-                name = labels[i][6:]
-                ax.plot(d.controller.t, d.controller.values[:, i], color=f"C{c}", label=f"θ̂ {name}")
-                if name in true:
-                    ax.axhline(true[name], color=f"C{c}", ls="--", lw=1, label=f"true {name} = {true[name]:.4g}")
-            ax.set_ylabel("parameter estimates θ̂")
+        return _save(fig, out, name)
+    if name == "controller_state.png":
+        labels, g = d.controller.labels, _controller_groups(d)
+        fig, axes = plt.subplots(len(g), 1, figsize=(9, 1.9 * len(g) + 0.6), sharex=True, squeeze=False)
+        for ax, (key, idx) in zip(axes[:, 0], g, strict=False):
+            for i in idx:
+                ax.plot(d.controller.t, d.controller.values[:, i], label=labels[i])
+            ax.set_ylabel(key, fontsize=8)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=6, ncol=2, loc="best")
-            if norm is not None:
-                axes[1, 0].plot(d.controller.t, d.controller.values[:, norm], color="k")
-                axes[1, 0].set_ylabel("‖θ̂ − θ‖")
-                axes[1, 0].grid(alpha=0.3)
-            axes[-1, 0].set_xlabel("t [s]")
-            fig.suptitle(f"{title}: parameter estimates (dashed: the plant's true values)")
-            fig.tight_layout()
-            p = out / "parameters.png"
-            fig.savefig(p, dpi=150)
-            plt.close(fig)
-            paths.append(p)
-    return paths
+            ax.legend(fontsize=6, ncol=3, loc="best")
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.suptitle(f"{title}: /controller/state")
+        fig.tight_layout()
+        return _save(fig, out, name)
+    if name == "parameters.png":
+        labels, theta = d.controller.labels, _theta_indices(d)
+        norm = labels.index("theta_error_norm") if "theta_error_norm" in labels else None
+        fig, axes = plt.subplots(2 if norm is not None else 1, 1, figsize=(9, 6), sharex=True, squeeze=False)
+        ax = axes[0, 0]
+        true = true_parameters or {}
+        if len(theta) <= 6:
+            shown = theta
+        else:  # the arm's 33: the ones whose true value is not zero, largest first, at most 8
+            shown = sorted((i for i in theta if abs(true.get(labels[i][6:], 0.0)) > 1e-9),
+                           key=lambda i: -abs(true.get(labels[i][6:], 0.0)))[:8]
+        for c, i in enumerate(shown):
+            key = labels[i][6:]
+            ax.plot(d.controller.t, d.controller.values[:, i], color=f"C{c}", label=f"θ̂ {key}")
+            if key in true:
+                ax.axhline(true[key], color=f"C{c}", ls="--", lw=1, label=f"true {key} = {true[key]:.4g}")
+        ax.set_ylabel("parameter estimates θ̂")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=2, loc="best")
+        if norm is not None:
+            axes[1, 0].plot(d.controller.t, d.controller.values[:, norm], color="k")
+            axes[1, 0].set_ylabel("‖θ̂ − θ‖")
+            axes[1, 0].grid(alpha=0.3)
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.suptitle(f"{title}: parameter estimates (dashed: the plant's true values)")
+        fig.tight_layout()
+        return _save(fig, out, name)
+    raise ValueError(f"unknown figure {name!r} (known: {', '.join(figure_names(d))})")
+
+
+#: processes a FigurePool draws in: the figures are independent, and the machines this runs on have 2 cores
+FIGURE_WORKERS = 2
+
+
+class FigurePool:
+    """Worker processes that draw a run's figures in parallel, one figure a task.
+
+    Made early (rpr-report: before it reads the bag; rpr-run: once the run steps), each worker imports
+    matplotlib while the caller does other work, so that neither the import nor the drawing is on the
+    critical path alone. Spawned, not forked: a fork of a process that has used rclpy can deadlock. A
+    figure that fails raises here, as it would drawn in-process."""
+
+    def __init__(self, workers: int = FIGURE_WORKERS):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._pool = ProcessPoolExecutor(max(1, workers), mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=preload_figures)
+        for _ in range(max(1, workers)):  # each submit while none is idle starts one more worker
+            self._pool.submit(int)
+
+    def draw(self, d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
+             note: str = "") -> list[Path]:
+        futures = [self._pool.submit(draw_figure, n, d, out, title, true_parameters, note) for n in figure_names(d)]
+        return [f.result() for f in futures]
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> FigurePool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
+                 note: str = "", pool: FigurePool | None = None) -> list[Path]:
+    """Every figure of figure_names(d): in ``pool``'s workers when one is given, else here, one by one."""
+    if pool is not None:
+        return pool.draw(d, out, title, true_parameters, note)
+    return [draw_figure(n, d, out, title, true_parameters, note) for n in figure_names(d)]
 
 
 def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None = None,
-                 figures: bool = True, phases=None) -> dict[str, Any]:
+                 figures: bool = True, phases=None, pool: FigurePool | None = None) -> dict[str, Any]:
     """metrics.json, the figures and summary.md of a bag. With ``phases`` (rpr_sim.tools.phases.Phases of
-    the run), summary.md says where the run's time went, this report included."""
+    the run), summary.md says where the run's time went, this report included. ``pool``: draw the
+    figures in its workers."""
     t0 = time.monotonic()
     d = load_run(bag_dir)
     t_read = time.monotonic()
@@ -499,7 +567,7 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         true = dict(zip(robot.parameter_names(), robot.parameters().tolist(), strict=True))
     title = name + (f" (report figure {sc.figure})" if sc and sc.figure else "")
     t_metrics = time.monotonic()
-    paths = draw_figures(d, out / "figures", title, true, sc.figure_note if sc else "") if figures else []
+    paths = draw_figures(d, out / "figures", title, true, sc.figure_note if sc else "", pool) if figures else []
     lines = [f"# {name}", ""]
     if sc is not None:
         lines += [sc.description, "", f"- scheme: `{sc.scheme}`, robot: `{sc.robot}`, duration {sc.duration:g} s, "
@@ -588,7 +656,8 @@ def _main(argv: Sequence[str] | None) -> int:
         sc = load_scenario(a.scenario)
     out = a.out or a.bag.parent
     out.mkdir(parents=True, exist_ok=True)
-    metrics = write_report(a.bag, out, sc)
+    with FigurePool() as pool:  # its workers import matplotlib while this process reads the bag
+        metrics = write_report(a.bag, out, sc, pool=pool)
     print("\n".join(format_parameter_changes(metrics["parameter_changes"])))
     print(f"figures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}")
     return EXIT_OK
