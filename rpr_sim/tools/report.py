@@ -11,6 +11,7 @@ output, summary.md and metrics.json's ``parameter_changes``.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -509,9 +510,10 @@ class FigurePool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        self._pool = ProcessPoolExecutor(max(1, workers), mp_context=multiprocessing.get_context("spawn"),
+        self.workers = max(1, workers)
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                          initializer=preload_figures)
-        for _ in range(max(1, workers)):  # each submit while none is idle starts one more worker
+        for _ in range(self.workers):  # each submit while none is idle starts one more worker
             self._pool.submit(int)
 
     def draw(self, d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
@@ -527,6 +529,24 @@ class FigurePool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def figure_workers() -> int:
+    """How many FigurePool workers pay off here: FIGURE_WORKERS when the machine has a core to spare
+    (at least 2 CPUs and a 1-minute load average below CPUs - 0.5), else 0 (draw in-process). On a busy
+    machine the workers' own start (each imports matplotlib) costs more than drawing in parallel saves."""
+    cpus = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float(cpus)
+    return FIGURE_WORKERS if cpus >= 2 and load < cpus - 0.5 else 0
+
+
+def figure_pool(workers: int | None = None) -> FigurePool | None:
+    """A FigurePool of ``workers`` (None: figure_workers()), or None for none."""
+    n = figure_workers() if workers is None else workers
+    return FigurePool(n) if n > 0 else None
 
 
 def draw_figures(d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
@@ -598,6 +618,9 @@ def write_report(bag_dir: Path, out: Path, sc=None, info: dict[str, Any] | None 
         phases.detail("report.figures", now - t_metrics)
         phases.mark("reported", now)  # summary.md's own writing is the rest
         lines += ["## where the time went", "", *markdown_table(phases.as_dict()), ""]
+    if paths:
+        lines += [f"{len(paths)} figures, drawn " + (f"by {pool.workers} worker processes (FigurePool)" if pool
+                                                    else "in this process") + ":", ""]
     lines += [f"![{p.stem}](figures/{p.name})" for p in paths]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return metrics
@@ -656,8 +679,12 @@ def _main(argv: Sequence[str] | None) -> int:
         sc = load_scenario(a.scenario)
     out = a.out or a.bag.parent
     out.mkdir(parents=True, exist_ok=True)
-    with FigurePool() as pool:  # its workers import matplotlib while this process reads the bag
+    pool = figure_pool()  # its workers import matplotlib while this process reads the bag
+    try:
         metrics = write_report(a.bag, out, sc, pool=pool)
+    finally:
+        if pool is not None:
+            pool.close()
     print("\n".join(format_parameter_changes(metrics["parameter_changes"])))
     print(f"figures: {out / 'figures'}\nmetrics: {out / 'metrics.json'}")
     return EXIT_OK

@@ -755,9 +755,11 @@ def foreign_messages(in_bag: dict[str, int], summaries: dict[str, Any]) -> dict[
 
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
-                 placement: str = "auto", multi_host: bool = False, phases: Phases | None = None) -> dict[str, Any]:
+                 placement: str = "auto", multi_host: bool = False, phases: Phases | None = None,
+                 figure_workers: int | None = None) -> dict[str, Any]:
     """Run one scenario, then its report. ``phases`` (default: from now) gets every mark; run.json and
-    summary.md say where the time went (rpr_sim.tools.phases)."""
+    summary.md say where the time went (rpr_sim.tools.phases). ``figure_workers``: the report's
+    FigurePool size (None: report.figure_workers(), 0: draw in this process)."""
     from rpr_sim.tools.scenario import load_scenario
 
     phases = Phases(time.monotonic()) if phases is None else phases
@@ -767,12 +769,37 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     if (out / "bag").exists():
         shutil.rmtree(out / "bag")
     out.mkdir(parents=True, exist_ok=True)
+    figures_at: dict[str, Any] = {}  # the FigurePool, started once the run steps (its workers import matplotlib)
+    once = threading.Lock()
+
+    def start_figures() -> None:  # in a thread once the run steps, and again before the report
+        from rpr_sim.tools.report import figure_pool, preload_figures
+
+        with once:
+            if "pool" not in figures_at:
+                figures_at["pool"] = figure_pool(figure_workers)
+                if figures_at["pool"] is None:  # no workers: matplotlib imported here, as the run steps
+                    preload_figures()
+
+    try:
+        return _run_and_report(sc, out, mode, in_process, phases, domain_id, record, quiet, figures, placement,
+                               multi_host, start_figures if record and figures else None, figures_at)
+    finally:
+        if figures_at.get("pool") is not None:
+            figures_at["pool"].close()
+
+
+def _run_and_report(sc, out: Path, mode: str, in_process: bool, phases: Phases, domain_id: int | None, record: bool,
+                    quiet: bool, figures: bool, placement: str, multi_host: bool,
+                    start_figures: Callable[[], None] | None, figures_at: dict[str, Any]) -> dict[str, Any]:
     if in_process:
         from rpr_sim.tools import core_loop
 
         if mode != "lockstep":
             raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
         progress = Progress(f"{sc.name} (in-process)", sc.steps, sc.period, quiet=quiet)
+        if start_figures is not None:
+            threading.Thread(target=start_figures, name="rpr-run-figures", daemon=True).start()
         try:
             res = core_loop.run(plan_of(sc, out, mode, record), out / "bag" if record else None,
                                 progress=None if quiet else (lambda k, n: progress.update(k)))
@@ -785,11 +812,8 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         phases.mark("stopped", res.loop_started + res.wall_time)  # the bag closed
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
-        preload = None
-        if record and figures:
-            from rpr_sim.tools.report import preload_figures as preload
         info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement,
-                         multi_host=multi_host, phases=phases, preload=preload)
+                         multi_host=multi_host, phases=phases, preload=start_figures)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
@@ -802,7 +826,9 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     elif record:
         from rpr_sim.tools import report
 
-        report.write_report(out / "bag", out, sc, info, figures=figures, phases=phases)
+        if start_figures is not None:  # when the run ended before it stepped, or the thread has not yet
+            start_figures()
+        report.write_report(out / "bag", out, sc, info, figures=figures, phases=phases, pool=figures_at.get("pool"))
     if record:
         phases.mark("reported")
         info["phases"] = phases.as_dict()
@@ -828,8 +854,9 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
                **{**bar_options(), "mininterval": 0.0})  # every scenario done shows
     # spawned, not forked: a fork of a process that has used rclpy (its DDS threads) deadlocks in rclpy.init
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,
-                               placement=placement if jobs <= 1 else "off"): n for n in names}
+        futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,  # with jobs, no figure workers
+                               placement=placement if jobs <= 1 else "off", figure_workers=None if jobs <= 1 else 0): n
+                   for n in names}
         for fut, n in futures.items():
             try:
                 results[n] = fut.result()

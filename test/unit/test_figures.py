@@ -1,0 +1,55 @@
+"""The report's figures: which a run's data makes, the same bytes drawn by a FigurePool's workers as in
+this process, when the workers pay off, and an unknown figure named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rpr_sim.tools import report
+from rpr_sim.tools.report import RunData, Series
+
+
+def _run_data(n: int = 400) -> RunData:
+    t = np.linspace(0.0, 1.0, n)
+    q = np.stack([np.sin(t), 0.1 * t, np.cos(t)], axis=1)
+    labels = ["error_joint1", "error_joint2", "error_joint3", "theta_m_1", "theta_error_norm"]
+    values = np.stack([np.sin(k * t) for k in range(1, len(labels) + 1)], axis=1)
+    return RunData(t=t, q=q, qd=np.gradient(q, axis=0), effort=q * 2.0, joint_names=["joint1", "joint2", "joint3"],
+                   joint_ref=q + 0.01, command=-q, ee=q[:, ::-1], cart_ref=q[:, ::-1] + 0.001,
+                   ee_wrench=np.hstack([q, 0 * q]), controller=Series(t=t, labels=labels, values=values))
+
+
+def test_a_run_with_every_topic_makes_every_figure_in_order():
+    assert report.figure_names(_run_data()) == ["joint_tracking.png", "cartesian_tracking.png", "forces.png",
+                                                "efforts.png", "controller_state.png", "parameters.png"]
+
+
+def test_a_run_without_references_or_a_controller_makes_only_the_efforts():
+    d = _run_data()
+    d.joint_ref = d.cart_ref = d.ee = d.ee_wrench = d.controller = None
+    assert report.figure_names(d) == ["efforts.png"]
+
+
+def test_the_pool_draws_the_same_bytes_as_this_process(tmp_path):
+    d = _run_data()
+    here = report.draw_figures(d, tmp_path / "here", "t", {"m_1": 0.5}, "a note")
+    with report.FigurePool(2) as pool:
+        there = report.draw_figures(d, tmp_path / "pool", "t", {"m_1": 0.5}, "a note", pool=pool)
+    assert [p.name for p in here] == [p.name for p in there] == report.figure_names(d)
+    for a, b in zip(here, there, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_an_unknown_figure_is_refused_with_the_known_ones(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown figure 'nope.png' \(known: joint_tracking.png, "):
+        report.draw_figure("nope.png", _run_data(), tmp_path, "t")
+
+
+@pytest.mark.parametrize(("cpus", "load", "workers"), [(2, 0.2, report.FIGURE_WORKERS), (2, 1.6, 0), (1, 0.0, 0),
+                                                       (8, 6.0, report.FIGURE_WORKERS)])
+def test_workers_only_when_the_machine_has_a_core_to_spare(monkeypatch, cpus, load, workers):
+    monkeypatch.setattr(report.os, "cpu_count", lambda: cpus)
+    monkeypatch.setattr(report.os, "getloadavg", lambda: (load, load, load))
+    assert report.figure_workers() == workers
+    assert report.figure_pool(0) is None  # 0: draw in this process
