@@ -29,6 +29,20 @@ class UnsupportedVersion(RuntimeError):
 
 
 def installed_version(package: str) -> str | None:
+    """From the ``<distribution>-<version>.dist-info`` next to the package (one directory listing: about
+    1 ms, where importlib.metadata's search of every sys.path entry takes 30-180 ms, at every node's
+    start); importlib.metadata when there is none there (an egg, an unusual layout)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.find_spec(package)
+    if spec is not None and spec.origin:
+        site = Path(spec.origin).resolve().parents[1]
+        for dist in _DISTRIBUTIONS[package]:
+            norm = dist.replace("-", "_").lower()
+            found = sorted(p.name[len(norm) + 1:-len(".dist-info")] for p in site.glob(f"{norm}-*.dist-info"))
+            if len(found) == 1:
+                return found[0]
     for dist in _DISTRIBUTIONS[package]:
         try:
             return metadata.version(dist)

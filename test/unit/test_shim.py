@@ -66,3 +66,23 @@ def test_the_dynamic_encoder_comes_through_the_shim():
     enc = serialize("std_msgs/msg/String", "string data")["std_msgs/msg/String"]
     dec = generate("std_msgs/msg/String", "string data")["std_msgs/msg/String"]
     assert dec(enc({"data": "hi"})).data == "hi"
+
+
+def test_the_installed_version_from_the_dist_info_is_importlib_metadatas():
+    from importlib import metadata
+
+    assert shim.installed_version("rclpy") == metadata.version("ros-jazzy-rclpy")
+    assert shim.installed_version("mcap_ros2") == metadata.version("mcap-ros2-support")
+
+
+def test_without_a_dist_info_beside_the_package_importlib_metadata_answers(monkeypatch, tmp_path):
+    import importlib.machinery
+    import importlib.util
+    from importlib import metadata
+
+    fake = tmp_path / "site" / "rclpy" / "__init__.py"
+    fake.parent.mkdir(parents=True)
+    fake.write_text("")
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: importlib.machinery.ModuleSpec(name, None,
+                                                                                                origin=str(fake)))
+    assert shim.installed_version("rclpy") == metadata.version("ros-jazzy-rclpy")
