@@ -24,7 +24,7 @@ PARENT_PID_ENV = "RPR_ARM_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "PARENT_PID_ENV", "STOP_SIGNALS",
-           "exit_code_of", "process_start", "signal_name", "stop_with_parent"]
+           "die_with", "exit_code_of", "process_start", "signal_name", "stop_with_parent"]
 
 
 def process_start() -> float:
@@ -50,10 +50,19 @@ def stop_with_parent(signum: int = signal.SIGTERM) -> bool | None:
     True once armed, False if that process is already gone (the caller should not start), None where
     nobody asked or the platform has no such call (elsewhere a node outlives a SIGKILLed runner)."""
     want = os.environ.get(PARENT_PID_ENV)
-    if not want or not sys.platform.startswith("linux"):
+    if not want:
+        return None
+    return die_with(int(want), signum)
+
+
+def die_with(parent_pid: int, signum: int = signal.SIGTERM) -> bool | None:
+    """Have the kernel send ``signum`` to this process when the thread that started it dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``; start it from a thread that lives as long as the process). True once
+    armed, False if ``parent_pid`` is no longer this process's parent, None off Linux."""
+    if not sys.platform.startswith("linux"):
         return None
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(_PR_SET_PDEATHSIG, int(signum), 0, 0, 0) != 0:
         err = ctypes.get_errno()
         raise OSError(err, f"prctl(PR_SET_PDEATHSIG): {os.strerror(err)}")
-    return os.getppid() == int(want)
+    return os.getppid() == parent_pid

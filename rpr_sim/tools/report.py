@@ -494,6 +494,19 @@ def draw_figure(name: str, d: RunData, out: Path, title: str, true_parameters: d
     raise ValueError(f"unknown figure {name!r} (known: {', '.join(figure_names(d))})")
 
 
+def _figure_worker(parent_pid: int) -> None:
+    """A FigurePool worker's start: it dies with the process that made it, even a SIGKILLed one (no worker
+    is ever left behind), leaves Ctrl-C to that process (which stops the pool), and imports matplotlib."""
+    import signal
+
+    from rpr_interfaces.process import die_with
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if die_with(parent_pid) is False:  # that process is already gone
+        os._exit(0)
+    preload_figures()
+
+
 #: processes a FigurePool draws in: the figures are independent, and the machines this runs on have 2 cores
 FIGURE_WORKERS = 2
 
@@ -504,7 +517,8 @@ class FigurePool:
     Made early (rpr-report: before it reads the bag; rpr-run: once the run steps), each worker imports
     matplotlib while the caller does other work, so that neither the import nor the drawing is on the
     critical path alone. Spawned, not forked: a fork of a process that has used rclpy can deadlock. A
-    figure that fails raises here, as it would drawn in-process."""
+    figure that fails raises here, as it would drawn in-process. Make it from the main thread: a worker
+    dies with the thread that started it (``die_with``)."""
 
     def __init__(self, workers: int = FIGURE_WORKERS):
         import multiprocessing
@@ -512,7 +526,7 @@ class FigurePool:
 
         self.workers = max(1, workers)
         self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=preload_figures)
+                                         initializer=_figure_worker, initargs=(os.getpid(),))
         for _ in range(self.workers):  # each submit while none is idle starts one more worker
             self._pool.submit(int)
 

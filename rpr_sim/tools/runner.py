@@ -515,8 +515,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
               multi_host: bool = False, phases: Phases | None = None,
               preload: Callable[[], None] | None = None) -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information; ``phases``
-    gets the marks first_step, done (the plant's) and stopped. ``preload`` runs in a thread once the
-    plant steps (the report's imports, while this process only waits)."""
+    gets the marks first_step, done (the plant's) and stopped. ``preload`` is called once the plant
+    steps, from this thread: it starts the report's figure workers (or a thread for its imports) and
+    returns at once."""
     phases = Phases(time.monotonic()) if phases is None else phases
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -597,7 +598,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         while True:
             ex.spin_once(timeout_sec=0.05)
             if preload is not None and status["step"] > 0:
-                threading.Thread(target=preload, name="rpr-run-preload", daemon=True).start()
+                preload()
                 preload = None
             if status["text"] == "done":
                 break
@@ -772,14 +773,14 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
     figures_at: dict[str, Any] = {}  # the FigurePool, started once the run steps (its workers import matplotlib)
     once = threading.Lock()
 
-    def start_figures() -> None:  # in a thread once the run steps, and again before the report
+    def start_figures() -> None:  # in the main thread once the run steps, and again before the report
         from rpr_sim.tools.report import figure_pool, preload_figures
 
         with once:
-            if "pool" not in figures_at:
+            if "pool" not in figures_at:  # a pool's workers die with the thread that starts them: this one
                 figures_at["pool"] = figure_pool(figure_workers)
-                if figures_at["pool"] is None:  # no workers: matplotlib imported here, as the run steps
-                    preload_figures()
+                if figures_at["pool"] is None:  # no workers: matplotlib imported in a thread, as the run steps
+                    threading.Thread(target=preload_figures, name="rpr-run-figures", daemon=True).start()
 
     try:
         return _run_and_report(sc, out, mode, in_process, phases, domain_id, record, quiet, figures, placement,
@@ -799,7 +800,7 @@ def _run_and_report(sc, out: Path, mode: str, in_process: bool, phases: Phases, 
             raise ConfigError("--in-process runs have no wall clock: use --mode lockstep", key="mode")
         progress = Progress(f"{sc.name} (in-process)", sc.steps, sc.period, quiet=quiet)
         if start_figures is not None:
-            threading.Thread(target=start_figures, name="rpr-run-figures", daemon=True).start()
+            start_figures()
         try:
             res = core_loop.run(plan_of(sc, out, mode, record), out / "bag" if record else None,
                                 progress=None if quiet else (lambda k, n: progress.update(k)))

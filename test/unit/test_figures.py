@@ -3,6 +3,10 @@ this process, when the workers pay off, and an unknown figure named."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
@@ -53,3 +57,34 @@ def test_workers_only_when_the_machine_has_a_core_to_spare(monkeypatch, cpus, lo
     monkeypatch.setattr(report.os, "getloadavg", lambda: (load, load, load))
     assert report.figure_workers() == workers
     assert report.figure_pool(0) is None  # 0: draw in this process
+
+
+def test_the_workers_die_with_a_sigkilled_parent(tmp_path):
+    """rpr-run SIGKILLed mid-run leaves no figure worker behind: each dies with the process that made it."""
+    pids = tmp_path / "pids"
+    code = ("import multiprocessing, os, signal, time\n"
+            "from rpr_sim.tools.report import FigurePool\n"
+            "pool = FigurePool(2)\n"
+            "deadline = time.monotonic() + 60\n"
+            "while len(multiprocessing.active_children()) < 2 and time.monotonic() < deadline:\n"
+            "    time.sleep(0.05)\n"
+            f"open({str(pids)!r}, 'w').write(' '.join(str(c.pid) for c in multiprocessing.active_children()))\n"
+            "os.kill(os.getpid(), signal.SIGKILL)\n")
+    subprocess.run([sys.executable, "-c", code], timeout=120, capture_output=True)
+    workers = [int(p) for p in pids.read_text().split()]
+    assert len(workers) >= 2
+    deadline = time.monotonic() + 10.0
+    left = workers
+    while left and time.monotonic() < deadline:
+        left = [p for p in workers if _alive(p)]
+        time.sleep(0.05)
+    assert not left, f"figure workers outlived their parent: {left}"
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie waits only for init to reap it)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
