@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from rpr_sim.model.config import ConfigError, Section, evaluate, load_yaml, resolve
 
-__all__ = ["RobotModel", "UnreachableError", "load_robot"]
+__all__ = ["Payload", "RobotModel", "UnreachableError", "load_robot"]
 
 
 #: rad (or m): the largest joint position an IK hint may hold
@@ -79,6 +79,19 @@ class RobotDescription:
     ik: str = "none"
     pendulum: dict[str, float] = field(default_factory=dict)
     description: str = ""
+    payload: Payload | None = None
+    base: str = ""  # the robot file this one extends (``base:``), validated on its own first
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid body fixed to the last link (a tool, a gripper, a load): its mass, its centre of mass in
+    the end-effector frame, and its rotational inertia about that centre, in end-effector axes."""
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    name: str = "payload"
 
 
 # --- parsing -----------------------------------------------------------------------------------
@@ -135,6 +148,55 @@ def _link_inertia(s: Section, mass: float, axis: np.ndarray, length: float) -> n
     return transverse * (np.eye(3) - P) + axial * P
 
 
+def _check_inertia(s: Section, key: str, inertia: np.ndarray) -> None:
+    """A physically valid rotational inertia about a COM: symmetric, positive definite, and its principal
+    moments satisfy the triangle inequalities I_a <= I_b + I_c (a body's mass is distributed in space)."""
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * max(1.0, float(np.max(np.abs(inertia))))):
+        raise s.error(key, f"expected a symmetric 3x3 inertia, got {inertia.tolist()}")
+    moments = np.linalg.eigvalsh(inertia)
+    if moments[0] <= 0:
+        raise s.error(key, f"expected a positive definite inertia, its principal moments are {moments.tolist()}")
+    if moments[2] > moments[0] + moments[1] + 1e-12 * moments[2]:
+        raise s.error(key, f"the principal moments {moments.tolist()} break the triangle inequality "
+                           "I_max <= I_a + I_b: no distribution of mass has them")
+
+
+def _parse_payload(s: Section) -> Payload:
+    """payload: {name, mass (kg), com (m, end-effector frame), inertia (kg m^2 about the COM, end-effector
+    axes: a scalar, a diagonal of 3 or a 3x3 list of lists)}."""
+    name = s.string("name", "payload")
+    mass = s.number("mass", min=0.0, exclusive_min=True)
+    com = np.array(s.vector("com", length=3))
+    inertia = np.array(s.matrix("inertia", shape=(3, 3)))
+    if not np.all(np.isfinite(inertia)):
+        raise s.error("inertia", f"expected finite numbers, got {inertia.tolist()}")
+    _check_inertia(s, "inertia", inertia)
+    s.done()
+    return Payload(mass=mass, com=com, inertia=0.5 * (inertia + inertia.T), name=name)
+
+
+def _with_base(data: dict, path: Path) -> tuple[dict, str]:
+    """``base: <robot>``: this file's keys over the base robot's (top level). The base is validated on its
+    own first, so an error in it names its file; a base has no base itself."""
+    if "base" not in data:
+        return data, ""
+    raw = data["base"]
+    if not isinstance(raw, str) or not raw:
+        raise ConfigError(f"expected a robot name or a path to a robot YAML, got {raw!r}", file=path, key="base")
+    try:
+        base_path = resolve(raw, "robots")
+        if base_path.resolve() == path.resolve():
+            raise ConfigError("a robot cannot be its own base", file=path, key="base")
+        base_data = load_yaml(base_path)
+        if "base" in base_data:
+            raise ConfigError(f"the base robot {base_path} has a base itself (one level only)", file=path,
+                              key="base")
+        RobotModel(parse_robot(base_path))  # its links too (they are read when the model is built)
+    except ConfigError as exc:
+        raise ConfigError(f"base: {exc}", file=path, key="base") from None
+    return {**base_data, **{k: v for k, v in data.items() if k != "base"}}, str(base_path)
+
+
 def _joint_vectors(j: Section, n: int) -> dict[str, np.ndarray]:
     out = {
         "lower": np.array(j.vector("position_lower", length=n)),
@@ -155,7 +217,8 @@ def _joint_vectors(j: Section, n: int) -> dict[str, np.ndarray]:
 def parse_robot(path: str | os.PathLike) -> RobotDescription:
     """Read and validate a robot YAML file. Raises ConfigError naming the file and the key."""
     path = Path(path)
-    s = Section(load_yaml(path), file=path)
+    data, base = _with_base(load_yaml(path), path)
+    s = Section(data, file=path)
     name = s.string("name")
     description = s.string("description", "")
     kind = s.string("type", "dh", choices=["dh", "pendulum"])
@@ -235,10 +298,12 @@ def parse_robot(path: str | os.PathLike) -> RobotDescription:
         missing = [k for k in ("l0", "l1", "l2", "l3") if k not in lengths]
         if missing:
             raise s.error("lengths", f"rpr_closed_form IK needs l0..l3; missing {', '.join(missing)}")
+    payload = _parse_payload(s.section("payload")) if s.has("payload") else None
     s.done()
     return RobotDescription(name=name, file=str(path), kind=kind, gravity=gravity,
                             joint_names=list(names_raw), coulomb_smoothing=coulomb_smoothing,
-                            lengths=lengths, dh=rows, links=links, ik=ik, description=description, **vec)
+                            lengths=lengths, dh=rows, links=links, ik=ik, description=description,
+                            payload=payload, base=base, **vec)
 
 
 # --- building the Pinocchio model ----------------------------------------------------------------
@@ -279,6 +344,9 @@ def _build_dh(desc: RobotDescription) -> tuple[pin.Model, list[pin.SE3]]:
         ls.done()
         model.appendBodyToJoint(jid, pin.Inertia(mass, com, inertia), pin.SE3.Identity())
         model.addFrame(pin.Frame(name, jid, 0, pin.SE3.Identity(), pin.FrameType.BODY))
+    if desc.payload is not None:  # fixed to the last body at the end effector: its inertia adds to that body's
+        p = desc.payload
+        model.appendBodyToJoint(model.njoints - 1, pin.Inertia(p.mass, p.com, p.inertia), ee_placement)
     model.addFrame(pin.Frame("ee", model.njoints - 1, 0, ee_placement, pin.FrameType.OP_FRAME))
     return model, placements
 
@@ -645,15 +713,28 @@ class RobotModel:
 
 
 _CACHE: dict[str, RobotDescription] = {}
+_BASE_MTIME: dict[str, int] = {}  # a cached robot with a base -> its base's mtime when it was read
 
 
 def load_robot(name_or_path: str | os.PathLike) -> RobotModel:
     """Load a robot by name (config/robots/<name>.yaml) or by path. Raises ConfigError."""
     path = resolve(name_or_path, "robots")
     key = f"{Path(path).resolve()}:{Path(path).stat().st_mtime_ns}"  # an edited file is read again
-    if key not in _CACHE:
-        _CACHE[key] = parse_robot(path)
-    return RobotModel(_CACHE[key])
+    desc = _CACHE.get(key)
+    if desc is not None and desc.base and _BASE_MTIME.get(key) != _mtime(desc.base):
+        desc = None  # its base was edited
+    if desc is None:
+        desc = _CACHE[key] = parse_robot(path)
+        if desc.base:
+            _BASE_MTIME[key] = _mtime(desc.base)
+    return RobotModel(desc)
+
+
+def _mtime(path: str) -> int:
+    try:
+        return Path(path).stat().st_mtime_ns
+    except OSError:
+        return -1
 
 
 __all__ += ["ConfigError", "parse_robot"]
