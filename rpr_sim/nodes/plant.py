@@ -42,6 +42,9 @@ from rpr_sim.nodes.common import (
 )
 from rpr_sim.world.integrate import DivergenceError
 from rpr_sim.world.plant import CommandError, Plant
+from rpr_sim.world.sensors import CARTESIAN as SENSOR_CARTESIAN
+from rpr_sim.world.sensors import MAX_SEED, SensorError, SensorSpec
+from rpr_sim.world.sensors import PER_JOINT as SENSOR_PER_JOINT
 
 PROG = "plant"
 STATE_TOPICS = (T.CLOCK, T.JOINT_STATES, T.EE_POSE, T.EE_TWIST, T.EE_WRENCH)  # one message each per step
@@ -70,6 +73,16 @@ PARAMS = (
     Param("lockstep_timeout", 10.0, "lockstep: fail if an input for the current step is missing this long (s)",
           min=0.01, max=3600.0),
     Param("diagnostics_every", 100, "publish /plant/diagnostics every this many steps", min=1),
+    # the sensors (rpr_sim.world.sensors): Gaussian noise and encoder rounding on what /joint_states and
+    # /ee_wrench report, never on the state; all zero (the default): the state as it is
+    Param("sensor_seed", 0, "seed of the sensor noise (one numpy PCG64 stream, 3n + 6 normals a step)",
+          min=0, max=MAX_SEED),
+    Param("sensor_position_std", [0.0], "noise on /joint_states position, per joint (rad or m; [x] = every joint)"),
+    Param("sensor_velocity_std", [0.0], "noise on /joint_states velocity, per joint (rad/s or m/s)"),
+    Param("sensor_effort_std", [0.0], "noise on /joint_states effort, per joint (N m or N)"),
+    Param("sensor_encoder_resolution", [0.0], "position rounded to this step per joint (rad or m; 0 = not rounded)"),
+    Param("sensor_force_std", [0.0], "noise on /ee_wrench force, per base axis (N; [x] = every axis)"),
+    Param("sensor_torque_std", [0.0], "noise on /ee_wrench torque, per base axis (N m)"),
 )
 #: lockstep: how long a state sent again for a newly ready node waits for every subscription to match
 RESEND_MATCH_WAIT_S = 1.0
@@ -107,10 +120,15 @@ class PlantNode(RprNode):
         if np.any(effort <= 0):
             raise ConfigError("parameter 'effort_limit': expected positive values", file="node plant")
         try:
+            sensors = SensorSpec.create(n, seed=v["sensor_seed"], **{
+                key: v[f"sensor_{key}"] for key in (*SENSOR_PER_JOINT, *SENSOR_CARTESIAN)})
+        except SensorError as exc:
+            raise ConfigError(f"parameter 'sensor_{exc.key}': {exc.message}", file="node plant") from None
+        try:
             self.plant = Plant(self.model, q0, qd0, dt=v["dt"], substeps=v["substeps"],
                                method=v["integrator"], effort_limit=effort,
                                max_contact_force=v["max_contact_force"],
-                               safe_damping=per_joint("safe_damping"))
+                               safe_damping=per_joint("safe_damping"), sensors=sensors)
         except ValueError as exc:
             raise ConfigError(str(exc), file="node plant") from None
         for note in self.plant.notes:

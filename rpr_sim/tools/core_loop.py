@@ -70,7 +70,7 @@ def build_world(source: Scenario | Plan) -> World:
     model = load_robot(plan.robot)
     plant = Plant(model, sc.q0, sc.qd0, dt=sc.dt, substeps=sc.substeps, method=sc.integrator,
                   effort_limit=np.array(sc.plant["effort_limit"]), max_contact_force=sc.plant["max_contact_force"],
-                  safe_damping=np.array(sc.plant["safe_damping"]))
+                  safe_damping=np.array(sc.plant["safe_damping"]), sensors=sc.sensors)
     # free space is no model, unless the environment runs as a node: then NoContact, as that node has
     contact = contact_from_config(sc.contact_section()) if plan.environment_node else None
     dims = {"joint": model.nq, "cartesian": 3, "force": 3}

@@ -182,12 +182,16 @@ def _params(role: str, sc: Scenario, mode: str, out: Path, expected: list[str], 
         return {"bag_dir": str(out / "bag"), "topics": subscribes, "use_sim_time": True, "robot": sc.robot,
                 "latched_topics": [t for t in subscribes if t in T.LATCHED_TOPICS] or [""],
                 "expected_counts_file": str(out / EXPECTED_COUNTS)}
-    return {"robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
-            "substeps": sc.substeps, "integrator": sc.integrator, "mode": mode, "duration": sc.duration,
-            "effort_limit": _floats(sc.plant["effort_limit"]), "watchdog_timeout": sc.plant["watchdog_timeout"],
-            "max_contact_force": sc.plant["max_contact_force"], "safe_damping": _floats(sc.plant["safe_damping"]),
-            "use_contact": sc.environment_node, "peers": peers, "use_sim_time": False,
-            "expected_subscribers": expected}
+    params = {"robot": sc.robot, "initial_q": _floats(sc.q0), "initial_qd": _floats(sc.qd0), "dt": sc.dt,
+              "substeps": sc.substeps, "integrator": sc.integrator, "mode": mode, "duration": sc.duration,
+              "effort_limit": _floats(sc.plant["effort_limit"]), "watchdog_timeout": sc.plant["watchdog_timeout"],
+              "max_contact_force": sc.plant["max_contact_force"], "safe_damping": _floats(sc.plant["safe_damping"]),
+              "use_contact": sc.environment_node, "peers": peers, "use_sim_time": False,
+              "expected_subscribers": expected}
+    if sc.sensors is not None:  # only then: the params files of a run without sensors stay as they were
+        params.update({f"sensor_{key}": value if key == "seed" else _floats(value)
+                       for key, value in sc.sensors.as_dict().items()})
+    return params
 
 
 def plan_of(sc: Scenario, out: Path | None = None, mode: str | None = None, record: bool = True) -> Plan:

@@ -13,6 +13,11 @@
     environment: {type: none}      # rpr_sim.world.contact types; node: true runs the environment node for none too
     controller: {scheme: joint_pd_gravity, robot: <optional controller-side robot>, params: {...}}
     metrics: {settle_tolerance: 0.01, steady_state_window: 1.0}
+    sensors: {preset: default, seed: 1}   # optional: noise and encoders on what the plant publishes
+                                   # (rpr_sim.world.sensors; absent: the plant publishes its state)
+
+The plant simulates ``robot``; the controller's law is given ``controller.robot`` (default: the same),
+e.g. a plant carrying a payload (rpr_payload) under a law that knows only rpr.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from rpr_sim.model.config import ConfigError, Section, config_dir, load_yaml, resolve
+from rpr_sim.world.sensors import SensorError, SensorSpec, sensors_from_config
 
 #: s of sim time: the references are validated every 10 ms of the run before it starts, so a duration
 #: must stay within what can be checked (3.6e5 samples; an hour at 1 kHz is 3.6e6 steps)
@@ -55,6 +61,7 @@ class Scenario:
     figure_note: str = ""
     raw: dict[str, Any] = field(default_factory=dict)
     environment_node: bool = False  # the environment runs as a node (for type none: answering zero wrenches)
+    sensors: SensorSpec | None = None  # what the plant's readings add to its state (None: it publishes its state)
 
     @property
     def period(self) -> float:
@@ -183,12 +190,20 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         if metrics["experiment"] not in EXPERIMENTS:
             raise ms.error("experiment", f"unknown experiment (known: {', '.join(sorted(EXPERIMENTS))})")
     ms.done()
+    sensors = None
+    if s.has("sensors"):
+        try:
+            sensors = sensors_from_config(s.section("sensors"), n)
+        except SensorError as exc:  # (the keys were checked already: this is the seed's range)
+            raise ConfigError(exc.message, file=path, key=f"sensors.{exc.key}") from None
+        if not sensors.enabled:
+            sensors = None  # every standard deviation and resolution zero: the state as it is
     s.done()
     return Scenario(name=name, file=str(path), description=description, robot=robot_name, duration=duration,
                     mode=mode, dt=dt, substeps=substeps, integrator=integrator, q0=q0, qd0=qd0, plant=plant,
                     references=references, environment=environment, scheme=scheme,
                     controller_robot=controller_robot, controller_params=params, metrics=metrics, figure=figure,
-                    figure_note=figure_note, raw=data, environment_node=node)
+                    figure_note=figure_note, raw=data, environment_node=node, sensors=sensors)
 
 
 def list_scenarios() -> list[tuple[str, str]]:

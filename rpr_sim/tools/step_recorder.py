@@ -113,7 +113,7 @@ class StepRecorder:
         outs = [r[0] for r in rows]
         t = np.array([o.t_ns for o in outs], dtype=np.int64)
         q = np.array([o.q for o in outs])
-        kinematics = [self.model.ee_transform_and_twist(o.q, o.qd) for o in outs]  # one pass for both
+        kinematics = [self.model.ee_transform_and_twist(o.true_q, o.true_qd) for o in outs]  # one pass for both
         poses = np.array([h for h, _ in kinematics])
         items: list[tuple[str, np.ndarray]] = [
             (T.CLOCK, W.clock_block(t)),

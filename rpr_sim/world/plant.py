@@ -14,6 +14,7 @@ import numpy as np
 from rpr_sim.model import RobotModel, within_limits
 from rpr_sim.model.rotations import quaternion_floats, quaternion_from_matrix
 from rpr_sim.world.integrate import DivergenceError, Integrator
+from rpr_sim.world.sensors import Sensors, SensorSpec
 
 
 @dataclass
@@ -61,12 +62,16 @@ class PlantOutputs:
     """Everything the plant publishes at step k. The end-effector pose and twist are computed when first
     read (a loop that records nothing and has no contact never needs them)."""
 
-    __slots__ = ("_model", "_pose", "_twist", "ee_wrench", "effort", "k", "q", "qd", "t_ns")
+    __slots__ = ("_model", "_pose", "_twist", "ee_wrench", "effort", "k", "q", "qd", "t_ns", "true_q", "true_qd")
 
     def __init__(self, model: RobotModel, k: int, t_ns: int, q: np.ndarray, qd: np.ndarray, effort: np.ndarray,
-                 ee_wrench: np.ndarray):
+                 ee_wrench: np.ndarray, true_q: np.ndarray | None = None, true_qd: np.ndarray | None = None):
         self._model = model
+        # q, qd, effort, ee_wrench: what /joint_states and /ee_wrench say (with sensors: the readings,
+        # rpr_sim.world.sensors); true_q, true_qd: the state, from which /ee_pose and /ee_twist come
         self.k, self.t_ns, self.q, self.qd = k, t_ns, q, qd
+        self.true_q = q if true_q is None else true_q
+        self.true_qd = qd if true_qd is None else true_qd
         self.effort = effort  # the torque applied over the last step (zero at k = 0)
         self.ee_wrench = ee_wrench  # h_e applied over the last step (the sensor; see rpr_interfaces.topics)
         self._pose: np.ndarray | None = None
@@ -74,7 +79,7 @@ class PlantOutputs:
 
     def _fk(self) -> np.ndarray:
         if self._pose is None:
-            self._pose = self._model.fk(self.q)
+            self._pose = self._model.fk(self.true_q)
         return self._pose
 
     @property
@@ -95,23 +100,27 @@ class PlantOutputs:
     def ee_twist(self) -> np.ndarray:
         """[v; ω], base axes."""
         if self._twist is None:
-            self._twist = self._model.ee_velocity(self.q, self.qd)
+            self._twist = self._model.ee_velocity(self.true_q, self.true_qd)
         return self._twist
 
     def ee_floats(self) -> tuple[list[float], tuple[float, float, float, float], list[float]]:
         """(ee_position, ee_quaternion, ee_twist) as Python floats, from one kinematics pass (the same
         bits as the three properties): what the plant node publishes every step."""
-        H, twist = self._model.ee_transform_and_twist(self.q, self.qd)
+        H, twist = self._model.ee_transform_and_twist(self.true_q, self.true_qd)
         rows = H.tolist()
         return [rows[0][3], rows[1][3], rows[2][3]], quaternion_floats(rows), twist.tolist()
 
 
 class Plant:
-    """The simulated arm. ``apply(tau, contact_wrench)`` advances one control period."""
+    """The simulated arm. ``apply(tau, contact_wrench)`` advances one control period.
+
+    With ``sensors`` (a SensorSpec that is enabled) ``outputs()`` holds each step's readings
+    (rpr_sim.world.sensors), measured once when the plant reaches the step; the state stays exact."""
 
     def __init__(self, model: RobotModel, q0: np.ndarray, qd0: np.ndarray, *, dt: float, substeps: int = 1,
                  method: str = "rk4", effort_limit: np.ndarray | None = None,
-                 max_contact_force: float = 1e4, safe_damping: np.ndarray | None = None):
+                 max_contact_force: float = 1e4, safe_damping: np.ndarray | None = None,
+                 sensors: SensorSpec | None = None):
         self.model = model
         n = model.nq
         self.q = np.array(q0, dtype=float).reshape(-1)
@@ -146,13 +155,26 @@ class Plant:
         self._limits = self.effort_limit.tolist()
         self._no_wrench = np.zeros(6)
         self._no_wrench.flags.writeable = False  # shared by every step without contact
+        if sensors is not None and sensors.n != n:
+            raise ValueError(f"sensors: expected {n} joints' values, got {sensors.n}")
+        self.sensors = Sensors(sensors) if sensors is not None and sensors.enabled else None
+        self._readings = self._measure()
 
     @property
     def t_ns(self) -> int:
         return self.k * self.period_ns
 
+    def _measure(self) -> tuple[np.ndarray, ...] | None:
+        """The sensors' readings of the current step (None without sensors)."""
+        if self.sensors is None:
+            return None
+        return self.sensors.measure(self.q, self.qd, self.effort, self.h_e)
+
     def outputs(self) -> PlantOutputs:
-        return PlantOutputs(self.model, self.k, self.t_ns, self.q, self.qd, self.effort, self.h_e)
+        if self._readings is None:
+            return PlantOutputs(self.model, self.k, self.t_ns, self.q, self.qd, self.effort, self.h_e)
+        q, qd, effort, wrench = self._readings
+        return PlantOutputs(self.model, self.k, self.t_ns, q, qd, effort, wrench, true_q=self.q, true_qd=self.qd)
 
     def check_command(self, tau: np.ndarray, names: list[str] | None = None) -> np.ndarray:
         """A valid torque vector, or CommandError (wrong size, wrong joint names, non-finite)."""
@@ -214,3 +236,4 @@ class Plant:
         self.h_e = h_e
         self.k += 1
         self.counters.steps = self.k
+        self._readings = self._measure()
