@@ -580,6 +580,13 @@ def model_section(sc, table: Table) -> dict[str, Any]:
     comp = r["components_us"]
     table.add("4", "(diagnostic) what the wrappers add, us each", "", "", "", "(info)", "-",
               "; ".join(f"{k} {v:.2f}" for k, v in comp.items()))
+    from bench import sensors
+
+    s = sensors.run(load_robot(sc.robot))
+    table.add("4", "plant step (apply + outputs) with the default sensors vs without", f"{s['on_us']:.1f} us",
+              f"{s['off_us']:.1f} us", _x(s["ratio"]), "(info)", "-",
+              f"the sensors add {s['added_us']:.1f} us a step (3n + 6 normals, noise, encoder rounding)")
+    r["sensors"] = s
     return r
 
 

@@ -151,31 +151,20 @@ class Sensors:
         self.spec = spec
         n = self.n = spec.n
         self.rng = np.random.Generator(np.random.PCG64(spec.seed))
-        self.position_std = np.array(spec.position_std)
-        self.velocity_std = np.array(spec.velocity_std)
-        self.effort_std = np.array(spec.effort_std)
-        self.wrench_std = np.array(spec.force_std + spec.torque_std)
-        self.resolution = np.array(spec.encoder_resolution)
-        self._quantised = self.resolution > 0
-        self._step = np.where(self._quantised, self.resolution, 1.0)  # no division by zero where none
-        self._on = [bool(np.any(x)) for x in (self.position_std, self.velocity_std, self.effort_std, self.wrench_std)]
+        # σ of the 3n + 6 readings, in the stream's order: q, q̇, τ, h_e
+        self.sigma = np.concatenate([spec.position_std, spec.velocity_std, spec.effort_std, spec.force_std,
+                                     spec.torque_std])
+        self._encoders = [(i, r) for i, r in enumerate(spec.encoder_resolution) if r > 0]
         self._draws = 3 * n + 6
 
     def measure(self, q: np.ndarray, qd: np.ndarray, effort: np.ndarray,
                 wrench: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(q_m, q̇_m, τ_m, h_e,m) of one step (the module's equations). The inputs are not modified; a
-        channel without noise or quantisation is returned as the same array."""
+        """(q_m, q̇_m, τ_m, h_e,m) of one step (the module's equations), new arrays; the inputs are not
+        modified. A channel of σ = 0 reads its value (x + 0·z = x; only a −0.0 may read +0.0)."""
         n = self.n
-        z = self.rng.standard_normal(self._draws)
-        q_on, qd_on, effort_on, wrench_on = self._on
-        if q_on:
-            q = q + self.position_std * z[:n]
-        if self._quantised.any():
-            q = np.where(self._quantised, self._step * np.round(q / self._step), q)
-        if qd_on:
-            qd = qd + self.velocity_std * z[n:2 * n]
-        if effort_on:
-            effort = effort + self.effort_std * z[2 * n:3 * n]
-        if wrench_on:
-            wrench = wrench + self.wrench_std * z[3 * n:]
-        return q, qd, effort, wrench
+        x = np.concatenate((q, qd, effort, wrench))
+        x += self.sigma * self.rng.standard_normal(self._draws)
+        if self._encoders:
+            for i, r in self._encoders:  # Python's round() is numpy's rint: half to even, exact
+                x[i] = r * round(float(x[i]) / r)
+        return x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:]
