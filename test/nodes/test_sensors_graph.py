@@ -59,6 +59,10 @@ def test_with_sensors_the_graph_bag_is_core_loops_message_for_message(sensed_run
         assert len(graph[topic]) == len(inproc[topic]), topic
         for i, (x, y) in enumerate(zip(graph[topic], inproc[topic], strict=True)):
             assert x == y, f"{topic} message {i}: graph {str(x)[:300]} != core_loop {str(y)[:300]}"
+    # and the readings and the answers to them byte for byte
+    raw_g, raw_c = raw_messages(sensed_runs["graph_a"][0] / "bag"), raw_messages(sensed_runs["in_process"][0] / "bag")
+    for topic in (T.JOINT_STATES, T.EE_WRENCH, T.EE_POSE, T.EFFORT_COMMAND):
+        assert [m[2] for m in raw_g[topic]] == [m[2] for m in raw_c[topic]], topic
 
 
 @pytest.mark.ros

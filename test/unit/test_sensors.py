@@ -269,3 +269,19 @@ def test_core_loop_records_the_readings_and_the_controller_answers_them(tmp_path
     both = ~np.isnan(a.command) & ~np.isnan(b.command)
     assert not np.array_equal(a.command[both], b.command[both])
     assert np.max(np.abs(noisy.final_q - plain.final_q)) < 5e-3  # the noise is small; the arm tracks
+
+
+@pytest.mark.parametrize(("sensors", "key"), [({"preset": "default", "seed": -3}, "sensors.seed"),
+                                              ({"preset": "default", "effort_std": [1, 2]}, "sensors.effort_std")])
+def test_rpr_run_refuses_a_bad_sensors_section_with_one_line_and_exit_2(tmp_path, sensors, key):
+    import subprocess
+
+    from rpr_sim.tools.runner import find_executable
+
+    path = scenario(tmp_path, sensors)
+    out = subprocess.run([find_executable("rpr-run"), str(path), "--dry-run"], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"key '{key}'" in lines[0] and str(path) in lines[0], out.stderr
+    assert not (tmp_path / "runs").exists(), "nothing written"
