@@ -534,6 +534,8 @@ class PlantNode(RprNode):
                              "resent_states": self.resent_states, "duplicate_answers": self.duplicate_answers,
                              "mode": self.param("mode"), "steps": self.plant.k, "done": self.done, "wall": self.wall,
                              "failure": self.failure})
+        if self.plant.sensors is not None:  # only then: the summary of a run without sensors stays as it was
+            self.summary["sensors"] = self.plant.sensors.spec.as_dict()
 
 
 EXAMPLES = (

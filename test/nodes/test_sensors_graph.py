@@ -5,6 +5,8 @@ message for message (the machinery of test_graph)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import yaml
@@ -79,3 +81,5 @@ def test_the_graph_publishes_readings_and_the_plant_carries_the_payload(sensed_r
     law = yaml.safe_load((params / "joint_pd_gravity.yaml").read_text())["joint_pd_gravity"]["ros__parameters"]
     assert plant["robot"] == "rpr_payload" and law["robot"] == "rpr"
     assert plant["sensor_seed"] == SEED
+    summary = json.loads((sensed_runs["graph_a"][0] / "summaries" / "plant.json").read_text())
+    assert summary["sensors"] == {**load_preset("default", 3).as_dict(), "seed": SEED}
