@@ -27,7 +27,10 @@ NODES = {
 }
 SCHEMES = ["joint_pd_gravity", "joint_inverse_dynamics", "adaptive", "op_pd_gravity", "op_inverse_dynamics",
            "compliance", "force_control", "parallel_force_position", "admittance"]
-NODES.update({s: f"rpr_controllers.nodes.{s}:main" for s in SCHEMES})  # one entry point per scheme
+NODES["controller"] = "rpr_controllers.nodes.base:main"  # any law: controller --ros-args -p scheme:=<name>
+NODES.update({s: f"rpr_controllers.nodes.{s}:main" for s in SCHEMES})  # the aliases: controller with scheme s
+#: the law plugin group (rpr_controllers/plugins.py): a user's package registers its laws the same way
+LAWS = [f"{s} = rpr_controllers.{s}:LAW" for s in SCHEMES]
 
 TOOLS = {
     "rpr-model": "rpr_sim.tools.model_cli:main",
@@ -40,7 +43,7 @@ TOOLS = {
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["rpr_sim*", "rpr_controllers*", "rpr_interfaces*"]),
+    packages=find_packages(include=["rpr_sim*", "rpr_controllers*", "rpr_interfaces*", "rpr_arm*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -55,5 +58,7 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [f"{name} = {target}" for name, target in {**NODES, **TOOLS}.items()],
+        "rpr_arm.laws": LAWS,
+        "pytest11": ["rpr_arm = rpr_arm.testing"],  # the test kit for users' laws (docs/own_controller.md)
     },
 )

@@ -209,24 +209,157 @@ def check_vector(name: str, value: np.ndarray, n: int) -> np.ndarray:
 
 
 
+PARAM_KINDS = ("scalar", "vector", "matrix", "bool", "choice")
+#: the members of the contract (docs/own_controller.md), each a method a law class must have
+CONTRACT_METHODS = ("compute", "diagnostics", "reset")
+
+
+class LawError(ValueError):
+    """A law that breaks the contract: one line naming the law and what is wrong."""
+
+
+def _check_spec(label: str, i: int, spec: Any, names: set[str]) -> None:
+    """One PARAMS entry, by itself (its default is checked against a model when the law is built)."""
+    if not isinstance(spec, ParamSpec):
+        raise LawError(f"law '{label}': PARAMS[{i}] is a {type(spec).__name__}, not a rpr_controllers.base.ParamSpec")
+    where = f"law '{label}': parameter '{spec.name}'"
+    if not isinstance(spec.name, str) or not spec.name.isidentifier():
+        raise LawError(f"law '{label}': PARAMS[{i}] has the name {spec.name!r}, not an identifier")
+    if spec.name in names:
+        raise LawError(f"{where} is declared twice in PARAMS")
+    names.add(spec.name)
+    if spec.kind not in PARAM_KINDS:
+        raise LawError(f"{where}: kind {spec.kind!r} is none of {', '.join(PARAM_KINDS)}")
+    if not isinstance(spec.description, str) or not spec.description.strip():
+        raise LawError(f"{where} has no description (the node's descriptor and --help show it)")
+    # "nq", a positive integer, or a name the law resolves on its instance (adaptive's "ntheta")
+    size = spec.size
+    if not ((isinstance(size, str) and size.isidentifier())
+            or (isinstance(size, int) and not isinstance(size, bool) and size > 0)):
+        raise LawError(f"{where}: size {size!r} is neither 'nq', a name nor a positive integer")
+    if spec.kind == "choice" and spec.default not in spec.choices:
+        raise LawError(f"{where}: default {spec.default!r} is not one of its choices {list(spec.choices)}")
+    for bound in ("min", "max"):
+        value = getattr(spec, bound)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                                  or not math.isfinite(value)):
+            raise LawError(f"{where}: {bound} {value!r} is not a finite number")
+    if spec.min is not None and spec.max is not None and spec.min > spec.max:
+        raise LawError(f"{where}: min {spec.min:g} > max {spec.max:g}")
+    if not isinstance(spec.runtime, bool):
+        raise LawError(f"{where}: runtime {spec.runtime!r} is not true or false")
+    if spec.kind in ("scalar", "bool", "choice"):  # a vector's or a matrix's default needs the model's nq
+        try:
+            coerce_param(spec, spec.default, 1)
+        except ParameterError as exc:
+            raise LawError(f"law '{label}': default of {exc}") from None
+
+
+def check_law_class(law: Any, label: str) -> type[ControlLaw]:
+    """The contract a law class keeps, checked without a model: a ControlLaw subclass (which gives it
+    the parameter checks the node uses), NAME an identifier, NEEDS a set of names, every PARAMS
+    entry a well-formed ParamSpec, and compute, diagnostics and reset methods (compute its own).
+    Returns the class; LawError naming ``label`` (the scheme) and the first thing wrong."""
+    if not isinstance(law, type):
+        raise LawError(f"law '{label}' is a {type(law).__name__}, not a class")
+    if not issubclass(law, ControlLaw):
+        raise LawError(f"law '{label}': {law.__module__}.{law.__qualname__} does not derive from "
+                       "rpr_controllers.base.ControlLaw")
+    if not isinstance(law.NAME, str) or not law.NAME.isidentifier():
+        raise LawError(f"law '{label}': NAME {law.NAME!r} is not an identifier (it names the controller's node)")
+    needs = law.NEEDS  # which kinds a topic provides is the topic table's (plan.conditions_of, the node)
+    if not isinstance(needs, frozenset | set) or not all(isinstance(k, str) and k for k in needs):
+        raise LawError(f"law '{label}': NEEDS {needs!r} is not a set of input kinds (joint, cartesian, force, wrench)")
+    if not isinstance(law.PARAMS, tuple | list):
+        raise LawError(f"law '{label}': PARAMS is a {type(law.PARAMS).__name__}, not a tuple of ParamSpec")
+    names: set[str] = set()
+    for i, spec in enumerate(law.PARAMS):
+        _check_spec(label, i, spec, names)
+    for method in CONTRACT_METHODS:
+        if not callable(getattr(law, method, None)):
+            raise LawError(f"law '{label}': {method} is not a method")
+    if law.compute is ControlLaw.compute:
+        raise LawError(f"law '{label}' has no compute(t, state, reference, wrench) of its own")
+    return law
+
+
+def probe_state(model: RobotModel) -> tuple[State, References, np.ndarray]:
+    """A state within the joint limits (their middle, 0 for an unbounded joint), at rest, with every
+    reference at that state and no wrench: where any law must give a finite torque."""
+    lower, upper = model.lower, model.upper
+    q = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (lower + upper), 0.0)
+    zero = np.zeros(model.nq)
+    x = model.ee_position(q)
+    refs = References(joint=(q.copy(), zero.copy(), zero.copy()), cartesian=(x, np.zeros(3), np.zeros(3)),
+                      force=np.zeros(3))
+    return State(q, zero.copy()), refs, np.zeros(6)
+
+
+def check_law_runs(law_cls: type[ControlLaw], model: RobotModel, params: Mapping[str, Any] | None = None,
+                   label: str | None = None) -> None:
+    """Build the law on ``model`` with ``params`` and compute one step at probe_state, on an instance
+    that is then dropped: ParameterError for a refused parameter, LawError naming the law for a
+    constructor or a compute that raises, or a torque that is not nq finite numbers."""
+    label = label or law_cls.NAME
+    try:
+        law = law_cls(model, params)
+    except ParameterError:
+        raise
+    except Exception as exc:
+        raise LawError(f"law '{label}': building it failed: {type(exc).__name__}: {exc}") from None
+    state, refs, wrench = probe_state(model)
+    try:
+        tau = law.compute(0.0, state, refs, wrench)
+    except Exception as exc:
+        raise LawError(f"law '{label}': compute failed at rest mid-range: {type(exc).__name__}: {exc}") from None
+    arr = np.asarray(tau, dtype=float) if isinstance(tau, np.ndarray | list | tuple) else None
+    if arr is None or arr.shape != (model.nq,):
+        raise LawError(f"law '{label}': compute returned {tau!r}, not {model.nq} torques")
+    if not np.all(np.isfinite(arr)):
+        raise LawError(f"law '{label}': compute gives a non-finite torque {arr.tolist()} at rest mid-range "
+                       f"(q = {state.q.tolist()}, on the reference)")
+
+
 def load_law(scheme: str) -> type[ControlLaw]:
-    """The law class of a scheme: module rpr_controllers.<scheme> exposes it as ``LAW``."""
+    """The law class a scheme names: a ``module:Class`` path, a name registered in the ``rpr_arm.laws``
+    entry-point group (rpr_controllers.plugins; the nine built-in schemes are registered there too), or
+    a module rpr_controllers.<scheme> that exposes ``LAW`` (rpr_arm run from a tree it was not installed
+    from). The class is checked against the contract (check_law_class): ValueError naming the law."""
     import importlib
 
+    from rpr_controllers import plugins
+
+    if plugins.is_path(scheme):
+        return check_law_class(plugins.import_target(scheme, scheme), scheme)
     if not scheme.isidentifier():
         raise ValueError(f"'{scheme}' is not a controller scheme name")
+    entry = plugins.find(scheme)
+    if entry is not None:
+        return check_law_class(plugins.import_target(entry.target, scheme), scheme)
     try:
         module = importlib.import_module(f"rpr_controllers.{scheme}")
     except ModuleNotFoundError:
         module = None
     law = getattr(module, "LAW", None)  # base, task_space, nodes, ...: modules of the package, no scheme
     if law is None:
-        raise ValueError(f"unknown controller scheme '{scheme}' (known: {', '.join(known_schemes())})")
-    return law
+        raise ValueError(f"unknown controller scheme '{scheme}' (known: {', '.join(available_schemes())})")
+    return check_law_class(law, scheme)
+
+
+def node_name_of(scheme: str, law_cls: type[ControlLaw]) -> str:
+    """The controller's ROS node name: the scheme (a registered name), or its law's NAME (module:Class)."""
+    return scheme if scheme.isidentifier() else law_cls.NAME
+
+
+def available_schemes() -> list[str]:
+    """Every scheme name load_law takes: the registered ones and the built-in modules."""
+    from rpr_controllers import plugins
+
+    return sorted({*known_schemes(), *(e.name for e in plugins.registered())})
 
 
 def known_schemes() -> list[str]:
-    """Every module in rpr_controllers that defines a LAW."""
+    """The built-in schemes: every module in rpr_controllers that defines a LAW."""
     import pkgutil
     from pathlib import Path
 

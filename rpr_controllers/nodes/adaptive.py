@@ -1,4 +1,7 @@
-"""Entry point of the adaptive controller node (see rpr_controllers/adaptive.py for the law)."""
+"""Entry point adaptive: an alias of `controller --ros-args -p scheme:=adaptive`.
+
+The law: rpr_controllers/adaptive.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

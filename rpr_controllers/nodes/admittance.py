@@ -1,4 +1,7 @@
-"""Entry point of the admittance controller node (see rpr_controllers/admittance.py for the law)."""
+"""Entry point admittance: an alias of `controller --ros-args -p scheme:=admittance`.
+
+The law: rpr_controllers/admittance.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

@@ -1,4 +1,5 @@
-"""The shared controller node: one law (rpr_controllers.<scheme>), its gains as ROS parameters.
+"""The controller node: any control law (``scheme``: a registered name or module:Class), its gains as
+ROS parameters.
 
 It subscribes to /joint_states, the references the law needs and /ee_wrench (force laws), and
 publishes /effort_command stamped with the state it answers, and /controller/state (diagnostics:
@@ -22,16 +23,17 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from rpr_controllers.base import Controller, ParameterError, References, State, load_law
+from rpr_controllers.base import Controller, ParameterError, References, State, check_law_runs, load_law, node_name_of
 from rpr_controllers.nodes import markers as CM
 from rpr_interfaces import convert as C
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
+from rpr_interfaces.process import EXIT_BAD_INPUT, EXIT_OK
 from rpr_interfaces.topics import QosSpec
 from rpr_sim.model import load_robot
 from rpr_sim.model.config import ConfigError
-from rpr_sim.nodes.common import Param, RprNode, WarningThrottle, raw_publisher, run_node
+from rpr_sim.nodes.common import COMMON_PARAMS, Param, RprNode, WarningThrottle, raw_publisher, run_node
 
 DIAG_T = T.TOPICS[T.CONTROLLER_DIAGNOSTICS].type
 #: lockstep: a step whose state is in but whose input of some kind was refused, and no valid one came, is
@@ -48,6 +50,19 @@ NODE_PARAMS = (
           choices=("lockstep", "realtime")),
 )
 
+#: the node's own parameter names, which no law parameter may take
+RESERVED = frozenset({"scheme", "use_sim_time", *(p.name for p in NODE_PARAMS)})
+
+
+def scheme_param(scheme: str) -> Param:
+    return Param("scheme", scheme, "the control law: a name in the rpr_arm.laws entry-point group (rpr-run "
+                 "--list-laws) or a module:Class path (fixed at start)")
+
+
+def law_summary(law_cls) -> str:
+    """The first paragraph that describes a law: its module's docstring (the built-ins'), else its class's."""
+    return (sys.modules[law_cls.__module__].__doc__ or law_cls.__doc__ or "").strip()
+
 
 def _ros_default(spec) -> Any:
     d = spec.default
@@ -60,8 +75,12 @@ def _ros_default(spec) -> Any:
 
 
 def law_params(law_cls) -> tuple[Param, ...]:
+    """The ROS parameters of a law's PARAMS; ConfigError for a name the node itself takes."""
     out = []
     for s in law_cls.PARAMS:
+        if s.name in RESERVED or s.name in {p.name for p in COMMON_PARAMS}:
+            raise ConfigError(f"law '{law_cls.NAME}': parameter '{s.name}' is one of the controller node's own "
+                              "(rename it)")
         rng = {}
         if s.kind == "scalar":
             rng = {"min": s.min, "max": s.max}
@@ -79,25 +98,34 @@ def law_params(law_cls) -> tuple[Param, ...]:
 
 
 class ControllerNode(RprNode):
-    """The controller node of one control law (``scheme``, a module of rpr_controllers): its PARAMS are
-    the node's parameters, declared with descriptors, after NODE_PARAMS."""
+    """The controller node of one control law (``scheme``, rpr_controllers.base.load_law): the
+    parameters ``scheme`` and NODE_PARAMS, then the law's PARAMS, each declared with its descriptor."""
 
     SIM_TIME_SOURCE = T.JOINT_STATES  # the stamps of the states it answers drive its clock
 
     def __init__(self, scheme: str):
         self.scheme = scheme
-        self.law_cls = law_cls = load_law(scheme)
-        self.PARAMS = (*NODE_PARAMS, *law_params(law_cls))  # declared by RprNode.__init__
-        super().__init__(scheme)
+        try:
+            self.law_cls = law_cls = load_law(scheme)
+        except ValueError as exc:
+            raise ConfigError(f"parameter 'scheme': {exc}", file=f"node {scheme}") from None
+        self.PARAMS = (scheme_param(scheme), *NODE_PARAMS, *law_params(law_cls))  # declared by RprNode.__init__
+        name = node_name_of(scheme, law_cls)
+        super().__init__(name)
+        if self.param("scheme") != scheme:  # an alias (joint_pd_gravity, ...) runs its own law only
+            raise ConfigError(f"parameter 'scheme': this node runs {scheme}, not {self.param('scheme')} "
+                              f"(for that one: controller --ros-args -p scheme:={self.param('scheme')})",
+                              file=f"node {name}")
         try:
             self.model = load_robot(self.param("robot"))
         except ConfigError as exc:
-            raise ConfigError(f"parameter 'robot': {exc}", file=f"node {scheme}") from None
+            raise ConfigError(f"parameter 'robot': {exc}", file=f"node {name}") from None
         gains = {s.name: self.param(s.name) for s in law_cls.PARAMS}
-        try:
+        try:  # the contract on a model: a torque at rest mid-range, on an instance of its own
+            check_law_runs(law_cls, load_robot(self.param("robot")), gains, label=scheme)
             self.law = law_cls(self.model, gains)
-        except ParameterError as exc:
-            raise ConfigError(str(exc), file=f"node {scheme}") from None
+        except ValueError as exc:  # ParameterError, LawError
+            raise ConfigError(str(exc), file=f"node {name}") from None
         self.controller = Controller(self.law)
         self.lockstep = self.param("mode") == "lockstep"
         self.needs = law_cls.NEEDS
@@ -116,6 +144,10 @@ class ControllerNode(RprNode):
         self.completed_by: dict[str, int] = {}  # input kind -> steps that input was the last one of
         self.tables = tables = {"joint": self.joint, "cartesian": self.cart, "force": self.force,
                                 "wrench": self.wrench}
+        unknown = sorted(self.needs - tables.keys())
+        if unknown:
+            raise ConfigError(f"law '{scheme}' NEEDS {unknown[0]!r}, which the controller node does not "
+                              f"subscribe to (it knows {', '.join(tables)})", file=f"node {name}")
         self.needed = tuple(tables[k] for k in self.needs)  # lockstep: step t is answered once all hold t
         names = self.model.joint_names
         self.read_state = W.joint_state_reader(names, len(names), len(names), len(names))
@@ -183,7 +215,7 @@ class ControllerNode(RprNode):
             from rclpy.clock import Clock, ClockType
 
             self.create_timer(0.05, self.release_holds, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        doc = (sys.modules[self.law_cls.__module__].__doc__ or "").strip().splitlines()
+        doc = law_summary(self.law_cls).splitlines()
         self.get_logger().info(f"{self.scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
         self.announce_ready()
         if self.states_before_ready:
@@ -403,26 +435,118 @@ class ControllerNode(RprNode):
                              "saturation_events": self.controller.saturation.events.tolist()})
 
 
-def run_controller(scheme: str, argv: list[str] | None = None) -> None:
-    from rpr_controllers.base import load_law
-
-    law_cls = load_law(scheme)
-    doc = (sys.modules[law_cls.__module__].__doc__ or "").strip()
-    description = f"{scheme}: {doc}\n\n{__doc__.strip()}"
+def run_controller(scheme: str, argv: list[str] | None = None, prog: str | None = None) -> None:
+    """Run the controller node of ``scheme``; ``prog`` names the command (the scheme's alias, or
+    ``controller``, whose examples then pass -p scheme:=...)."""
+    prog = prog or scheme
+    try:
+        law_cls = load_law(scheme)
+        params = (scheme_param(scheme), *NODE_PARAMS, *law_params(law_cls))
+    except (ValueError, ConfigError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    description = f"{scheme}: {law_summary(law_cls)}\n\n{__doc__.strip()}"
     topics = ["  publishes  /effort_command /controller/state /controller/markers", "  subscribes /joint_states"
               + "".join(f" {t}" for k, t in (("joint", T.JOINT_REFERENCE), ("cartesian", T.CARTESIAN_REFERENCE),
                                              ("force", T.FORCE_REFERENCE), ("wrench", T.EE_WRENCH))
                         if k in law_cls.NEEDS)]
-    examples = [f"{scheme} --ros-args -p mode:=lockstep   # the law's default gains"]
+    head = prog if prog == scheme else f"{prog} --ros-args -p scheme:={scheme}"
+    ros = "--ros-args " if prog == scheme else ""
+    examples = [f"{head} {ros or ''}-p mode:=lockstep   # the law's default gains"]
     vector = next((p for p in law_params(law_cls) if p.type_name() == "double[]" and not p.read_only), None)
     if vector is not None:  # a list quoted for bash; rcl reads [1.0, 2.0] as double[] (write 2.0, not 2)
-        examples.append(f"{scheme} --ros-args -p '{vector.name}:={[float(x) for x in vector.default]}'")
+        examples.append(f"{head} {ros}-p '{vector.name}:={[float(x) for x in vector.default]}'")
     from rpr_sim.model.config import config_dir
 
     scenario = next((p.stem for p in sorted((config_dir() / "scenarios").glob("*.yaml"), key=lambda p: p.stem != scheme)
                      if f"scheme: {scheme}\n" in p.read_text()), None)  # a scenario of this scheme, if any
     if scenario is not None:
-        examples.append(f"rpr-run {scenario} --emit runs/{scenario}_graph && {scheme} --ros-args --params-file "
-                        f"runs/{scenario}_graph/params/{scheme}.yaml")
-    sys.exit(run_node(lambda: ControllerNode(scheme), scheme, description, (*NODE_PARAMS, *law_params(law_cls)),
-                      "\n".join(topics), argv, examples))
+        examples.append(f"rpr-run {scenario} --emit runs/{scenario}_graph && {prog} --ros-args --params-file "
+                        f"runs/{scenario}_graph/params/{node_name_of(scheme, law_cls)}.yaml")
+    sys.exit(run_node(lambda: ControllerNode(scheme), prog, description, params, "\n".join(topics), argv, examples))
+
+
+def scheme_of_args(argv: list[str]) -> str | None:
+    """The ``scheme`` parameter the --ros-args give (``-p scheme:=X``, or ``scheme`` under ros__parameters
+    in a ``--params-file``; the last one wins, as in rcl), read before rclpy starts: the node's name
+    and its other parameters depend on it. None when none is given; ConfigError for an unreadable file."""
+    import yaml
+
+    from rpr_sim.model.config import load_yaml
+
+    def in_file(data: Any) -> str | None:
+        found = None
+        if isinstance(data, dict):
+            for key, value in data.items():
+                if key == "ros__parameters" and isinstance(value, dict) and "scheme" in value:
+                    found = str(value["scheme"])
+                elif (inner := in_file(value)) is not None:
+                    found = inner
+        return found
+
+    scheme = None
+    inside = False
+    for i, word in enumerate(argv):
+        if word == "--ros-args":
+            inside = True
+        elif word == "--":
+            inside = False
+        elif inside and i + 1 < len(argv):
+            nxt = argv[i + 1]
+            if word in ("-p", "--param") and nxt.startswith("scheme:="):
+                value = yaml.safe_load(nxt[len("scheme:="):])
+                scheme = None if value is None else str(value)
+            elif word == "--params-file":
+                scheme = in_file(load_yaml(nxt)) or scheme
+    return scheme
+
+
+HELP = """usage: ros2 run rpr_arm controller --ros-args -p scheme:=<name> [--params-file FILE | -p name:=value ...]
+
+The controller node of any control law: the built-in schemes and every law another package registers
+in the rpr_arm.laws entry-point group (docs/own_controller.md), or a module:Class path.
+`controller --help --ros-args -p scheme:=<name>` shows that law's parameters and topics.
+
+laws:
+{laws}
+
+parameters:
+  scheme (string)
+      the control law (required)
+{node}
+examples (with the venv active; `ros2 run rpr_arm controller ...` takes the same arguments):
+  controller --ros-args -p scheme:=joint_pd_gravity -p mode:=lockstep
+  controller --ros-args -p scheme:=joint_inverse_dynamics -p 'KP:=[100.0, 100.0, 100.0]'
+
+exit codes: 0 ok, 1 the run failed, 2 bad parameters or config, 130 interrupted"""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``controller``: the law comes from ``-p scheme:=<name>`` (or a params file); without one, --help
+    lists the laws and anything else exits 2."""
+    from rpr_controllers import plugins
+
+    argv = list(sys.argv if argv is None else argv)
+    try:
+        scheme = scheme_of_args(argv)
+    except ConfigError as exc:
+        print(f"controller: error: params file {exc}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    if scheme is not None:
+        run_controller(scheme, argv, prog="controller")
+        return
+    ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    if any(a in ("-h", "--help") for a in argv[1:ros_at]):
+        laws = "\n".join(f"  {e.name:<24} {e.package}" for e in plugins.registered())
+        node = "".join(f"  {p.name} ({p.type_name()}, default {p.default!r})\n      {p.description}\n"
+                       for p in (*NODE_PARAMS, *COMMON_PARAMS))
+        print(HELP.format(laws=laws or "  (none registered: reinstall rpr_arm)", node=node))
+        sys.exit(EXIT_OK)
+    extra = [a for a in argv[1:ros_at] if a != "--debug"]
+    if extra:
+        print(f"controller: error: unexpected argument '{extra[0]}' (parameters go after --ros-args; see --help)",
+              file=sys.stderr)
+    else:
+        print("controller: error: no law: give one with --ros-args -p scheme:=<name> (rpr-run --list-laws "
+              "lists them)", file=sys.stderr)
+    sys.exit(EXIT_BAD_INPUT)

@@ -1,4 +1,7 @@
-"""Entry point of the compliance controller node (see rpr_controllers/compliance.py for the law)."""
+"""Entry point compliance: an alias of `controller --ros-args -p scheme:=compliance`.
+
+The law: rpr_controllers/compliance.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

@@ -1,4 +1,7 @@
-"""Entry point of the force_control controller node (see rpr_controllers/force_control.py for the law)."""
+"""Entry point force_control: an alias of `controller --ros-args -p scheme:=force_control`.
+
+The law: rpr_controllers/force_control.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

@@ -1,4 +1,7 @@
-"""Entry point of the joint_inverse_dynamics controller node (the law: rpr_controllers/joint_inverse_dynamics.py)."""
+"""Entry point joint_inverse_dynamics: an alias of `controller --ros-args -p scheme:=joint_inverse_dynamics`.
+
+The law: rpr_controllers/joint_inverse_dynamics.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

@@ -1,4 +1,7 @@
-"""Entry point of the joint_pd_gravity controller node (see rpr_controllers/joint_pd_gravity.py for the law)."""
+"""Entry point joint_pd_gravity: an alias of `controller --ros-args -p scheme:=joint_pd_gravity`.
+
+The law: rpr_controllers/joint_pd_gravity.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

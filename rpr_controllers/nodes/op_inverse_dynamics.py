@@ -1,4 +1,7 @@
-"""Entry point of the op_inverse_dynamics controller node (see rpr_controllers/op_inverse_dynamics.py for the law)."""
+"""Entry point op_inverse_dynamics: an alias of `controller --ros-args -p scheme:=op_inverse_dynamics`.
+
+The law: rpr_controllers/op_inverse_dynamics.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

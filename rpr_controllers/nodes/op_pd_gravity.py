@@ -1,4 +1,7 @@
-"""Entry point of the op_pd_gravity controller node (see rpr_controllers/op_pd_gravity.py for the law)."""
+"""Entry point op_pd_gravity: an alias of `controller --ros-args -p scheme:=op_pd_gravity`.
+
+The law: rpr_controllers/op_pd_gravity.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

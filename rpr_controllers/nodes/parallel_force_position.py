@@ -1,4 +1,7 @@
-"""Entry point of the parallel_force_position controller node (the law: rpr_controllers/parallel_force_position.py)."""
+"""Entry point parallel_force_position: an alias of `controller --ros-args -p scheme:=parallel_force_position`.
+
+The law: rpr_controllers/parallel_force_position.py.
+"""
 
 from rpr_controllers.nodes.base import run_controller
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rpr_controllers.base import ControlLaw, load_law
+from rpr_controllers.base import ControlLaw, load_law, node_name_of
 from rpr_interfaces import markers as MK
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import ConfigError
@@ -55,7 +55,7 @@ class NodePlan:
     """One node of the graph."""
 
     name: str  # the ROS node name: the role's, or the control law's for the controller
-    executable: str  # its entry point
+    executable: str  # its entry point: the role's (``controller`` for every law, with its ``scheme`` parameter)
     role: str  # a key of rpr_interfaces.topics.ROLES
     params: Mapping[str, Any]  # its ROS parameters, in the order of its params file
     publishes: Mapping[str, tuple[str, ...]]  # topic -> the nodes that subscribe to it
@@ -176,8 +176,8 @@ def _params(role: str, sc: Scenario, mode: str, out: Path, expected: list[str], 
         return {"contact": yaml.safe_dump(sc.environment, default_flow_style=True).strip(), "use_sim_time": True,
                 "expected_subscribers": expected}
     if role == "controller":
-        return {"robot": sc.controller_robot, "mode": mode, "use_sim_time": True, "expected_subscribers": expected,
-                **law_ros_params(sc.scheme, sc.controller_params)}
+        return {"scheme": sc.scheme, "robot": sc.controller_robot, "mode": mode, "use_sim_time": True,
+                "expected_subscribers": expected, **law_ros_params(sc.scheme, sc.controller_params)}
     if role == "recorder":
         return {"bag_dir": str(out / "bag"), "topics": subscribes, "use_sim_time": True, "robot": sc.robot,
                 "latched_topics": [t for t in subscribes if t in T.LATCHED_TOPICS] or [""],
@@ -199,7 +199,8 @@ def plan_of(sc: Scenario, out: Path | None = None, mode: str | None = None, reco
         raise ConfigError(f"expected one of {', '.join(MODES)}, got {mode!r}", key="mode")
     law = load_law(sc.scheme)
     holds = conditions_of(sc, law, record)
-    name = {r: sc.scheme if r == "controller" else r for r in START_ORDER if T.ROLES[r] in holds}  # running roles
+    controller = node_name_of(sc.scheme, law)
+    name = {r: controller if r == "controller" else r for r in START_ORDER if T.ROLES[r] in holds}  # running roles
     published = [t for t in T.TOPICS.values() if t.publisher in name and t.when in holds]
     readers = {t.name: tuple(name[s.role] for s in t.subscribers if s.role in name and s.when in holds)
                for t in published}
@@ -211,7 +212,8 @@ def plan_of(sc: Scenario, out: Path | None = None, mode: str | None = None, reco
                     if n] or [""]
         params = {**COMMON_PARAMS, **_params(role, sc, mode, out, expected, list(subscribes), [n.name for n in nodes]),
                   "summary_file": str(out / "summaries" / f"{name[role]}.json")}
-        nodes.append(NodePlan(name[role], name[role], role, MappingProxyType(params), MappingProxyType(publishes),
+        executable = "controller" if role == "controller" else role  # any law runs in the generic node
+        nodes.append(NodePlan(name[role], executable, role, MappingProxyType(params), MappingProxyType(publishes),
                               MappingProxyType(subscribes)))
     return Plan(scenario=sc, mode=mode, record=record, out=out, robot=sc.robot, controller_robot=sc.controller_robot,
                 contact=MappingProxyType(dict(sc.environment)), free_space=sc.free_space,

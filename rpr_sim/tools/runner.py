@@ -3,6 +3,7 @@
     rpr-run config/scenarios/demo.yaml [--out runs/demo] [--mode lockstep|realtime] [--in-process]
     rpr-run demo --dry-run [--format table|yaml|json]
     rpr-run --list
+    rpr-run --list-laws
     rpr-run --all [--out runs] [--jobs 2]
 
 Each node starts through its own entry point with a generated params file and a fresh ROS_DOMAIN_ID.
@@ -54,6 +55,7 @@ EPILOG = """examples:
   rpr-run compliance --dry-run                        # the graph: each node's parameters and topics; starts nothing
   rpr-run compliance --dry-run --format yaml          # the same plan, machine-readable (or --format json)
   rpr-run --list                                      # every scenario with its description
+  rpr-run --list-laws                                 # every control law found, with the package it comes from
   rpr-run --all --jobs 2                              # every figure of the report
   rpr-run demo --emit runs/demo_graph                 # params files + start.sh, to start the nodes by hand
   rpr-run demo --multi-host --domain-id 42            # other hosts on domain 42 may join (and command the arm)
@@ -809,6 +811,29 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     return info
 
+def law_rows() -> list[tuple[str, str, str, str]]:
+    """(scheme, package, module:attr, the law's first doc line or why it cannot load) of every law
+    rpr_controllers.base.load_law finds: the rpr_arm.laws entry points, then any built-in module that is
+    not registered (a source tree rpr_arm was not installed from)."""
+    from rpr_controllers import plugins
+    from rpr_controllers.base import known_schemes, load_law
+
+    entries = [(e.name, e.package, e.target) for e in plugins.registered()]
+    registered = {name for name, _, _ in entries}
+    entries += [(s, "rpr_arm (source tree, not registered)", f"rpr_controllers.{s}:LAW")
+                for s in known_schemes() if s not in registered]
+    rows = []
+    for name, package, target in sorted(entries):
+        try:
+            law = load_law(name)
+            doc = (sys.modules[law.__module__].__doc__ or law.__doc__ or "").strip()
+            about = doc.splitlines()[0] if doc else ""
+        except ValueError as exc:
+            about = f"BROKEN: {exc}"
+        rows.append((name, package, target, about))
+    return rows
+
+
 def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto",
             names: Sequence[str] | None = None) -> int:
     """Run every scenario that reproduces a report figure (or ``names``), then print a table of their
@@ -886,6 +911,10 @@ def _main(argv: Sequence[str] | None) -> int:
                         "subscribe (also commands). Default: the nodes accept traffic from this machine only. "
                         "Nodes started by hand: RPR_ARM_MULTI_HOST=1")
     p.add_argument("--list", action="store_true", help="list the scenarios with a one-line description")
+    p.add_argument("--list-laws", action="store_true",
+                   help="list every control law a scenario's controller.scheme may name: the rpr_arm.laws entry "
+                        "points of the installed packages (the built-in schemes and plugins), with the package "
+                        "each comes from, its module:Class and its first doc line (docs/own_controller.md)")
     p.add_argument("--all", action="store_true", help="run every report-figure scenario, then print a table")
     p.add_argument("--jobs", type=int, default=1, help="parallel runs for --all (each in its own domain)")
     p.add_argument("--placement", choices=PLACEMENT_CHOICES, default="auto",
@@ -906,6 +935,14 @@ def _main(argv: Sequence[str] | None) -> int:
                 "(for nodes started by hand, export RPR_ARM_MULTI_HOST=1)")
     if a.dry_run and (a.list or a.all):
         p.error("--dry-run prints one scenario's graph: give a scenario, not --list or --all")
+    if a.list_laws:
+        if a.scenario or a.list or a.all or a.dry_run or a.emit is not None:
+            p.error("--list-laws lists the laws: give no scenario, --list, --all, --dry-run or --emit with it")
+        rows = law_rows()
+        widths = [max(len(r[i]) for r in rows) for i in range(3)]
+        for row in rows:
+            print("  ".join(f"{c:<{w}}" for c, w in zip(row[:3], widths, strict=True)) + f"  {row[3]}")
+        return EXIT_OK
     from rpr_sim.tools.scenario import list_scenarios
 
     if a.list:

@@ -12,6 +12,7 @@
     reference: {joint: {...}, cartesian: {...}, force: {...}}   # rpr_sim.world.trajectories types
     environment: {type: none}      # rpr_sim.world.contact types; node: true runs the environment node for none too
     controller: {scheme: joint_pd_gravity, robot: <optional controller-side robot>, params: {...}}
+                                   # scheme: a name rpr-run --list-laws lists, or module:Class
     metrics: {settle_tolerance: 0.01, steady_state_window: 1.0}
 """
 
@@ -86,7 +87,7 @@ def _mapping(section: Section, key: str) -> dict[str, Any]:
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Parse and validate a scenario, its references, environment and controller parameters."""
-    from rpr_controllers.base import ParameterError, load_law
+    from rpr_controllers.base import ParameterError, check_law_runs, load_law
     from rpr_sim.model import UnreachableError, load_robot
     from rpr_sim.world.contact import contact_from_config
     from rpr_sim.world.trajectories import reference_from_config, validate_reference
@@ -162,9 +163,8 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     params = _mapping(cs, "params")
     cs.done()
     try:
-        law_cls = load_law(scheme)
-        ctrl_model = load_robot(controller_robot)
-        law_cls(ctrl_model, params)
+        law_cls = load_law(scheme)  # a registered name or module:Class, checked against the contract
+        check_law_runs(law_cls, load_robot(controller_robot), params, label=scheme)  # builds it, one step
     except (ParameterError, ValueError) as exc:
         raise ConfigError(str(exc), file=path, key="controller") from None
     missing = sorted(k for k in law_cls.NEEDS if k in ("joint", "cartesian", "force") and k not in references)

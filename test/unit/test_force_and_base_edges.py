@@ -104,12 +104,15 @@ def test_the_force_loop_damps_the_joints_along_the_direction_a_singularity_gives
 def test_load_law_refuses_what_is_no_scheme_by_name(rpr):
     with pytest.raises(ValueError, match=r"^'no scheme!' is not a controller scheme name$"):
         load_law("no scheme!")
-    known = "adaptive, admittance, compliance, force_control, joint_inverse_dynamics, joint_pd_gravity, " \
-            "op_inverse_dynamics, op_pd_gravity, parallel_force_position"
+    builtin = ["adaptive", "admittance", "compliance", "force_control", "joint_inverse_dynamics", "joint_pd_gravity",
+               "op_inverse_dynamics", "op_pd_gravity", "parallel_force_position"]
     for name in ("task_space", "missing_module"):  # a module of the package without a LAW; none at all
         with pytest.raises(ValueError) as info:
             load_law(name)
-        assert str(info.value) == f"unknown controller scheme '{name}' (known: {known})"
+        head, sep, known = str(info.value).partition(" (known: ")
+        assert head == f"unknown controller scheme '{name}'" and sep and known.endswith(")")
+        names = known[:-1].split(", ")  # the built-ins, and the laws installed packages register
+        assert names == sorted(names) and set(builtin) <= set(names) and name not in names
 
 
 def test_check_vector_gives_floats():

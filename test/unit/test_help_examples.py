@@ -24,7 +24,9 @@ def is_node(name: str) -> bool:
     return name in NODE_MODULES or ENTRY_POINTS[name].value.startswith("rpr_controllers.nodes.")
 
 
-def declared_params(name: str) -> dict:
+def declared_params(name: str, scheme: str | None = None) -> dict:
+    """The parameters node ``name`` declares; the generic ``controller`` declares its law's, the one its
+    ``-p scheme:=`` names (``scheme``), or none without one."""
     import importlib
 
     from rpr_sim.nodes.common import COMMON_PARAMS
@@ -33,9 +35,10 @@ def declared_params(name: str) -> dict:
         params = importlib.import_module(NODE_MODULES[name]).PARAMS
     else:
         from rpr_controllers.base import load_law
-        from rpr_controllers.nodes.base import NODE_PARAMS, law_params
+        from rpr_controllers.nodes.base import NODE_PARAMS, law_params, scheme_param
 
-        params = (*NODE_PARAMS, *law_params(load_law(name)))
+        law = scheme if name == "controller" else name
+        params = (scheme_param(law or ""), *NODE_PARAMS, *(law_params(load_law(law)) if law else ()))
     return {p.name: p for p in (*params, *COMMON_PARAMS)}
 
 
@@ -121,8 +124,10 @@ def check_node_arguments(exe: str, args: list[str], line: str) -> None:
     if not args:
         return
     assert args[0] == "--ros-args", f"{line!r}: parameters go after --ros-args"
-    declared = declared_params(exe)
     ros_args = args[1:]
+    schemes = [w.partition(":=")[2] for i, w in enumerate(ros_args) if w.startswith("scheme:=") and i
+               and ros_args[i - 1] == "-p"]
+    declared = declared_params(exe, schemes[-1] if schemes else None)
     for i, word in enumerate(ros_args):
         if word != "-p":
             continue

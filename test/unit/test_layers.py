@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-ROOTS = ("rpr_interfaces", "rpr_sim", "rpr_controllers", "bench")
+ROOTS = ("rpr_interfaces", "rpr_sim", "rpr_controllers", "rpr_arm", "bench")
 
 # layer -> the layers its modules may import (its own included)
 ALLOWED: dict[str, frozenset[str]] = {
@@ -32,9 +32,10 @@ PLACES = {  # module prefix -> layer; the longest prefix wins
     "rpr_controllers.nodes": "nodes",
     "rpr_controllers": "laws",
     "rpr_sim.tools": "tools",
+    "rpr_arm.testing": "tools",  # the test kit for users' laws (a pytest plugin)
     "bench": "tools",
 }
-CONTAINERS = {"rpr_sim"}  # packages that only hold layers: their __init__ imports nothing of the project
+CONTAINERS = {"rpr_sim", "rpr_arm"}  # packages that only hold layers: their __init__ imports nothing of the project
 
 
 def module_files() -> dict[str, Path]:

@@ -27,6 +27,9 @@ RUNS = [(mode, record) for mode in ("lockstep", "realtime") for record in (True,
 
 #: parameters added since the fixture was recorded (each with its own test below)
 ADDED_SINCE = {"recorder": ("expected_counts_file",)}
+#: since the fixture was recorded, every law runs in the generic node (executable ``controller``, its law in
+#: the parameter ``scheme``); the fixture names the scheme's alias, which runs the same node
+CONTROLLER_SINCE = ("scheme",)
 
 
 def params_files(sc, mode: str, record: bool) -> list[list[str]]:
@@ -34,9 +37,20 @@ def params_files(sc, mode: str, record: bool) -> list[list[str]]:
     without the parameters added since (ADDED_SINCE)."""
     out = []
     for n in graph_spec(sc, Path("runs") / sc.name, mode, record):
-        params = {k: v for k, v in n.params.items() if k not in ADDED_SINCE.get(n.name, ())}
-        out.append([n.name, n.exe, yaml.safe_dump({n.name: {"ros__parameters": params}}, sort_keys=False)])
+        added, exe = ADDED_SINCE.get(n.name, ()), n.exe
+        if exe == "controller":
+            added, exe = CONTROLLER_SINCE, n.params["scheme"]
+        params = {k: v for k, v in n.params.items() if k not in added}
+        out.append([n.name, exe, yaml.safe_dump({n.name: {"ros__parameters": params}}, sort_keys=False)])
     return out
+
+
+def test_every_law_runs_in_the_generic_controller_node_named_by_its_scheme():
+    for name in SCENARIOS:
+        sc = load_scenario(name)
+        (ctrl,) = [n for n in graph_spec(sc, Path("runs") / name, "lockstep", True) if n.exe == "controller"]
+        assert ctrl.name == sc.scheme and ctrl.params["scheme"] == sc.scheme
+        assert list(ctrl.params)[2:4] == ["scheme", "robot"]  # after executor and ready_timeout
 
 
 def test_the_recorder_is_told_where_rpr_run_writes_the_expected_counts():
