@@ -15,7 +15,7 @@ PYTEST_ARGS ?=
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
 	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
-	@echo "make test    run every test tier (unit, nodes, scenarios)"
+	@echo "make test    run every test tier (unit, nodes, scenarios) and the example law's tests ($(EXAMPLE))"
 	@echo "make fuzz    the long Hypothesis profile of test/fuzz (readers, laws, config files, parameter services;"
 	@echo "             about 10 min), then inputs and failures per target; make test runs its short profile"
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
@@ -26,17 +26,21 @@ help:
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+# the example law plugin (docs/own_controller.md) is installed beside rpr_arm: make test runs its tests
+EXAMPLE := examples/sliding_mode_law
+
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml $(EXAMPLE)/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e $(EXAMPLE)
 	@touch $@
 
 demo: $(STAMP)
 	$(VENV)/bin/rpr-run config/scenarios/demo.yaml --out runs/demo
 
 test: $(STAMP)
-	$(PY) -m pytest test $(PYTEST_ARGS)
+	$(PY) -m pytest test $(EXAMPLE)/tests $(PYTEST_ARGS)
 
 test-unit: $(STAMP)
 	$(PY) -m pytest test/unit $(PYTEST_ARGS)
