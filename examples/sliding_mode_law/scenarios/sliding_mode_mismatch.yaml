@@ -9,7 +9,7 @@ reference:
   joint: {type: sum_of_sines, offset: [0.0, 0.0, 0.0], amplitude: [0.6, 0.15, 0.8], frequency_hz: [0.2, 0.3, 0.25]}
 controller:
   scheme: sliding_mode          # the rpr_arm.laws entry point of this package (rpr-run --list-laws)
-  params: {Lambda: [10, 10, 10], KD: [20, 20, 2], K: [5, 20, 1], phi: [0.05, 0.05, 0.05], mass_scale: [0.6, 1.4, 1.5]}
+  params: {Lambda: [10, 10, 10], KD: [20, 20, 1], K: [5, 20, 0.3], phi: [0.05, 0.05, 0.2], mass_scale: [0.6, 1.4, 1.5]}
 metrics:
   settle_tolerance: 0.001
   steady_state_window: 5.0
