@@ -47,11 +47,12 @@ def registered() -> tuple[LawEntry, ...]:
     two packages with different targets is kept once per package (``find`` refuses it)."""
     seen: dict[tuple[str, str], LawEntry] = {}
     for dist in md.distributions():
-        for ep in dist.entry_points:
-            if ep.group != GROUP:
-                continue
-            name = dist.metadata["Name"] or "?"
-            seen.setdefault((ep.name, ep.value), LawEntry(ep.name, ep.value, f"{name} {dist.version}"))
+        mine = [ep for ep in dist.entry_points if ep.group == GROUP]  # entry_points.txt only: cheap
+        if not mine:
+            continue
+        package = f"{dist.metadata['Name'] or '?'} {dist.version}"  # parsing METADATA is not: only here
+        for ep in mine:
+            seen.setdefault((ep.name, ep.value), LawEntry(ep.name, ep.value, package))
     return tuple(sorted(seen.values(), key=lambda e: (e.name, e.package)))
 
 

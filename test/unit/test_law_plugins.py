@@ -318,6 +318,15 @@ def test_the_controller_node_refuses_a_missing_or_broken_law_with_exit_2(laws_di
     assert line.startswith("controller: error: ") and words in line, line
 
 
+def test_an_alias_runs_its_own_law_only(laws_dir):
+    r = controller(["--ros-args", "-p", "scheme:=adaptive", "-p", "ready_timeout:=0.5"], laws_dir,
+                   exe="joint_pd_gravity")
+    assert r.returncode == EXIT_BAD_INPUT, r.stderr
+    line = one_line(r.stderr)
+    assert line == ("joint_pd_gravity: error: node joint_pd_gravity: parameter 'scheme': this node runs "
+                    "joint_pd_gravity, not adaptive (for that one: controller --ros-args -p scheme:=adaptive)"), line
+
+
 def test_the_generic_node_help_lists_the_laws(laws_dir):
     r = controller(["--help"], laws_dir)
     assert r.returncode == EXIT_OK and r.stdout.startswith("usage: ros2 run rpr_arm controller ")
