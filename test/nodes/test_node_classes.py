@@ -63,7 +63,9 @@ def test_a_node_is_built_in_process_and_can_be_subclassed(context):
     controller = ControllerNode("joint_pd_gravity")
     try:
         assert controller.get_name() == "joint_pd_gravity"
-        assert [p.name for p in controller.PARAMS][:2] == ["robot", "mode"]
+        assert [p.name for p in controller.PARAMS][:3] == ["scheme", "robot", "mode"]  # the law's, then its own
+        assert controller.get_parameter("scheme").value == "joint_pd_gravity"
+        assert controller.describe_parameter("scheme").read_only
         assert controller.has_parameter("KP") and controller.law_cls.__name__ == type(controller.law).__name__
     finally:
         controller.destroy_node()
