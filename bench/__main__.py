@@ -288,8 +288,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
     # the responders: the graph's nodes besides the plant and the recorder (the ceiling places each as its node)
     placed_as = [n.exe for n in nodes if n.name not in ("plant", "recorder")]
-    mirrored = sorted(placed_as) in (sorted(["trajectory", sc.scheme]),
-                                     sorted(["trajectory", "environment", sc.scheme]))
+    mirrored = sorted(placed_as) in (sorted(["trajectory", "controller"]),  # every law runs in `controller`
+                                     sorted(["trajectory", "environment", "controller"]))
     # The ceiling under every --placement (auto: the control-loop stand-ins on one CPU under SCHED_BATCH;
     # pin: the same CPUs; off: the scheduler's), and the fastest of them is the ceiling. The traffic
     # diagnostics are placed as the graph is (auto).
