@@ -580,7 +580,33 @@ def model_section(sc, table: Table) -> dict[str, Any]:
     comp = r["components_us"]
     table.add("4", "(diagnostic) what the wrappers add, us each", "", "", "", "(info)", "-",
               "; ".join(f"{k} {v:.2f}" for k, v in comp.items()))
+    r["load_law"] = law = load_law_cost()
+    table.add("4", "load_law by name, first call of a process (reads the rpr_arm.laws entry points)",
+              f"{law['ms']:.0f} ms", "", "", "(info)", "-",
+              f"median of {law['repeats']} fresh processes, {law['laws']} laws registered; once per node start "
+              "and per rpr-run (after the imports of rpr_controllers.base)")
     return r
+
+
+LOAD_LAW_CODE = """
+import time
+from rpr_controllers import plugins
+from rpr_controllers.base import load_law
+t = time.perf_counter()
+load_law("joint_pd_gravity")
+print(time.perf_counter() - t, len(plugins.registered()))
+"""
+
+
+def load_law_cost(repeats: int = 5) -> dict[str, Any]:
+    """The first load_law of a process: importlib.metadata and the scan of the installed packages'
+    entry points (later calls are cached)."""
+    runs = []
+    for _ in range(repeats):
+        out = subprocess.run([sys.executable, "-c", LOAD_LAW_CODE], capture_output=True, text=True, check=True)
+        seconds, laws = out.stdout.split()
+        runs.append(float(seconds))
+    return {"ms": 1e3 * _median(runs), "runs_s": runs, "repeats": repeats, "laws": int(laws)}
 
 
 # ------------------------------------------------------------------------------------------------ 5 scaling
