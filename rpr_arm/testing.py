@@ -301,6 +301,7 @@ def _check_node(contract: Contract, scheme: str, law_cls: Any, robot: str, param
     import rclpy
     import yaml
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from rpr_controllers.base import node_name_of
     from rpr_controllers.nodes.base import ControllerNode
@@ -321,7 +322,8 @@ def _check_node(contract: Contract, scheme: str, law_cls: Any, robot: str, param
     with claim_domain() as claim:
         os.environ.update({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", **dds_environment(False)})
         try:
-            rclpy.init(args=["controller", "--ros-args", "--params-file", str(pfile)], domain_id=claim.domain_id)
+            rclpy.init(args=["controller", "--ros-args", "--params-file", str(pfile)], domain_id=claim.domain_id,
+                       signal_handler_options=SignalHandlerOptions.NO)  # pytest keeps its Ctrl-C
             node = ControllerNode(scheme)
             for spec in law_cls.PARAMS:
                 (desc,) = node.describe_parameters([spec.name])
