@@ -310,7 +310,9 @@ def controller(args: list[str], laws: Path, exe: str = "controller") -> subproce
     (["--ros-args", "-p", "scheme:=no_such_law"], "unknown controller scheme 'no_such_law' (known: adaptive, "),
     (["--ros-args", "-p", "scheme:=rpr_test_laws:NoCompute"], "law 'rpr_test_laws:NoCompute' has no compute"),
     (["--ros-args", "-p", "scheme:=rpr_test_laws:Reserved"], "parameter 'robot' is one of the controller node's own"),
-], ids=["none", "unknown", "no_compute", "reserved"])
+    (["--ros-args", "--params-file", "/nonexistent/rpr_params.yaml"], "params file /nonexistent/rpr_params.yaml: "
+     "cannot read"),
+], ids=["none", "unknown", "no_compute", "reserved", "params_file"])
 def test_the_controller_node_refuses_a_missing_or_broken_law_with_exit_2(laws_dir, args, words):
     r = controller(args, laws_dir)
     assert r.returncode == EXIT_BAD_INPUT, r.stderr
