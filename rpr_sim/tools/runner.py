@@ -787,6 +787,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         phases.mark("stopped", res.loop_started + res.wall_time)  # the bag closed
         info = {"mode": "in-process", "wall_time": res.wall_time}
     else:
+        check_node_params(sc)
         preload = None
         if record and figures:
             from rpr_sim.tools.report import preload_figures as preload
@@ -810,6 +811,18 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         info["phases"] = phases.as_dict()
         (out / "run.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     return info
+
+def check_node_params(sc) -> None:
+    """Before a graph starts: a law parameter named as one of the controller node's own (robot, mode,
+    ...) is refused naming the law (in-process, where no node declares it, the law runs)."""
+    from rpr_controllers.base import load_law
+    from rpr_controllers.nodes.base import law_params
+
+    try:
+        law_params(load_law(sc.scheme))
+    except ConfigError as exc:
+        raise ConfigError(str(exc), file=sc.file, key="controller") from None
+
 
 def law_rows() -> list[tuple[str, str, str, str]]:
     """(scheme, package, module:attr, the law's first doc line or why it cannot load) of every law
@@ -970,6 +983,7 @@ def _main(argv: Sequence[str] | None) -> int:
         sc = load_scenario(a.scenario)
         if a.in_process:
             p.error("--emit writes the node graph: it does not go with --in-process")
+        check_node_params(sc)
         written = emit_graph(sc, a.emit, a.mode or sc.mode, scenario_arg=a.scenario, domain_id=a.domain_id,
                              record=not a.no_record)
         for path in written:

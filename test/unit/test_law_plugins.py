@@ -71,6 +71,9 @@ class NotASpec(Good):
 class Reserved(Good):
     PARAMS = (ParamSpec("robot", "scalar", 1.0, "clashes with the node's own"),)
 
+    def compute(self, t, state, reference, wrench):
+        return np.zeros(self.nq)
+
 
 class NaNTorque(Good):
     def compute(self, t, state, reference, wrench):
@@ -269,6 +272,19 @@ def test_rpr_run_refuses_a_broken_law_with_one_line_and_exit_2(laws_dir, tmp_pat
     line = one_line(capsys.readouterr().err)
     assert line.startswith(f"rpr-run: error: {path}: key 'controller': law 'rpr_test_laws:{cls}'") and words in line
     assert not (out / "bag").exists()
+
+
+@pytest.mark.parametrize("how", [[], ["--emit", "EMIT"]], ids=["graph", "emit"])
+def test_rpr_run_refuses_a_law_parameter_named_as_the_nodes_own_before_a_graph_starts(laws_dir, tmp_path, capsys,
+                                                                                       how):
+    path = scenario_with(tmp_path, "rpr_test_laws:Reserved")
+    out = tmp_path / "out"
+    args = [str(path), "--out", str(out), *(str(tmp_path / "emit") if a == "EMIT" else a for a in how)]
+    assert run_cli("rpr-run", runner._main, args) == EXIT_BAD_INPUT
+    line = one_line(capsys.readouterr().err)
+    assert line == (f"rpr-run: error: {path}: key 'controller': law 'good_pd': parameter 'robot' is one of the "
+                    "controller node's own (rename it)"), line
+    assert not (out / "bag").exists() and not (tmp_path / "emit").exists()
 
 
 def test_rpr_run_lists_every_law_with_its_package(capsys):
