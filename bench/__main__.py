@@ -297,8 +297,8 @@ def graph_section(sc, work: Path, table: Table, profile_seconds: float, core_bag
     res: dict[str, Any] = {"processes": procs, "nodes": [n.name for n in nodes], "steps": sc.steps}
     # the responders: the graph's nodes besides the plant and the recorder (the ceiling places each as its node)
     placed_as = [n.exe for n in nodes if n.name not in ("plant", "recorder")]
-    mirrored = sorted(placed_as) in (sorted(["trajectory", sc.scheme]),
-                                     sorted(["trajectory", "environment", sc.scheme]))
+    mirrored = sorted(placed_as) in (sorted(["trajectory", "controller"]),  # every law runs in `controller`
+                                     sorted(["trajectory", "environment", "controller"]))
     # The ceiling under every --placement (auto: the control-loop stand-ins on one CPU under SCHED_BATCH;
     # pin: the same CPUs; off: the scheduler's), and the fastest of them is the ceiling. The traffic
     # diagnostics are placed as the graph is (auto).
@@ -598,7 +598,33 @@ def model_section(sc, table: Table) -> dict[str, Any]:
               f"{s['off_us']:.1f} us", _x(s["ratio"]), "(info)", "-",
               f"the sensors add {s['added_us']:.1f} us a step (3n + 6 normals, noise, encoder rounding)")
     r["sensors"] = s
+    r["load_law"] = law = load_law_cost()
+    table.add("4", "load_law by name, first call of a process (reads the rpr_arm.laws entry points)",
+              f"{law['ms']:.0f} ms", "", "", "(info)", "-",
+              f"median of {law['repeats']} fresh processes, {law['laws']} laws registered; once per node start "
+              "and per rpr-run (after the imports of rpr_controllers.base)")
     return r
+
+
+LOAD_LAW_CODE = """
+import time
+from rpr_controllers import plugins
+from rpr_controllers.base import load_law
+t = time.perf_counter()
+load_law("joint_pd_gravity")
+print(time.perf_counter() - t, len(plugins.registered()))
+"""
+
+
+def load_law_cost(repeats: int = 5) -> dict[str, Any]:
+    """The first load_law of a process: importlib.metadata and the scan of the installed packages'
+    entry points (later calls are cached)."""
+    runs = []
+    for _ in range(repeats):
+        out = subprocess.run([sys.executable, "-c", LOAD_LAW_CODE], capture_output=True, text=True, check=True)
+        seconds, laws = out.stdout.split()
+        runs.append(float(seconds))
+    return {"ms": 1e3 * _median(runs), "runs_s": runs, "repeats": repeats, "laws": int(laws)}
 
 
 # ------------------------------------------------------------------------------------------------ 5 scaling
