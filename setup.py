@@ -35,6 +35,8 @@ TOOLS = {
     "rpr-report": "rpr_sim.tools.report:main",
     "rpr-bag-recover": "rpr_sim.tools.bag_recover:main",
     "rpr-urdf": "rpr_sim.tools.urdf_cli:main",
+    "rpr-replay": "rpr_sim.tools.replay:main",
+    "rpr-play": "rpr_sim.tools.play:main",
 }
 
 setup(
