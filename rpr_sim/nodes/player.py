@@ -130,4 +130,86 @@ class StepPlayer(_Context):
         return cmd.pop(t_ns), state.pop(t_ns)
 
 
-__all__ = ["StepPlayer", "message_class"]
+def qos_profile(profile: Mapping[str, Any] | None, messages: int, latched: bool) -> Any:
+    """The QoS a topic is played with: its recorded offered profile (reliability, durability, keep-last
+    depth), else reliable and volatile (transient local for a latched topic of the graph); a depth the
+    recording does not know (``unknown``/0, as discovery reports it) becomes one deep enough for every
+    message of the topic."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    profile = dict(profile or {})
+    reliable = str(profile.get("reliability", "reliable")).lower() != "best_effort"
+    durability = str(profile.get("durability", "transient_local" if latched else "volatile")).lower()
+    depth = int(profile.get("depth", 0) or 0)
+    if str(profile.get("history", "keep_last")).lower() != "keep_last" or depth <= 0:
+        depth = max(messages, 1) if durability == "transient_local" else max(messages, T.DATA_QOS_DEPTH)
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
+                      else DurabilityPolicy.VOLATILE)
+
+
+class BagPlayer(_Context):
+    """rpr-play's player: one publisher per played topic, with the QoS it was recorded with."""
+
+    def __init__(self, topics: Mapping[str, tuple[str, Any]], clock: bool = False, domain_id: int | None = None):
+        """``topics``: name -> (type, rclpy QoSProfile). ``clock``: publish /clock too."""
+        super().__init__("rpr_play", domain_id)
+        self.publishers = {t: self.node.create_publisher(message_class(ty), t, q) for t, (ty, q) in topics.items()}
+        self.publish = {t: shim.raw_publisher(p) for t, p in self.publishers.items()}
+        self.clock_pub = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+
+            self.clock_pub = shim.raw_publisher(self.node.create_publisher(Clock, T.CLOCK, C.qos()))
+        self.published = dict.fromkeys(self.publishers, 0)
+
+    def without_subscribers(self) -> list[str]:
+        return [t for t, p in self.publishers.items() if p.get_subscription_count() < 1]
+
+    def wait_for_subscribers(self, timeout: float) -> list[str]:
+        """Until every played topic has a subscriber (by matching), at most ``timeout`` s; those without."""
+        deadline = time.monotonic() + timeout
+        while (missing := self.without_subscribers()) and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+        return missing
+
+    def play(self, messages: Sequence[tuple[int, str, bytes]], rate: float,
+             stop: Callable[[], bool] = lambda: False) -> int:
+        """Publish (log time ns, topic, CDR bytes) in order, message i at start + (t_i - t_0) / rate of
+        the monotonic clock (``rate`` 0: at once); with ``clock``, /clock = t_i before each new time.
+        Returns how many were published."""
+        if not messages:
+            return 0
+        t0, start = messages[0][0], time.monotonic()
+        last_clock = None
+        n = 0
+        for t, topic, data in messages:
+            if stop():
+                break
+            if rate > 0:
+                due = start + (t - t0) / 1e9 / rate
+                while (wait := due - time.monotonic()) > 0 and not stop():
+                    time.sleep(min(wait, 0.1))  # pacing on the wall clock, as ros2 bag play does
+            if self.clock_pub is not None and t != last_clock:
+                self.clock_pub(W.clock_bytes(t))
+                last_clock = t
+            self.publish[topic](data)
+            self.published[topic] += 1
+            n += 1
+        return n
+
+    def wait_for_acks(self, timeout: float) -> list[str]:
+        """Until every reliable subscriber acknowledged every message; the topics that did not."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout
+        missing = []
+        for topic, pub in self.publishers.items():
+            left = max(deadline - time.monotonic(), 0.02)
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
+                missing.append(topic)
+        return missing
+
+
+__all__ = ["BagPlayer", "StepPlayer", "message_class", "qos_profile"]
