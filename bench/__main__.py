@@ -1,7 +1,7 @@
 """python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
 
     python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait, play
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
@@ -9,7 +9,7 @@ Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and 
 5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and the
 codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
 7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
-rpr-report's reading against rosbags (bench.wait).
+rpr-report's reading against rosbags (bench.wait); 8 rpr-play's pacing at --rate 1, 2 and 0 (bench.play).
 A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
 and 1 when one of them crashed.
 """
@@ -34,7 +34,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "play")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -46,7 +46,8 @@ TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, 
            "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5,
            # 7, the time a user waits (bench.wait)
            "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
-           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0}
+           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0,
+           "play_rate2_vs_recorded": 0.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -676,6 +677,28 @@ def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     return r
 
 
+def play_section(work: Path, table: Table, seconds: float) -> dict[str, Any]:
+    """8: rpr-play's pacing: --rate 2 takes half the recorded time (bench.play)."""
+    from bench import play
+
+    r = play.run(work, seconds)
+    for rate, got in r["rates"].items():
+        played = got["played_s"]
+        ok = got["exit"] == 0 and played is not None
+        note = f"{r['messages']} messages, {seconds:g} s recorded" + ("" if ok else f"; FAILED: {got['stderr']}")
+        if rate == "2":
+            t = TARGETS["play_rate2_vs_recorded"]
+            ratio = played / seconds if ok else None
+            table.add("8", "rpr-play --rate 2: played / recorded time", _n(played, 3) + " s" if ok else "-",
+                      f"{seconds:g} s", f"{ratio:.3f}" if ratio is not None else "-", f"{t:g} +- 10 %",
+                      _verdict(ratio is not None and abs(ratio - t) <= 0.1 * t), note + "; needs a quiet machine")
+        else:
+            what = "as fast as possible" if rate == "0" else f"--rate {rate}"
+            table.add("8", f"rpr-play {what}: played time, s", _n(played, 3) if ok else "-", f"{seconds:g} s", "",
+                      "(info)", "-" if ok else "MISS", note)
+    return r
+
+
 def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
     from bench import wait
 
@@ -789,6 +812,7 @@ def main(argv: list[str] | None = None) -> int:
         "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
         "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
         "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
+        "play": lambda: play_section(work / "play", table, 2.0 if a.quick else 4.0),
     }
     for name in SECTIONS:
         if name not in only:

@@ -23,6 +23,7 @@ played: the player publishes ``/clock`` = each message's recorded time before it
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -175,18 +176,22 @@ def _main(argv: Sequence[str] | None) -> int:
                   file=sys.stderr)
         print(f"{PROG}: playing {len(messages)} messages on {len(played)} topics", flush=True)
         loops = 0
+        started = time.monotonic()
         while True:
             player.play(messages, args.rate)
             loops += 1
             if not args.loop:
                 break
             print(f"{PROG}: loop {loops} played", flush=True)
+        played_s = time.monotonic() - started  # the first message to the last, without the acknowledgements
         unacked = player.wait_for_acks(max(args.wait, 0.1))
         if unacked:
             print(f"{PROG}: not acknowledged by every subscriber within {args.wait:g} s: {', '.join(unacked)}",
                   file=sys.stderr)
+        recorded_s = (messages[-1][0] - messages[0][0]) / 1e9 if messages else 0.0
         print(f"{PROG}: played {len(messages) * loops} messages on {len(played)} topics"
-              + (f" ({loops} loops)" if loops > 1 else ""))
+              + (f" ({loops} loops)" if loops > 1 else "")
+              + f" in {played_s:.3f} s (recorded: {recorded_s * loops:.3f} s, rate {args.rate:g})")
     finally:
         player.close()
     return 0
