@@ -10,7 +10,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit fuzz bench mutate lint figures docs clean help
+.PHONY: venv demo test test-unit fuzz bench mutate lint figures docs replay-all clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
@@ -23,6 +23,7 @@ help:
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
 	@echo "make lint    ruff check"
 	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
+	@echo "make replay-all  rpr-replay of every scenario's bag, in-process and on the graph, bit for bit (about 15 min)"
 
 venv: $(STAMP)
 
@@ -68,6 +69,10 @@ $(MUTATE_STAMP): $(STAMP) test/mutation/requirements.txt
 mutate: $(MUTATE_STAMP)
 	$(VENV)/bin/mutmut run --max-children $(MUTATE_JOBS) $(foreach g,$(MUTATE),'$(g)')
 	$(PY) test/mutation/report.py $(foreach g,$(MUTATE),'$(g)')
+
+# every scenario of config/scenarios recorded, then replayed in-process and on the graph (make test: a few)
+replay-all: $(STAMP)
+	RPR_REPLAY_ALL=1 $(PY) -m pytest test/scenarios/test_replay.py $(PYTEST_ARGS)
 
 docs: $(STAMP)
 	$(PY) -m rpr_sim.tools.controller_docs
