@@ -574,7 +574,7 @@ def comparison_figure(recorded: Sequence[tuple[int, bytes]], replayed: Sequence[
     axes[n][0].set_xlabel("sim time t (s)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=140)
     plt.close(fig)
 
 
