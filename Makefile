@@ -72,7 +72,7 @@ mutate: $(MUTATE_STAMP)
 
 # every scenario of config/scenarios recorded, then replayed in-process and on the graph (make test: a few)
 replay-all: $(STAMP)
-	RPR_REPLAY_ALL=1 $(PY) -m pytest test/scenarios/test_replay.py $(PYTEST_ARGS)
+	RPR_REPLAY_ALL=1 $(PY) -m pytest test/scenarios/test_replayed_scenarios.py $(PYTEST_ARGS)
 
 docs: $(STAMP)
 	$(PY) -m rpr_sim.tools.controller_docs

@@ -111,6 +111,30 @@ class StepPlayer(_Context):
                 return missing if alive() else [*missing, "the controller exited"]
             self.executor.spin_once(timeout_sec=0.02)
 
+    def set_parameters(self, node_name: str, values: Mapping[str, Any], timeout: float) -> str | None:
+        """Set parameters of ``node_name`` through its set_parameters service (as ``ros2 param set``
+        does); None when every one was accepted, else the reason."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = getattr(self, "_param_clients", {}).get(node_name)
+        if client is None:
+            client = self.node.create_client(SetParameters, f"/{node_name}/set_parameters")
+            self._param_clients = {**getattr(self, "_param_clients", {}), node_name: client}
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return f"/{node_name}/set_parameters is not available"
+            self.executor.spin_once(timeout_sec=0.02)
+        request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                    for k, v in values.items()])
+        future = client.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=max(deadline - time.monotonic(), 0.1))
+        if not future.done():
+            return f"/{node_name}/set_parameters did not answer within {timeout:g} s"
+        refused = [r.reason for r in future.result().results if not r.successful]
+        return "; ".join(refused) or None
+
     def step(self, t_ns: int, row: Sequence[tuple[str, bytes]], timeout: float,
              alive: Callable[[], bool] = lambda: True) -> tuple[bytes, bytes] | None:
         """Publish one step's inputs (in the order given) and wait for the answers stamped t_ns."""

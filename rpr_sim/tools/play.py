@@ -53,7 +53,7 @@ EPILOG = """ros2 bag play's options and rpr-play's:
 examples:
   rpr-run demo --out runs/demo && rpr-play runs/demo/bag --rate 2
   rpr-play runs/demo/bag --rate 0 --topics /joint_states /robot_description --wait 10
-  ROS_DOMAIN_ID=7 rpr-play runs/demo/bag --clock --loop
+  rpr-play runs/demo/bag --clock --loop          # on the ROS_DOMAIN_ID of the environment, until Ctrl-C
 
 exit codes: 0 played, 1 failed, 2 bad input (no bag, a truncated or empty one, an unknown topic or one
 whose type is not installed), 130/143 interrupted (--loop runs until then)

@@ -239,8 +239,8 @@ def recorded_controller(rec: Recording) -> ControllerSetup | None:
         for p in event.changed_parameters:
             if str(p.name) in names and str(p.name) != "robot" and (v := parameter_value(p.value)) is not None:
                 setup.changes.append((stamp, str(p.name), v))
-        setup.source = ", ".join(s for s in (setup.source, f"{T.PARAMETER_EVENTS} of {rec.bag}") if s and
-                                 T.PARAMETER_EVENTS not in s)
+        if T.PARAMETER_EVENTS not in setup.source:
+            setup.source = ", ".join(filter(None, (setup.source, f"{T.PARAMETER_EVENTS} of {rec.bag}")))
     return setup
 
 
@@ -433,9 +433,6 @@ def replay_on_graph(setup: ControllerSetup, steps: Steps, out: Path, *, step_tim
     from rpr_sim.tools.domain import claim_domain
     from rpr_sim.tools.runner import _tail, child_env, stop_node
 
-    if setup.changes:
-        raise ConfigError("the bag records parameter changes of the controller: replay them with --in-process "
-                          "(on the graph a change would have to reach the node between two steps)")
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
     pfile = out / "params" / f"{setup.scheme}.yaml"
@@ -464,7 +461,14 @@ def replay_on_graph(setup: ControllerSetup, steps: Steps, out: Path, *, step_tim
             raise RunFailed(f"the controller {setup.scheme} is not ready after {ready_timeout:g} s "
                             f"({'; '.join(missing)}); its log {log_path}:\n{_tail(log_path)}")
         got = []
+        changes = sorted(setup.changes)
         for k, (stamp, row) in enumerate(zip(steps.stamps, steps.inputs, strict=True)):
+            due = {}
+            while changes and changes[0][0] < stamp:  # as in-process: from the first step stamped after it
+                _at, name, value = changes.pop(0)
+                due[name] = value
+            if due and (why := player.set_parameters(setup.scheme, due, step_timeout)) is not None:
+                raise RunFailed(f"step {k}: the recorded change of {', '.join(due)} was not applied: {why}")
             answer = player.step(stamp, row, step_timeout, alive=lambda: proc.poll() is None)
             if answer is None:
                 how = "exited" if proc.poll() is not None else f"sent no {T.EFFORT_COMMAND} within {step_timeout:g} s"

@@ -33,7 +33,7 @@ def positions(k: int) -> np.ndarray:
 
 
 def make_bag(path: Path, *, commands: list[bytes] | None = None, topics: tuple[str, ...] = ("state", "ref", "cmd"),
-             state_type: str = T.TOPICS[T.JOINT_STATES].type) -> Path:
+             state_type: str = T.TOPICS[T.JOINT_STATES].type, events: list[tuple[int, bytes]] = ()) -> Path:
     """joint_pd_gravity's inputs: q = q_d until MOVES_AT, then joint1 moves; velocities zero."""
     js, ref, cmd = W.JointStateBytes(NAMES, 3, 3, 3), W.JointReferenceBytes(NAMES), W.JointStateBytes(NAMES, 0, 0, 3)
     z = np.zeros(3)
@@ -54,7 +54,38 @@ def make_bag(path: Path, *, commands: list[bytes] | None = None, topics: tuple[s
                 bag.write(T.JOINT_STATES, data, t)
             if "cmd" in topics:
                 bag.write(T.EFFORT_COMMAND, commands[k] if commands else cmd(t, z), t)
+        if events:
+            bag.add_topic(T.PARAMETER_EVENTS, T.PARAMETER_EVENTS_TYPE, T.offered_qos_yaml(T.PARAMETER_EVENTS_QOS))
+            for t, data in events:
+                bag.write(T.PARAMETER_EVENTS, data, t)
     return path
+
+
+def parameter_event(t_ns: int, node: str, name: str, values: list[float], new: bool = False) -> bytes:
+    """A ParameterEvent, as rcl publishes it: a declaration (``new``) or a change of one double[]."""
+    p = [{"name": name, "value": {"type": 8, "double_array_value": values}}]
+    return W.encode(T.PARAMETER_EVENTS_TYPE, {"stamp": W.stamp(t_ns), "node": node, "new_parameters": p if new else [],
+                                              "changed_parameters": [] if new else p, "deleted_parameters": []})
+
+
+CHANGED_AT = MOVES_AT + 5  # the event's stamp: the controller had answered this step with the old KP
+
+
+def run_with_a_change(tmp_path: Path) -> Path:
+    """A run folder whose bag records KP 50 -> 80 at step CHANGED_AT, and the commands that go with it:
+    those of KP = 50 up to that step, those of KP = 80 after it (two replays spliced)."""
+    scratch = make_bag(tmp_path / "scratch" / "bag")
+    got = {}
+    for kp in (50.0, 80.0):
+        R.replay(scratch, tmp_path / f"kp{kp:g}", scheme="joint_pd_gravity", overrides={"KP": kp}, in_process=True,
+                 figure=False)
+        rec = R.read_recording(tmp_path / f"kp{kp:g}" / "bag", [T.EFFORT_COMMAND])
+        got[kp] = [d for _t, d in rec.messages[T.EFFORT_COMMAND]]
+    spliced = got[50.0][:CHANGED_AT + 1] + got[80.0][CHANGED_AT + 1:]
+    events = [(0, parameter_event(0, "/joint_pd_gravity", "KP", [50.0], new=True)),
+              (CHANGED_AT * PERIOD, parameter_event(CHANGED_AT * PERIOD, "/joint_pd_gravity", "KP", [80.0]))]
+    make_bag(tmp_path / "run" / "bag", commands=spliced, events=events)
+    return tmp_path / "run" / "bag"
 
 
 def recorded_run(tmp_path: Path) -> Path:
@@ -187,3 +218,14 @@ def test_the_run_json_names_the_scenario_when_there_is_no_params_file(tmp_path):
     setup = R.controller_setup(rec, None, {})
     assert setup.scheme == "joint_pd_gravity" and setup.params["KP"] == [100.0, 500.0, 5.0]
     assert "scenario joint_pd_gravity" in setup.source
+
+
+def test_a_recorded_parameter_change_applies_from_the_step_after_its_stamp(tmp_path):
+    bag = run_with_a_change(tmp_path)
+    result = R.replay(bag, tmp_path / "replay", in_process=True, figure=False)  # no run folder: the bag says
+    assert result["scheme"] == "joint_pd_gravity" and T.PARAMETER_EVENTS in result["source"]
+    assert result["changes"] == [[CHANGED_AT * PERIOD, "KP", [80.0]]]
+    assert result["comparison"]["identical"], result["comparison"]
+    # a -p of the changed gain holds throughout: the recorded change is dropped
+    held = R.replay(bag, tmp_path / "held", overrides={"KP": 50.0}, in_process=True, figure=False)
+    assert held["changes"] == [] and held["comparison"]["joints"][0]["first_difference_step"] == CHANGED_AT + 1
