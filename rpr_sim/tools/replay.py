@@ -296,6 +296,20 @@ def controller_setup(rec: Recording, scheme: str | None, overrides: Mapping[str,
     return setup
 
 
+def check_joints(rec: Recording, setup: ControllerSetup) -> None:
+    """The recorded joint states name the joints of the controller's robot model, in its order (the node
+    refuses any other state, and would never answer)."""
+    names = load_robot(setup.robot).joint_names
+    t, data = rec.messages[T.JOINT_STATES][0]
+    try:
+        _t, got, q, qd, _e = W.read_joint_state(data)
+    except ValueError as exc:
+        raise ConfigError(f"bag {rec.bag}: {T.JOINT_STATES} at t = {T.seconds(t):.6g} s: {exc}") from None
+    if got != names or len(q) != len(names) or len(qd) != len(names):
+        raise ConfigError(f"bag {rec.bag}: {T.JOINT_STATES} names {got} with {len(q)} positions and {len(qd)} "
+                          f"velocities; the robot {setup.robot!r} has {names} (another model: -p robot:=...)")
+
+
 # --- the steps -----------------------------------------------------------------------------------
 
 @dataclass
@@ -612,6 +626,7 @@ def replay(bag: str | Path, out: str | Path, *, scheme: str | None = None, overr
     require_topics(rec, setup.input_topics(), who)
     require_topics(rec, [T.EFFORT_COMMAND], "the comparison")
     steps = build_steps(rec, setup.input_topics())
+    check_joints(rec, setup)
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     if in_process:

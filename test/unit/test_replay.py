@@ -199,6 +199,8 @@ def test_bad_controllers_and_parameters_are_refused_naming_them(tmp_path, capsys
     bad([bag, "--scheme", "joint_pd_gravity", "-p", "KP=1.0", *out], capsys, "KEY:=VALUE")
     bad([bag, "--scheme", "joint_pd_gravity", "-p", "KP:=[1.0, 2.0]", *out], capsys, "KP", "3 values")
     bad([bag, "--scheme", "joint_pd_gravity", "-p", "robot:=no_such_robot", *out], capsys, "no_such_robot")
+    bad([bag, "--scheme", "joint_pd_gravity", "-p", "robot:=pendulum", *out], capsys, T.JOINT_STATES,
+        "'pendulum' has", "-p robot:=")
 
 
 def test_help_names_the_inputs_and_the_comparison(capsys):
