@@ -181,12 +181,13 @@ class BagPlayer(_Context):
         super().__init__("rpr_play", domain_id)
         self.publishers = {t: self.node.create_publisher(message_class(ty), t, q) for t, (ty, q) in topics.items()}
         self.publish = {t: shim.raw_publisher(p) for t, p in self.publishers.items()}
+        self.published = dict.fromkeys(self.publishers, 0)
         self.clock_pub = None
-        if clock:
+        if clock:  # waited for and acknowledged as the played topics are
             from rosgraph_msgs.msg import Clock
 
-            self.clock_pub = shim.raw_publisher(self.node.create_publisher(Clock, T.CLOCK, C.qos()))
-        self.published = dict.fromkeys(self.publishers, 0)
+            self.publishers[T.CLOCK] = self.node.create_publisher(Clock, T.CLOCK, C.qos())
+            self.clock_pub = shim.raw_publisher(self.publishers[T.CLOCK])
 
     def without_subscribers(self) -> list[str]:
         return [t for t, p in self.publishers.items() if p.get_subscription_count() < 1]

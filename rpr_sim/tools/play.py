@@ -8,7 +8,7 @@ Any rosbag2 MCAP bag plays (the project's, or one written by rosbags or rosbag2)
 recorded (log-time) order, at their recorded times scaled by ``--rate`` (0: as fast as possible), byte
 for byte as recorded, on the ROS_DOMAIN_ID of the environment. Each topic is published with the QoS the
 bag's metadata recorded for it (reliability, durability, depth; transient local for the latched ones,
-``/robot_description``, ``/tf_static``, markers, so a subscriber that joins later still gets them). Before
+``/robot_description`` and ``/environment/markers``, so a subscriber that joins later still gets them). Before
 the first message it waits, up to ``--wait`` seconds, for every played topic to have a subscriber; at
 the end, up to ``--wait`` seconds, for every reliable subscriber to acknowledge everything, so a
 subscriber that was there gets every message.

@@ -16,11 +16,11 @@ inputs as played, the new ``/effort_command`` and ``/controller/state``; the sam
 the comparison with the recorded ``/effort_command``: ``comparison.json``, ``comparison.md`` and
 ``comparison.png`` (both commands per joint, and their difference).
 
-The recorded controller and its parameters come from, in this order: the bag's ``/parameter_events``
-(the controller's declarations, and every change, applied from the first step stamped after the
-event), the params file next to the bag (``params/<scheme>.yaml``, as rpr-run writes it), and the
-scenario that ``run.json`` next to the bag names. ``--scheme`` and ``-p`` override them; a bag from
-elsewhere needs ``--scheme``.
+The recorded controller and its parameters come from the params file next to the bag
+(``params/<scheme>.yaml``, as rpr-run writes it), else the scenario that ``run.json`` next to the bag
+names; then, on top, the bag's own ``/parameter_events`` (the controller's declarations, and every
+change, applied from the first step stamped after the event; on the graph through the node's
+set_parameters service). ``--scheme`` and ``-p`` override them; a bag from elsewhere needs ``--scheme``.
 """
 
 from __future__ import annotations

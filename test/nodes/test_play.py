@@ -102,11 +102,15 @@ def test_a_bag_written_by_rosbags_plays(ros, tmp_path):
             w.write(conn, k * 1_000_000_000 + 7, data)
             written.append(data)
     got = raw_subscription(ros, T.JOINT_STATES, T.TOPICS[T.JOINT_STATES].type)
-    player = ros.launch("rpr-play", args=[str(tmp_path / "rb"), "--rate", "0", "--wait", "30"])
+    clocks = raw_subscription(ros, T.CLOCK, T.TOPICS[T.CLOCK].type)
+    player = ros.launch("rpr-play", args=[str(tmp_path / "rb"), "--rate", "0", "--clock", "--wait", "30"])
     ros.wait_for([ros.condition("rpr-play exited", lambda: not player.running())], watch=[])
     assert player.returncode == 0, player.tail()
-    ros.wait_for(ros.condition("50 joint states", lambda: len(got) >= 50), watch=[])
+    ros.wait_for(ros.condition("50 joint states and clocks", lambda: len(got) >= 50 and len(clocks) >= 50),
+                 watch=[])
     assert got == written
+    # --clock: one /clock at each recorded (log) time, before the message of that time
+    assert [W.read_clock(c) for c in clocks] == [k * 1_000_000_000 + 7 for k in range(50)]
 
 
 @pytest.mark.parametrize(("case", "words"), [
