@@ -23,7 +23,7 @@ help:
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
 	@echo "make lint    ruff check"
 	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
-	@echo "make replay-all  rpr-replay of every scenario's bag, in-process and on the graph, bit for bit (about 15 min)"
+	@echo "make replay-all  rpr-replay of every scenario's bag, in-process and on the graph, bit for bit (about 20 min on 2 shared cores)"
 
 venv: $(STAMP)
 
