@@ -438,8 +438,8 @@ def controller_params(setup: ControllerSetup, out: Path) -> dict[str, Any]:
             **setup.params, "summary_file": str(out / "summaries" / f"{setup.scheme}.json")}
 
 
-def replay_on_graph(setup: ControllerSetup, steps: Steps, out: Path, *, step_timeout: float = 10.0,
-                    ready_timeout: float = 30.0) -> list[tuple[int, bytes, bytes]]:
+def replay_on_graph(setup: ControllerSetup, steps: Steps, out: Path, *, step_timeout: float = 30.0,
+                    ready_timeout: float = 60.0) -> list[tuple[int, bytes, bytes]]:
     """Start the controller node, play every step to it through the player, and stop it."""
     import os
 
