@@ -1,7 +1,8 @@
 """python -m bench: every benchmark, side by side in one run, one table, bench/results.json.
 
     python -m bench                       # everything (make bench): about 20 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait, figures
+    python -m bench --only core,model     # some sections (of: core, graph, realtime, model, scaling, bag, wait,
+                                          # figures, play)
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
@@ -10,7 +11,7 @@ Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and 
 codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
 7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
 rpr-report's reading against rosbags (bench.wait); 8 ``make figures``: ``rpr-run --all`` end to end, on the
-graph and in-process, with the phase totals.
+graph and in-process, with the phase totals; 9 rpr-play's pacing at --rate 1, 2 and 0 (bench.play).
 Each section runs in a child process bounded by SECTION_BOUNDS_S (bench.bounded): one that hangs is
 killed with everything it started and is a MISS with the reason, and a failed run is a MISS too. The
 machine's state (its cross-CPU wake-up cost) is measured first and printed next to the ratios; targets
@@ -38,7 +39,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "figures")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "figures", "play")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -52,7 +53,9 @@ TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, 
            "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
            "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0,
            # 8, make figures: rpr-run --all end to end
-           "figures_graph_whole_vs_sim": 1.5}
+           "figures_graph_whole_vs_sim": 1.5,
+           # 9, rpr-play
+           "play_rate2_vs_recorded": 0.5}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -830,13 +833,37 @@ def figures_section(work: Path, table: Table, quick: bool) -> dict[str, Any]:
     return r
 
 
+# ------------------------------------------------------------------------------------------------ 9 play
+
+def play_section(work: Path, table: Table, seconds: float) -> dict[str, Any]:
+    """9: rpr-play's pacing: --rate 2 takes half the recorded time (bench.play)."""
+    from bench import play
+
+    r = play.run(work, seconds)
+    for rate, got in r["rates"].items():
+        played = got["played_s"]
+        ok = got["exit"] == 0 and played is not None
+        note = f"{r['messages']} messages, {seconds:g} s recorded" + ("" if ok else f"; FAILED: {got['stderr']}")
+        if rate == "2":
+            t = TARGETS["play_rate2_vs_recorded"]
+            ratio = played / seconds if ok else None
+            table.add("9", "rpr-play --rate 2: played / recorded time", _n(played, 3) + " s" if ok else "-",
+                      f"{seconds:g} s", f"{ratio:.3f}" if ratio is not None else "-", f"{t:g} +- 10 %",
+                      _verdict(ratio is not None and abs(ratio - t) <= 0.1 * t), note + "; needs a quiet machine")
+        else:
+            what = "as fast as possible" if rate == "0" else f"--rate {rate}"
+            table.add("9", f"rpr-play {what}: played time, s", _n(played, 3) if ok else "-", f"{seconds:g} s", "",
+                      "(info)", "-" if ok else "MISS", note)
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ main
 
 #: a section still running after this many seconds is hung: it and everything it started are killed
 #: (bench.bounded) and it counts as a miss with that reason. Each is several times the section's usual
 #: wall time on this machine, and each section's own runs are bounded more tightly inside it.
 SECTION_BOUNDS_S = {"core": 900, "graph": 1200, "realtime": 1800, "model": 300, "scaling": 900, "bag": 600,
-                    "wait": 1200, "figures": 2 * 900 + 120}
+                    "wait": 1200, "figures": 2 * 900 + 120, "play": 300}
 FIGURES_BOUND_S = 900.0
 
 
@@ -1005,6 +1032,7 @@ def _section_child(a: argparse.Namespace, work: Path) -> int:
         "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
         "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
         "figures": lambda: figures_section(work / "figures", table, a.quick),
+        "play": lambda: play_section(work / "play", table, 2.0 if a.quick else 4.0),
     }
     (work / name).mkdir(parents=True, exist_ok=True)
     try:
