@@ -424,11 +424,11 @@ def replay_in_process(setup: ControllerSetup, steps: Steps) -> list[tuple[int, b
 # --- on the graph --------------------------------------------------------------------------------
 
 def controller_command(scheme: str, params_file: Path) -> list[str]:
-    """How the controller node is started: its scheme's own entry point with a params file (the one
-    place to change when the schemes become aliases of one node)."""
+    """How the controller node is started: the generic ``controller`` entry point, which runs any law
+    (built-in or plugin) by its name, with a params file."""
     from rpr_sim.tools.runner import find_executable
 
-    return [find_executable(scheme), "--ros-args", "--params-file", str(params_file)]
+    return [find_executable("controller"), "--ros-args", "-p", f"scheme:={scheme}", "--params-file", str(params_file)]
 
 
 def controller_params(setup: ControllerSetup, out: Path) -> dict[str, Any]:
