@@ -98,9 +98,12 @@ class RunResult:
 
 
 def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=None, record: bool = True,
-        block_steps: int = DEFAULT_BLOCK_STEPS) -> RunResult:
+        block_steps: int = DEFAULT_BLOCK_STEPS, observe=None) -> RunResult:
     """Run a plan (or a scenario's) to its end. ``progress(k, N)`` is called every 1000 steps if given. The bag is
-    encoded ``block_steps`` steps at a time (rpr_sim.tools.step_recorder; 1 = step by step, the same bytes)."""
+    encoded ``block_steps`` steps at a time (rpr_sim.tools.step_recorder; 1 = step by step, the same bytes).
+    ``observe(o, sampled, contact_w, tau, labels, values)`` is called every step with what the bag records of
+    it (the plant's outputs, the references sampled, the contact wrench or None, the command and the
+    controller's labelled values): rpr_sim.tools.sweep's metrics without a bag."""
     if block_steps < 1:
         raise ValueError(f"block_steps must be >= 1, got {block_steps}")
     world = build_world(source)
@@ -149,6 +152,8 @@ def run(source: Scenario | Plan, bag_dir: str | Path | None = None, *, progress=
             reference = References(joint=sampled.get("joint"), cartesian=sampled.get("cartesian"),
                                    force=sampled["force"][0] if "force" in sampled else None)
             tau = controller.step(t, State(o.q, o.qd), reference, o.ee_wrench if needs_wrench else None)
+            if observe is not None:
+                observe(o, sampled, contact_w, tau, *controller.law.diagnostics())
             if recorder is not None:
                 labels, values = controller.law.diagnostics()
                 extras = None

@@ -17,7 +17,10 @@
 
 from __future__ import annotations
 
+import copy
 import os
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,15 +87,81 @@ def _mapping(section: Section, key: str) -> dict[str, Any]:
     return dict(value)
 
 
-def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """Parse and validate a scenario, its references, environment and controller parameters."""
+#: one step of a scenario key: a mapping key, with an optional list index (``params.KP[1]``)
+_KEY_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
+def key_parts(key: str) -> list[str | int]:
+    """``"controller.params.KP[1]"`` -> ["controller", "params", "KP", 1]; ValueError naming the key if it
+    is not of that form (dots between names, [i] after a name)."""
+    parts: list[str | int] = []
+    for part in str(key).split("."):
+        m = _KEY_PART.match(part)
+        if not m:
+            raise ValueError(f"'{key}' is not a scenario key (names joined by dots, [i] for a list element)")
+        parts.append(m.group(1))
+        parts += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return parts
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of a scenario's mapping with each ``key -> value`` of ``overrides`` set (keys as key_parts
+    reads them). A missing mapping on the way is created (load_scenario then says whether the key is
+    known); a list element must exist: its vector is taken from the base, or a law's default broadcast
+    to the robot's joints is not known here. ConfigError names the key."""
+    out = copy.deepcopy(dict(data))
+    for key, value in overrides.items():
+        try:
+            parts = key_parts(key)
+        except ValueError as exc:
+            raise ConfigError(str(exc), key=key) from None
+        node: Any = out
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            if isinstance(part, int):
+                if not isinstance(node, list) or part >= len(node):
+                    have = f"a list of {len(node)}" if isinstance(node, list) else f"{node!r}"
+                    raise ConfigError(f"no element [{part}] to set (the base scenario has {have} there)", key=key)
+                if last:
+                    node[part] = value
+                else:
+                    node = node[part]
+                continue
+            if not isinstance(node, dict):
+                raise ConfigError(f"'{parts[i - 1]}' is {node!r} in the base scenario, not a mapping", key=key)
+            if last:
+                node[part] = value
+            else:
+                nxt = parts[i + 1]
+                if part not in node or node[part] is None:
+                    if isinstance(nxt, int):
+                        raise ConfigError(f"no element [{nxt}] to set: '{part}' is not in the base scenario",
+                                          key=key)
+                    node[part] = {}
+                node = node[part]
+    return out
+
+
+def load_scenario(name_or_path: str | os.PathLike, overrides: Mapping[str, Any] | None = None, *,
+                  data: Mapping[str, Any] | None = None) -> Scenario:
+    """Parse and validate a scenario, its references, environment and controller parameters.
+
+    ``overrides`` (key -> value, see apply_overrides) are set in the file's mapping before it is
+    validated, as if the file said so: rpr-sweep's varied keys. ``data`` is the file's mapping, read
+    already (a sweep's worker gets it with the run, and may not have the file); ``name_or_path`` then
+    only names it."""
     from rpr_controllers.base import ParameterError, load_law
     from rpr_sim.model import UnreachableError, load_robot
     from rpr_sim.world.contact import contact_from_config
     from rpr_sim.world.trajectories import reference_from_config, validate_reference
 
-    path = resolve(name_or_path, "scenarios")
-    data = load_yaml(path)
+    if data is None:
+        path = resolve(name_or_path, "scenarios")
+        data = load_yaml(path)
+    else:
+        path = Path(name_or_path)
+    if overrides:
+        data = apply_overrides(data, overrides)
     s = Section(data, file=path)
     name = Path(path).stem
     description = s.string("description")
