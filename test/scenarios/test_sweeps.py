@@ -1,0 +1,180 @@
+"""rpr-sweep on Dask: the force-control study against its closed form, every shipped sweep's metrics, a
+sweep stopped by SIGINT or SIGTERM and resumed (the final table equals an uninterrupted run's), and a
+worker killed mid-sweep (its runs in flight are re-run; the table is complete and the same).
+
+Kept small for the CI budget: a handful of short runs each. The whole studies run by hand
+(`rpr-sweep <name>`) or `make sweeps` (docs/sweeps.md)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from rpr_sim.model.config import config_dir, load_yaml
+from rpr_sim.tools import sweep as S
+
+SHIPPED = sorted(p.stem for p in (config_dir() / "sweeps").glob("*.yaml"))
+#: the force loop's tolerance of test_interaction.py (test_force_p / test_force_pi): 1e-3 N
+FORCE_TOL = 1e-3
+#: a short sweep of short runs (one worker: the runs finish one by one, so a stop lands mid-sweep)
+RESUME_RUNS = 8
+
+
+def _rpr_sweep() -> str:
+    return str(Path(sys.executable).parent / "rpr-sweep")
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("RPR_ARM_PARENT_PID", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _values(rows: list[dict]) -> list[dict]:
+    """A table's rows as the text of their cells (NaN equals NaN), without the wall time (the one column
+    that differs between two runs of a sweep)."""
+    return [{k: S._cell(v) for k, v in r.items() if k != "wall_time"} for r in rows]
+
+
+def _write(path: Path, data: dict) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SHIPPED)
+def test_every_shipped_sweeps_metrics_are_produced_by_its_runs(name):
+    sweep = S.load_sweep(name)  # the probe: a short run of its base scenario (the whole run if need be)
+    assert sweep.metrics
+
+
+@pytest.mark.slow
+def test_force_control_study_matches_c_f_k_e_f_d_over_1_plus_c_f_k_e_and_pi_has_no_error(tmp_path):
+    """A corner of config/sweeps/force_control.yaml's grid (its base, set, metrics and derived columns as
+    shipped): P, f_e = C_F k_e f_d / (1 + C_F k_e) within 1e-3 N; PI, f_e = f_d within 1e-3 N. The
+    prediction is computed here from the row's own k_e and C_F and the base scenario's f_d."""
+    data = load_yaml(config_dir() / "sweeps" / "force_control.yaml")
+    f_d = load_yaml(config_dir() / "scenarios" / f"{data['scenario']}.yaml")["reference"]["force"]["value"][0]
+    data["vary"] = {"controller.params.variant": {"values": ["P", "PI"]},
+                    "environment.stiffness": {"values": [250.0, 2000.0]},
+                    "controller.params.CF": {"values": [0.001, 0.01]}}
+    data.pop("figures")
+    sweep = S.load_sweep(_write(tmp_path / "force_corner.yaml", data))
+    # 4 of its 8 points: the slowest to settle (PI on the softest wall with the largest C_F, P on the
+    # stiffest), and the two other corners; the sweep's points are replaced, its columns stay
+    keys = ["controller.params.variant", "environment.stiffness", "controller.params.CF"]
+    points = [dict(zip(keys, k, strict=True))
+              for k in (("P", 250.0, 0.001), ("P", 2000.0, 0.01), ("PI", 250.0, 0.01), ("PI", 2000.0, 0.001))]
+    sweep.points = lambda: points  # type: ignore[method-assign]
+    outcome = S.run_sweep(sweep, tmp_path / "out", workers=2, quiet=True, figures=False)
+    rows = S.read_table(outcome.table)
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows), rows
+    for r in rows:
+        ke, cf = r["environment.stiffness"], r["controller.params.CF"]
+        assert r["f_d"] == f_d
+        if r["controller.params.variant"] == "P":
+            assert r["force"] == pytest.approx(cf * ke * f_d / (1 + cf * ke), abs=FORCE_TOL), r
+        else:
+            assert r["force_error"] == pytest.approx(0.0, abs=FORCE_TOL), r
+
+
+def resume_sweep(directory: Path) -> Path:
+    return _write(directory / "resume.yaml", {
+        "description": "stop and resume", "scenario": "joint_pd_gravity", "set": {"duration": 0.6},
+        "vary": {"controller.params.KP[0]": {"linspace": [40.0, 400.0, RESUME_RUNS]}},
+        "metrics": {"settling": "experiment.joints.joint1.settling_time", "rms": "joint_error.joint1.rms",
+                    "final": "joint_error.joint1.final"}})
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> list[dict]:
+    d = tmp_path_factory.mktemp("uninterrupted")
+    r = subprocess.run([_rpr_sweep(), str(resume_sweep(d)), "--out", str(d / "out"), "--workers", "1",
+                        "--no-figures"], capture_output=True, text=True, timeout=600, env=_env(),
+                       stdin=subprocess.DEVNULL)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"{RESUME_RUNS} runs ({RESUME_RUNS} ok, 0 errors)" in r.stdout, r.stdout
+    rows = S.read_table(d / "out" / S.TABLE)
+    assert [r["run"] for r in rows] == list(range(RESUME_RUNS))
+    return rows
+
+
+def _data_rows(table: Path) -> int:
+    try:
+        return max(0, len(table.read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_sweep_stopped_mid_way_and_resumed_gives_the_uninterrupted_table(signum, uninterrupted, tmp_path):
+    sweep_file = resume_sweep(tmp_path)
+    out = tmp_path / "out"
+    table = out / S.TABLE
+    args = [_rpr_sweep(), str(sweep_file), "--out", str(out), "--workers", "1", "--no-figures"]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+                         stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while _data_rows(table) < 2 and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert p.poll() is None, p.communicate()
+        p.send_signal(signum)
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 128 + signum, stdout + stderr
+    assert f"interrupted ({signal.Signals(signum).name})" in stderr
+    kept = S.read_table(table)
+    assert 2 <= len(kept) < RESUME_RUNS, f"the stop did not land mid-sweep: {len(kept)} rows"
+    got = sorted(_values(kept), key=lambda r: int(r["run"]))  # as they finished: not sorted yet
+    assert got == [r for r in _values(uninterrupted) if r["run"] in {k["run"] for k in got}]
+    r = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=600, env=_env(),
+                       stdin=subprocess.DEVNULL)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"{RESUME_RUNS - len(kept)} run now" in r.stdout, r.stdout  # only the missing ones
+    assert _values(S.read_table(table)) == _values(uninterrupted)
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_sweep_loses_only_its_runs_in_flight(uninterrupted, tmp_path):
+    """Two workers; one is killed (SIGKILL) once the first rows are in: Dask re-runs what it held on the
+    other worker (and on the one its nanny restarts), and the table is complete and the same."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    sweep = S.load_sweep(resume_sweep(tmp_path))
+    out = tmp_path / "out"
+    killed: list[int] = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        assert len(pids) == 2
+
+        def kill_one() -> None:
+            deadline = time.monotonic() + 300
+            while _data_rows(out / S.TABLE) < 1 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+
+        killer = threading.Thread(target=kill_one, daemon=True)
+        killer.start()
+        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False)
+        killer.join(10)
+    assert killed, "no worker was killed"
+    assert outcome.ok == RESUME_RUNS and outcome.errors == 0
+    assert _values(S.read_table(outcome.table)) == _values(uninterrupted)
