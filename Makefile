@@ -10,7 +10,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit fuzz bench mutate lint figures docs clean help
+.PHONY: venv demo test test-unit fuzz bench mutate lint figures sweeps docs clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
@@ -21,6 +21,8 @@ help:
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make mutate  mutation testing of the laws, the world and the codec (installs test/mutation/requirements.txt;"
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
+	@echo "make sweeps  run every study of config/sweeps (rpr-sweep, SWEEP_WORKERS=2 local Dask workers; about 15 min"
+	@echo "             on 2 quiet cores), check the force study at every grid point, copy the figures and tables to docs"
 	@echo "make lint    ruff check"
 	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
 
@@ -48,6 +50,19 @@ fuzz: $(STAMP)
 
 figures: $(STAMP)
 	$(VENV)/bin/rpr-run --all --out runs
+
+# every study of config/sweeps (or SWEEPS='pd_gains force_control'), from scratch, into runs/sweeps/<name>;
+# the force study's closed form at every grid point; then docs/figures/sweep_<name>_*.png and docs/sweeps/<name>.csv
+SWEEPS ?= $(basename $(notdir $(wildcard config/sweeps/*.yaml)))
+SWEEP_WORKERS ?= 2
+
+sweeps: $(STAMP)
+	@set -e; for s in $(SWEEPS); do \
+	  $(VENV)/bin/rpr-sweep $$s --workers $(SWEEP_WORKERS) --out runs/sweeps/$$s --fresh; \
+	  mkdir -p docs/sweeps; cp runs/sweeps/$$s/table.csv docs/sweeps/$$s.csv; \
+	  for f in runs/sweeps/$$s/figures/*.png; do cp $$f docs/figures/sweep_$${s}_$$(basename $$f | cut -c4-); done; \
+	done
+	@if [ -f runs/sweeps/force_control/table.csv ]; then $(PY) test/scenarios/force_study.py runs/sweeps/force_control/table.csv; fi
 
 $(BENCH_STAMP): $(STAMP) bench/requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check -r bench/requirements.txt -c constraints.txt

@@ -15,8 +15,8 @@ derived:
   deviation_from_p_prediction: "force - predicted_force_p"
 figures:
   - {kind: heatmap, x: environment.stiffness, y: controller.params.CF, value: force_error,
-     title: "force error f_d - f_e [N]: P (left) against PI (right, zero)"}
+     title: "force error f_d - f_e [N]: P (left), f_d / (1 + C_F k_e); PI (right), zero"}
   - {kind: heatmap, x: environment.stiffness, y: controller.params.CF, value: deviation_from_p_prediction,
-     title: "f_e - C_F k_e f_d / (1 + C_F k_e) [N] (P: within 1e-3 N)"}
-  - {kind: line, x: controller.params.CF, value: force, prediction: predicted_force_p, band: 0.001,
-     title: "final force f_e [N] against C_F, per k_e and variant; dashed: C_F k_e f_d / (1 + C_F k_e)"}
+     only: {controller.params.variant: P}, title: "P: f_e - C_F k_e f_d / (1 + C_F k_e) [N] (the tests' tolerance: 1e-3 N)"}
+  - {kind: line, x: controller.params.CF, value: force, prediction: predicted_force_p, band: 0.001, logx: true,
+     only: {controller.params.variant: P}, title: "P: final force f_e [N] against C_F, one line per k_e; dashed: C_F k_e f_d / (1 + C_F k_e)"}

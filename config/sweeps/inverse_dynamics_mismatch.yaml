@@ -1,4 +1,4 @@
-description: "Inverse dynamics (eq 3.3) with a wrong model: the controller's B, C and g scaled (the map around figure 3.5, C_scale [1.1, 1.2, -1.2]); the error stays bounded, and is zero where every scale is 1"
+description: "Inverse dynamics (eq 3.3) with a wrong model: the controller's B, C and g scaled (the map around figure 3.5, C_scale [1.1, 1.2, -1.2]); the error stays bounded, and is smallest where every scale is 1 (3e-4: the 1 kHz loop's sampled-data floor; it halves at dt 0.5 ms)"
 scenario: joint_inverse_dynamics_mismatch
 vary:
   controller.params.g_scale: {values: [0.9, 1.0, 1.1]}
@@ -13,6 +13,6 @@ metrics:
   saturated: experiment.saturated
 figures:
   - {kind: heatmap, x: controller.params.C_scale, y: controller.params.B_scale, value: late_rms_norm,
-     title: "|RMS q~| over 5-10 s [rad, m], one panel per g_scale: zero only at B = C = g = 1"}
+     title: "|RMS q~| over 5-10 s [rad, m], one panel per g_scale: smallest at B = C = g = 1 (the sampled-data floor)"}
   - {kind: heatmap, x: controller.params.C_scale, y: controller.params.B_scale, value: growth_q3,
      title: "joint 3: RMS(5-10 s) / RMS(0-5 s): about 1, the error is bounded, not growing"}

@@ -290,6 +290,11 @@ def load_sweep(name_or_path: str | os.PathLike, *, probe: bool = True) -> Sweep:
         if fs.has("prediction"):
             fig["prediction"] = fs.string("prediction", choices=[*metrics, *derived])
         fig["band"] = fs.number("band", 0.0, min=0.0)  # a tolerance drawn around the prediction
+        fig["logx"] = fs.boolean("logx", False)
+        only = fs.raw("only", {}) or {}
+        if not isinstance(only, dict) or any(k not in [a.key for a in axes] for k in only):
+            raise fs.error("only", f"expected a mapping of varied keys to one of their values, got {only!r}")
+        fig["only"] = dict(only)
         if fig["kind"] == "line" and "x" not in fig:
             raise fs.error("x", "a line figure needs x (a varied key)")
         if fig["kind"] == "heatmap" and ("x" not in fig or "y" not in fig):

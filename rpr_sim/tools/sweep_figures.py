@@ -6,7 +6,8 @@
   sweep's criterion.
 
 A sweep file's ``figures:`` list replaces these defaults (kind line / heatmap / histogram, value, x, y,
-prediction, band, title). Runs with status error are left out of a figure (they have no metrics).
+prediction, band, logx, only: {varied key: value} to draw those runs alone, title). Runs with status
+error are left out of a figure (they have no metrics).
 """
 
 from __future__ import annotations
@@ -34,15 +35,27 @@ def _number(v: Any) -> float:
     return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else math.nan
 
 
-def _groups(rows: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> dict[tuple, list[Mapping[str, Any]]]:
+def _order(v: Any) -> tuple:
+    """Numbers by value, then text."""
+    n = _number(v)
+    return (0, n, "") if math.isfinite(n) else (1, 0.0, str(v))
+
+
+def _groups(rows: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[tuple[tuple, list[Mapping[str, Any]]]]:
+    """The rows by their values of ``keys``, in the order of those values."""
     out: dict[tuple, list[Mapping[str, Any]]] = {}
     for r in rows:
         out.setdefault(tuple(r[k] for k in keys), []).append(r)
-    return out
+    return sorted(out.items(), key=lambda kv: [_order(v) for v in kv[0]])
 
 
 def _label(keys: Sequence[str], combo: tuple) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in zip(keys, combo, strict=True))
+
+
+def _cell_equal(a: Any, b: Any) -> bool:
+    """A table value (parsed back from its cell) against a sweep file's value."""
+    return a == b or str(a) == str(b)
 
 
 def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
@@ -60,31 +73,35 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
     for i, fig_spec in enumerate(sweep.figures or default_figures(sweep)):
         value, kind = fig_spec["value"], fig_spec["kind"]
         title = fig_spec.get("title") or f"{sweep.name}: {value}"
-        rest = [k for k in sweep.keys if k not in (fig_spec.get("x"), fig_spec.get("y"))]
+        only = fig_spec.get("only") or {}
+        shown = [r for r in ok if all(_cell_equal(r[k], v) for k, v in only.items())]
+        rest = [k for k in sweep.keys if k not in (fig_spec.get("x"), fig_spec.get("y"), *only)]
         if kind == "line":
             x = fig_spec["x"]
             fig, ax = plt.subplots(figsize=(7, 4.5))
-            for combo, grp in sorted(_groups(ok, rest).items(), key=lambda kv: str(kv[0])):
+            for n, (combo, grp) in enumerate(_groups(shown, rest)):
                 grp = sorted(grp, key=lambda r: _number(r[x]))
                 xs = np.array([_number(r[x]) for r in grp])
                 label = _label(rest, combo) or "measured"
-                line, = ax.plot(xs, [_number(r[value]) for r in grp], "o-", label=label)
+                ax.plot(xs, [_number(r[value]) for r in grp], "o-", alpha=0.7, label=label)
                 if "prediction" in fig_spec:
                     pred = np.array([_number(r[fig_spec["prediction"]]) for r in grp])
-                    ax.plot(xs, pred, "--", color=line.get_color(), label=f"{label}: {fig_spec['prediction']}")
+                    ax.plot(xs, pred, "k--", linewidth=1.0, zorder=3,
+                            label=f"dashed: {fig_spec['prediction']}" if n == 0 else None)
                     if fig_spec.get("band"):
-                        ax.fill_between(xs, pred - fig_spec["band"], pred + fig_spec["band"], color=line.get_color(),
-                                        alpha=0.15)
+                        ax.fill_between(xs, pred - fig_spec["band"], pred + fig_spec["band"], color="k", alpha=0.15)
             ax.set_xlabel(x)
             ax.set_ylabel(value)
+            if fig_spec.get("logx"):
+                ax.set_xscale("log")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
         elif kind == "heatmap":
             x, y = fig_spec["x"], fig_spec["y"]
-            groups = sorted(_groups(ok, rest).items(), key=lambda kv: str(kv[0])) or [((), [])]
+            groups = _groups(shown, rest) or [((), [])]
             fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 4.5), squeeze=False)
-            xs = sorted({r[x] for r in ok}, key=_number)
-            ys = sorted({r[y] for r in ok}, key=_number)
+            xs = sorted({r[x] for r in shown}, key=_order)
+            ys = sorted({r[y] for r in shown}, key=_order)
             for ax, (combo, grp) in zip(axes[0], groups, strict=True):
                 grid = np.full((len(ys), len(xs)), np.nan)
                 for r in grp:
@@ -100,7 +117,7 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
                 ax.set_title(_label(rest, combo), fontsize=8)
                 fig.colorbar(im, ax=ax, label=value)
         else:
-            vals = np.array([_number(r[value]) for r in ok])
+            vals = np.array([_number(r[value]) for r in shown])
             vals = vals[np.isfinite(vals)]
             fig, ax = plt.subplots(figsize=(7, 4.5))
             ax.hist(vals, bins=max(5, min(40, int(math.sqrt(max(vals.size, 1))) * 2)))
@@ -119,7 +136,7 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
         fig.suptitle(title, fontsize=10)
         fig.tight_layout()
         path = out / f"{i:02d}_{kind}_{value}.png"
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=180)  # at least 1200 px wide (docs/figures, test_docs)
         plt.close(fig)
         paths.append(path)
     return paths

@@ -15,6 +15,7 @@ import threading
 import time
 from pathlib import Path
 
+import force_study
 import pytest
 import yaml
 
@@ -22,8 +23,6 @@ from rpr_sim.model.config import config_dir, load_yaml
 from rpr_sim.tools import sweep as S
 
 SHIPPED = sorted(p.stem for p in (config_dir() / "sweeps").glob("*.yaml"))
-#: the force loop's tolerance of test_interaction.py (test_force_p / test_force_pi): 1e-3 N
-FORCE_TOL = 1e-3
 #: a short sweep of short runs (one worker: the runs finish one by one, so a stop lands mid-sweep)
 RESUME_RUNS = 8
 
@@ -60,8 +59,8 @@ def test_every_shipped_sweeps_metrics_are_produced_by_its_runs(name):
 @pytest.mark.slow
 def test_force_control_study_matches_c_f_k_e_f_d_over_1_plus_c_f_k_e_and_pi_has_no_error(tmp_path):
     """A corner of config/sweeps/force_control.yaml's grid (its base, set, metrics and derived columns as
-    shipped): P, f_e = C_F k_e f_d / (1 + C_F k_e) within 1e-3 N; PI, f_e = f_d within 1e-3 N. The
-    prediction is computed here from the row's own k_e and C_F and the base scenario's f_d."""
+    shipped), checked as make sweeps checks the whole grid (force_study.py): P, f_e = C_F k_e f_d /
+    (1 + C_F k_e) within 1e-3 N; PI, f_e = f_d within 1e-3 N."""
     data = load_yaml(config_dir() / "sweeps" / "force_control.yaml")
     f_d = load_yaml(config_dir() / "scenarios" / f"{data['scenario']}.yaml")["reference"]["force"]["value"][0]
     data["vary"] = {"controller.params.variant": {"values": ["P", "PI"]},
@@ -78,13 +77,17 @@ def test_force_control_study_matches_c_f_k_e_f_d_over_1_plus_c_f_k_e_and_pi_has_
     outcome = S.run_sweep(sweep, tmp_path / "out", workers=2, quiet=True, figures=False)
     rows = S.read_table(outcome.table)
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows), rows
-    for r in rows:
-        ke, cf = r["environment.stiffness"], r["controller.params.CF"]
-        assert r["f_d"] == f_d
-        if r["controller.params.variant"] == "P":
-            assert r["force"] == pytest.approx(cf * ke * f_d / (1 + cf * ke), abs=FORCE_TOL), r
-        else:
-            assert r["force_error"] == pytest.approx(0.0, abs=FORCE_TOL), r
+    assert {r["f_d"] for r in rows} == {f_d}
+    assert force_study.misses(rows, f_d) == []
+
+
+def test_the_force_study_check_names_a_point_off_its_closed_form():
+    ok = {"run": 0, "status": "ok", "error": "", "environment.stiffness": 1000.0, "controller.params.CF": 0.005,
+          "controller.params.variant": "P", "force": 0.005 * 1000 * -2.0 / (1 + 5.0), "force_error": 0.0}
+    assert force_study.misses([ok], -2.0) == []
+    assert len(force_study.misses([{**ok, "force": ok["force"] + 2e-3}], -2.0)) == 1
+    assert len(force_study.misses([{**ok, "controller.params.variant": "PI", "force_error": -2e-3}], -2.0)) == 1
+    assert len(force_study.misses([{**ok, "status": "error", "error": "boom"}], -2.0)) == 1
 
 
 def resume_sweep(directory: Path) -> Path:
