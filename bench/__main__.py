@@ -1,7 +1,7 @@
 """python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
 
     python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
-    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait
+    python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait, sweep
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
@@ -9,7 +9,8 @@ Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and 
 5 scaling with physics sub-steps and ``rpr-run --all --jobs``; 6 rpr_interfaces.bag's own MCAP writer and the
 codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
 7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
-rpr-report's reading against rosbags (bench.wait).
+rpr-report's reading against rosbags (bench.wait); 8 rpr-sweep's Dask engine: a sweep serial, on one worker
+and on two (bench.sweeps).
 A miss is reported as MISS, never hidden; the exit code is 0 when every section ran (misses included)
 and 1 when one of them crashed.
 """
@@ -34,7 +35,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "sweep")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -46,7 +47,9 @@ TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, 
            "bag_container_vs_mcap": 1.5, "bag_steps_vs_mcap": 1.5, "bag_dicts_vs_mcap_ros2": 1.5,
            # 7, the time a user waits (bench.wait)
            "wait_graph_stepping_share": 0.70, "wait_graph_whole_vs_sim": 1.5, "wait_in_process_whole_vs_loop": 3.0,
-           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0}
+           "wait_start_s": 1.5, "wait_stop_s": 1.0, "wait_report_s": 2.0, "wait_read_vs_rosbags": 5.0,
+           # 8, rpr-sweep (bench.sweeps)
+           "sweep_speedup_2_workers": 1.7, "sweep_overhead_vs_core_loop": 0.20}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -615,6 +618,29 @@ def scaling_section(sc, work: Path, table: Table, duration: float, subset: int, 
     return {"substeps": s, "run_all": a}
 
 
+# ------------------------------------------------------------------------------------------------ 8 sweep
+
+def sweep_section(work: Path, table: Table, runs: int, duration: float) -> dict[str, Any]:
+    from bench import sweeps
+
+    r = sweeps.run(work, runs, duration)
+    errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"]
+    what = (f"{runs} runs of joint_pd_gravity, {duration:g} s each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms "
+            "a run)")
+    speed, over = r["speedup_2_workers"], r["overhead_vs_core_loop"]
+    t_speed, t_over = TARGETS["sweep_speedup_2_workers"], TARGETS["sweep_overhead_vs_core_loop"]
+    table.add("8", "rpr-sweep, 2 local Dask workers vs the same sweep serial", f"{_n(r['workers_2_s'], 1)} s",
+              f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
+              "ERROR" if errors else ("ok" if speed >= t_speed else "MISS"),
+              f"{what}; cluster start included; needs a quiet machine (2 cores)")
+    table.add("8", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
+              f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
+              f"{over:.0%}", f"< {t_over:.0%}", "ERROR" if errors else ("ok" if over < t_over else "MISS"),
+              f"1 worker: {_n(r['workers_1_s'], 1)} s, serial {_n(r['serial_s'], 1)} s (run_point: scenario, "
+              f"core_loop, metrics); the cluster's start is spread over the runs")
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ 6 bag
 
 def bag_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
@@ -789,6 +815,7 @@ def main(argv: list[str] | None = None) -> int:
         "scaling": lambda: scaling_section(sc, work / "scaling", table, scaling_s, a.all_subset, repeats),
         "bag": lambda: bag_section(sc, work / "bag", table, 1 if a.quick else BAG_REPEATS),
         "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
+        "sweep": lambda: sweep_section(work / "sweep", table, 20 if a.quick else 200, 0.5 if a.quick else 1.0),
     }
     for name in SECTIONS:
         if name not in only:

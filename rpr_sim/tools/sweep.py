@@ -459,6 +459,7 @@ def run_point(task: Mapping[str, Any]) -> dict[str, Any]:
 
                     shutil.rmtree(bag)
             m = run_metrics(task["scenario_file"], task["base"], overrides, bag_dir=bag)
+        row["run_time"] = m.get("wall_time", math.nan)  # the run's own (core_loop's); not a column: for bench
         for col, mpath in task["metrics"].items():
             row[col] = metric_value(m, mpath)
         row.update({"status": STATUS_OK, "error": ""})
