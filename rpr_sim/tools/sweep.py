@@ -689,8 +689,8 @@ def criterion_share(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> float | 
 
 def summary(sweep: Sweep, outcome: Outcome) -> str:
     lines = [f"rpr-sweep {sweep.name}: {outcome.runs} runs ({outcome.ok} ok, {outcome.errors} error"
-             f"{'s' if outcome.errors != 1 else ''}), {outcome.ran} run now in {outcome.wall:.1f} s"
-             + (f" ({outcome.run_time / outcome.ran:.2f} s a run)" if outcome.ran else "")]
+             f"{'s' if outcome.errors != 1 else ''}); this call ran {outcome.ran} in {outcome.wall:.1f} s"
+             + (f" ({outcome.run_time / outcome.ran:.2f} s a run in its worker)" if outcome.ran else "")]
     rows = read_table(outcome.table)
     for col in [*sweep.metrics, *sweep.derived]:
         vals = np.array([r[col] for r in rows if isinstance(r.get(col), int | float)], dtype=float)

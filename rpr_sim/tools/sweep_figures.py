@@ -109,9 +109,12 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
                 im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
                 ax.set_xticks(range(len(xs)), [f"{_number(v):.3g}" for v in xs], rotation=45, fontsize=7)
                 ax.set_yticks(range(len(ys)), [f"{_number(v):.3g}" for v in ys], fontsize=7)
+                finite = grid[np.isfinite(grid)]
+                lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
                 for (j, k), v in np.ndenumerate(grid):
-                    if np.isfinite(v):
-                        ax.text(k, j, f"{v:.3g}", ha="center", va="center", fontsize=6, color="w")
+                    if np.isfinite(v):  # dark text on the bright end of viridis
+                        bright = hi > lo and (v - lo) / (hi - lo) > 0.6
+                        ax.text(k, j, f"{v:.3g}", ha="center", va="center", fontsize=6, color="k" if bright else "w")
                 ax.set_xlabel(x)
                 ax.set_ylabel(y)
                 ax.set_title(_label(rest, combo), fontsize=8)
@@ -136,7 +139,7 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
         fig.suptitle(title, fontsize=10)
         fig.tight_layout()
         path = out / f"{i:02d}_{kind}_{value}.png"
-        fig.savefig(path, dpi=180)  # at least 1200 px wide (docs/figures, test_docs)
+        fig.savefig(path, dpi=max(150, math.ceil(1300 / fig.get_figwidth())))  # 1300 px wide at least (test_docs)
         plt.close(fig)
         paths.append(path)
     return paths

@@ -147,7 +147,7 @@ def test_a_sweep_stopped_mid_way_and_resumed_gives_the_uninterrupted_table(signu
     r = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=600, env=_env(),
                        stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"{RESUME_RUNS - len(kept)} run now" in r.stdout, r.stdout  # only the missing ones
+    assert f"this call ran {RESUME_RUNS - len(kept)} in" in r.stdout, r.stdout  # only the missing ones
     assert _values(S.read_table(table)) == _values(uninterrupted)
 
 
