@@ -420,18 +420,26 @@ def run_metrics(scenario_file: str, base: Mapping[str, Any], overrides: Mapping[
 
 def graph_metrics(scenario_file: str, base: Mapping[str, Any], overrides: Mapping[str, Any], out: Path,
                   keep_bag: bool) -> dict[str, Any]:
-    """One run on the node graph (rpr-run, its own ROS domain), its metrics.json as rpr-run writes it."""
+    """One run on the node graph, its metrics.json as rpr-run writes it. rpr-run runs as a process of its
+    own (it claims a free ROS domain, starts and stops the nodes, and handles signals, which a Dask
+    worker's task thread cannot)."""
     import shutil
+    import subprocess
 
     import yaml
 
-    from rpr_sim.tools.runner import run_scenario
+    from rpr_sim.tools.runner import find_executable
     from rpr_sim.tools.scenario import apply_overrides
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{Path(scenario_file).stem}.yaml"
     path.write_text(yaml.safe_dump(apply_overrides(base, overrides), sort_keys=False))
-    run_scenario(str(path), out, None, False, record=True, quiet=True, figures=False, placement="off")
+    r = subprocess.run([find_executable("rpr-run"), str(path), "--out", str(out), "--no-figures", "--placement", "off"],
+                       capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    (out / "rpr-run.log").write_text(r.stdout + r.stderr)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or [f"exit code {r.returncode}"])[-1]
+        raise RunFailed(f"rpr-run exited with {r.returncode}: {last}")
     metrics = json.loads((out / "metrics.json").read_text())
     if not keep_bag:
         shutil.rmtree(out / "bag", ignore_errors=True)
