@@ -40,6 +40,7 @@ import numpy as np
 
 from rpr_sim.model.config import ConfigError, Section, evaluate, load_yaml, resolve
 from rpr_sim.tools.cli import EXIT_OK, RunFailed, hold_stop_signals, parser, run_cli
+from rpr_sim.tools.sweep_figures import STATUS_OK, meets
 
 EPILOG = """examples:
   rpr-sweep force_control                               # config/sweeps/force_control.yaml, 2 local workers
@@ -59,7 +60,7 @@ TABLE = "table.csv"
 STATE = "sweep.json"
 #: the probe that learns which metrics a run produces: the base scenario cut to this many seconds
 PROBE_DURATION = 0.2
-STATUS_OK, STATUS_ERROR = "ok", "error"
+STATUS_ERROR = "error"
 
 
 # --- the sweep file ----------------------------------------------------------------------------------
@@ -588,7 +589,9 @@ def tasks_of(sweep: Sweep, out: Path | None, *, graph: bool = False, bags: bool 
 
 def _client(workers: int, scheduler: str | None):
     """A dask.distributed Client: on the cluster at ``scheduler``, or on a LocalCluster of ``workers``
-    processes of one thread each (a run holds the GIL: threads would not run in parallel)."""
+    processes of one thread each (a run holds the GIL: threads would not run in parallel). The
+    scheduler's HTTP routes (health; the dashboard needs bokeh, not installed) go to a free port on
+    loopback: by default they would take 8787, or warn when another cluster has it."""
     import logging
 
     from dask.distributed import Client, LocalCluster
@@ -598,7 +601,7 @@ def _client(workers: int, scheduler: str | None):
             return Client(scheduler, timeout="20s"), None
         except OSError as exc:
             raise RunFailed(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
                            silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
@@ -674,18 +677,10 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                       errors=sum(r["status"] != STATUS_OK for r in rows), wall=time.monotonic() - t0,
                       run_time=run_time, table=table.path, criterion_share=criterion_share(sweep, rows))
     if figures and rows:
-        from rpr_sim.tools.sweep_figures import draw
+        from rpr_sim.tools.sweep_figures import draw  # matplotlib: only when drawn
 
         outcome.figures = draw(sweep, rows, out / "figures")
     return outcome
-
-
-def meets(criterion: Mapping[str, Any], value: Any) -> bool:
-    """Whether a value meets the criterion (NaN or text never does)."""
-    if not isinstance(value, int | float) or isinstance(value, bool) or math.isnan(value):
-        return False
-    return (value >= criterion.get("min", -math.inf) and value <= criterion.get("max", math.inf)
-            and abs(value) <= criterion.get("abs_max", math.inf))
 
 
 def criterion_share(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> float | None:

@@ -19,6 +19,17 @@ from typing import Any
 
 import numpy as np
 
+#: a row's status when its run finished (rpr_sim.tools.sweep)
+STATUS_OK = "ok"
+
+
+def meets(criterion: Mapping[str, Any], value: Any) -> bool:
+    """Whether a value meets a sweep's criterion ({min, max, abs_max}; NaN or text never does)."""
+    if not isinstance(value, int | float) or isinstance(value, bool) or math.isnan(value):
+        return False
+    return (value >= criterion.get("min", -math.inf) and value <= criterion.get("max", math.inf)
+            and abs(value) <= criterion.get("abs_max", math.inf))
+
 
 def default_figures(sweep: Any) -> list[dict[str, Any]]:
     cols = [*sweep.metrics, *sweep.derived]
@@ -64,8 +75,6 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from rpr_sim.tools.sweep import STATUS_OK, meets
 
     out.mkdir(parents=True, exist_ok=True)
     ok = [r for r in rows if r.get("status") == STATUS_OK]
@@ -145,4 +154,4 @@ def draw(sweep: Any, rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]
     return paths
 
 
-__all__ = ["default_figures", "draw"]
+__all__ = ["STATUS_OK", "default_figures", "draw", "meets"]

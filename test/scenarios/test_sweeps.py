@@ -162,7 +162,7 @@ def test_a_worker_killed_mid_sweep_loses_only_its_runs_in_flight(uninterrupted, 
     sweep = S.load_sweep(resume_sweep(tmp_path))
     out = tmp_path / "out"
     killed: list[int] = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         pids = list(client.run(os.getpid).values())
         assert len(pids) == 2
