@@ -632,12 +632,12 @@ def sweep_section(work: Path, table: Table, runs: int, duration: float) -> dict[
     table.add("8", "rpr-sweep, 2 local Dask workers vs the same sweep serial", f"{_n(r['workers_2_s'], 1)} s",
               f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
               "ERROR" if errors else ("ok" if speed >= t_speed else "MISS"),
-              f"{what}; cluster start included; needs a quiet machine (2 cores)")
+              f"{what}; the cluster's start ({_n(r['workers_2_startup_s'], 1)} s) included; needs a quiet machine")
     table.add("8", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
               f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
               f"{over:.0%}", f"< {t_over:.0%}", "ERROR" if errors else ("ok" if over < t_over else "MISS"),
-              f"1 worker: {_n(r['workers_1_s'], 1)} s, serial {_n(r['serial_s'], 1)} s (run_point: scenario, "
-              f"core_loop, metrics); the cluster's start is spread over the runs")
+              f"1 worker: {_n(r['workers_1_s'], 1)} s of which the cluster's start {_n(r['workers_1_startup_s'], 1)} s "
+              f"(once a sweep, not counted), serial {_n(r['serial_s'], 1)} s (run_point: scenario, core_loop, metrics)")
     return r
 
 

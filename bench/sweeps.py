@@ -3,8 +3,9 @@
 - serial: every run's task through rpr_sim.tools.sweep.run_point in this process, one after the other
   (no Dask): the work itself;
 - 1 worker: the same sweep through rpr_sim.tools.sweep.run_sweep on a LocalCluster of one worker
-  process (cluster start, task shipping, result streaming, the table): the engine's cost on top of the
-  serial work, per run, against a run's own core_loop time (target: under 20 %);
+  process: the engine's cost on top of the serial work per run (task shipping, result streaming, the
+  table, the worker's first imports), against a run's own core_loop time (target: under 20 %). The
+  cluster's start, once per sweep, is measured apart (``startup``) and not spread over the runs;
 - 2 workers: the same on two worker processes (target: at least 1.7x the serial speed).
 
 The sweep: joint_pd_gravity's gains (K_P of joint 1 over a linspace, so every run differs), each run
@@ -51,7 +52,8 @@ def run(work: Path, runs: int = 200, duration: float = 1.0) -> dict[str, Any]:
         o = S.run_sweep(sweep, work / f"workers_{workers}", workers=workers, fresh=True, quiet=True, figures=False)
         out[f"workers_{workers}_s"] = time.perf_counter() - t0
         out[f"workers_{workers}_errors"] = o.errors
+        out[f"workers_{workers}_startup_s"] = o.startup
     out["speedup_2_workers"] = serial / out["workers_2_s"]
-    out["overhead_per_run_s"] = (out["workers_1_s"] - serial) / runs
+    out["overhead_per_run_s"] = (out["workers_1_s"] - out["workers_1_startup_s"] - serial) / runs
     out["overhead_vs_core_loop"] = out["overhead_per_run_s"] / out["core_loop_mean_s"]
     return out

@@ -578,6 +578,7 @@ class Outcome:
     table: Path
     criterion_share: float | None = None
     figures: list[Path] = field(default_factory=list)
+    startup: float = 0.0  # s to start the local cluster (or reach the scheduler) and its client
 
 
 def tasks_of(sweep: Sweep, out: Path | None, *, graph: bool = False, bags: bool = False) -> list[dict[str, Any]]:
@@ -640,9 +641,12 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                                   smoothing=0.0, **{**bar_options(), "mininterval": 0.0 if total <= 50 else 1.0})
     table.open(fresh)
     client = cluster = None
+    startup = 0.0
     try:
         if todo:
+            t_start = time.monotonic()
             client, cluster = _client(workers, scheduler)
+            startup = time.monotonic() - t_start
             futures = [client.submit(run_point, t, key=f"rpr-sweep-{sweep.name}-{fp[:8]}-{t['run']}", pure=False)
                        for t in todo]
             by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
@@ -675,7 +679,8 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
     rows = read_table(table.path)
     outcome = Outcome(runs=len(rows), ran=len(todo), ok=sum(r["status"] == STATUS_OK for r in rows),
                       errors=sum(r["status"] != STATUS_OK for r in rows), wall=time.monotonic() - t0,
-                      run_time=run_time, table=table.path, criterion_share=criterion_share(sweep, rows))
+                      run_time=run_time, table=table.path, criterion_share=criterion_share(sweep, rows),
+                      startup=startup)
     if figures and rows:
         from rpr_sim.tools.sweep_figures import draw  # matplotlib: only when drawn
 
