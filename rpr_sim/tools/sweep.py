@@ -233,12 +233,17 @@ def load_sweep(name_or_path: str | os.PathLike, *, probe: bool = True) -> Sweep:
     sample = s.raw("sample", "grid")
     if isinstance(sample, str):
         sample = {"method": sample}
+    if not isinstance(sample, dict):
+        raise s.error("sample", f"expected grid, random, latin_hypercube or a mapping {{method, runs, seed}}, got "
+                                f"{sample!r}")
     ss = Section(sample, file=path, path="sample")
     method = ss.string("method", "grid", choices=METHODS)
     runs = ss.integer("runs", min=1) if method != "grid" else 0
     seed = ss.integer("seed", 0, min=0) if method != "grid" else 0
     ss.done()
-    fixed = dict(s.raw("set", {}) or {})
+    fixed = s.raw("set", {}) or {}
+    if not isinstance(fixed, dict):
+        raise s.error("set", f"expected a mapping of scenario keys to values, got {fixed!r}")
     vs = s.section("vary")
     if not isinstance(vs.data, dict) or not vs.data:
         raise s.error("vary", "expected a non-empty mapping of scenario keys to their values")
@@ -261,7 +266,10 @@ def load_sweep(name_or_path: str | os.PathLike, *, probe: bool = True) -> Sweep:
             metric_parts(mpath)
         except ValueError as exc:
             raise s.error(f"metrics.{col}", str(exc)) from None
-    derived = {str(k): str(v) for k, v in (s.raw("derived", {}) or {}).items()}
+    derived = s.raw("derived", {}) or {}
+    if not isinstance(derived, dict):
+        raise s.error("derived", f"expected a mapping of column names to expressions, got {derived!r}")
+    derived = {str(k): str(v) for k, v in derived.items()}
     for col, expr in derived.items():
         if col in taken or col in metrics:
             raise s.error(f"derived.{col}", "this column name is taken")

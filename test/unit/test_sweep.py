@@ -67,6 +67,10 @@ BAD = {
     "an unknown base scenario": (dict(scenario="no_such_scenario"), "scenario"),
     "a derived column of unknown names": (dict(derived={"d": "rms - nope"}), "derived.d"),
     "a criterion on no column": (dict(criterion={"column": "nope", "max": 1.0}), "criterion.column"),
+    "a set that is no mapping": (dict(set=[1, 2]), "set"),
+    "a sample that is no mapping": (dict(sample=[1]), "sample"),
+    "a key varied and set": (dict(set={"controller.params.KP[0]": 5.0}), "set.controller.params.KP[0]"),
+    "a column name taken": (dict(metrics={"status": "joint_error.joint1.rms"}), "metrics.status"),
 }
 
 
