@@ -21,8 +21,8 @@ help:
 	@echo "make bench   run the benchmarks in bench/ (installs bench/requirements.txt)"
 	@echo "make mutate  mutation testing of the laws, the world and the codec (installs test/mutation/requirements.txt;"
 	@echo "             MUTATE='rpr_controllers.joint_pd_gravity.*' for one module; hours for all, see docs/testing.md)"
-	@echo "make sweeps  run every study of config/sweeps (rpr-sweep, SWEEP_WORKERS=2 local Dask workers; about 15 min"
-	@echo "             on 2 quiet cores), check the force study at every grid point, copy the figures and tables to docs"
+	@echo "make sweeps  run every study of config/sweeps (rpr-sweep, SWEEP_WORKERS=2 local Dask workers; about 6 min"
+	@echo "             on 2 busy cores), check the force study at every grid point, copy the figures and tables to docs"
 	@echo "make lint    ruff check"
 	@echo "make docs    regenerate docs/controllers/*.md from the laws (python -m rpr_sim.tools.controller_docs)"
 

@@ -646,7 +646,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
     ok = errors = 0
     run_time = 0.0
     bar = None if quiet else tqdm(total=total, initial=len(done), desc=f"rpr-sweep {sweep.name}", unit="run",
-                                  smoothing=0.0, **{**bar_options(), "mininterval": 0.0 if total <= 50 else 1.0})
+                                  smoothing=0.0, **({**bar_options(), "mininterval": 0.0} if total <= 50 else bar_options()))
     table.open(fresh)
     client = cluster = None
     startup = 0.0
