@@ -645,8 +645,9 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
     t0 = time.monotonic()
     ok = errors = 0
     run_time = 0.0
+    pace = {**bar_options(), "mininterval": 0.0} if total <= 50 else bar_options()  # a short sweep: every run
     bar = None if quiet else tqdm(total=total, initial=len(done), desc=f"rpr-sweep {sweep.name}", unit="run",
-                                  smoothing=0.0, **({**bar_options(), "mininterval": 0.0} if total <= 50 else bar_options()))
+                                  smoothing=0.0, **pace)
     table.open(fresh)
     client = cluster = None
     startup = 0.0
