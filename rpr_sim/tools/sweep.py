@@ -671,7 +671,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                 fut.release()
                 ok += row["status"] == STATUS_OK
                 errors += row["status"] != STATUS_OK
-                run_time += row["wall_time"] if isinstance(row["wall_time"], float) else 0.0
+                run_time += row["wall_time"] if math.isfinite(row["wall_time"]) else 0.0
                 if bar is not None:
                     bar.set_postfix_str(f"{errors} error{'s' if errors != 1 else ''}", refresh=False)
                     bar.update(1)

@@ -1,6 +1,7 @@
 """rpr-sweep on Dask: the force-control study against its closed form, every shipped sweep's metrics, a
-sweep stopped by SIGINT or SIGTERM and resumed (the final table equals an uninterrupted run's), and a
-worker killed mid-sweep (its runs in flight are re-run; the table is complete and the same).
+sweep stopped by SIGINT or SIGTERM and resumed (the final table equals an uninterrupted run's), a
+worker killed mid-sweep (its runs in flight are re-run; the table is complete and the same), and one
+killed with no failure allowed (its runs are KilledWorker rows, never retried forever).
 
 Kept small for the CI budget: a handful of short runs each. The whole studies run by hand
 (`rpr-sweep <name>`) or `make sweeps` (docs/sweeps.md)."""
@@ -181,3 +182,42 @@ def test_a_worker_killed_mid_sweep_loses_only_its_runs_in_flight(uninterrupted, 
     assert killed, "no worker was killed"
     assert outcome.ok == RESUME_RUNS and outcome.errors == 0
     assert _values(S.read_table(outcome.table)) == _values(uninterrupted)
+
+
+@pytest.mark.slow
+def test_a_run_whose_worker_dies_past_allowed_failures_is_a_row_with_its_error(uninterrupted, tmp_path):
+    """With no failure allowed (distributed.scheduler.allowed-failures 0), a worker killed while it runs a
+    task makes that run a KilledWorker row, not a retry; every other run is the uninterrupted one's."""
+    import logging
+
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    sweep = S.load_sweep(resume_sweep(tmp_path))
+    out = tmp_path / "out"
+    killed: list[int] = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                         silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        (address, pid), *_ = client.run(os.getpid).items()
+
+        def kill_while_running() -> None:
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and not (_data_rows(out / S.TABLE) >= 1
+                                                        and client.processing(workers=[address]).get(address)):
+                time.sleep(0.005)
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+        killer = threading.Thread(target=kill_while_running, daemon=True)
+        killer.start()
+        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False)
+        killer.join(10)
+    assert killed, "no worker was killed"
+    rows = S.read_table(outcome.table)
+    assert [r["run"] for r in rows] == list(range(RESUME_RUNS))
+    errors = [r for r in rows if r["status"] == "error"]
+    assert errors and all(r["error"].startswith("KilledWorker") for r in errors), errors
+    want = {r["run"]: r for r in _values(uninterrupted)}
+    assert [r for r in _values(rows) if r["status"] == "ok"] == \
+        [want[str(r["run"])] for r in rows if r["status"] == "ok"]
