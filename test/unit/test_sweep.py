@@ -224,3 +224,13 @@ def test_metrics_from_memory_equal_the_metrics_of_the_runs_bag(scenario, overrid
     a, b = _comparable(in_memory), _comparable(from_bag)
     assert a.keys() == b.keys()
     np.testing.assert_equal(a, b)
+
+
+def test_bags_are_kept_only_when_asked(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, pd_sweep()), probe=False)
+    with_bag, without = (S.run_point({**S.tasks_of(sweep, tmp_path / name, bags=bags)[1]})
+                         for name, bags in (("kept", True), ("none", False)))
+    assert with_bag["status"] == without["status"] == "ok"
+    assert with_bag["rms"] == without["rms"] and S._cell(with_bag["settling"]) == S._cell(without["settling"])
+    assert (tmp_path / "kept" / "runs" / "00001" / "bag" / "metadata.yaml").is_file()
+    assert not (tmp_path / "none").exists()
