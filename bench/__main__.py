@@ -1,6 +1,6 @@
 """python -m bench: every benchmark of issue 8, side by side in one run, one table, bench/results.json.
 
-    python -m bench                       # everything (make bench): about 5.5 minutes on 2 shared cores
+    python -m bench                       # everything (make bench): about 6.5 minutes on 2 shared cores
     python -m bench --only core,model     # some sections: core, graph, realtime, model, scaling, bag, wait, sweep
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
