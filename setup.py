@@ -40,6 +40,7 @@ TOOLS = {
     "rpr-urdf": "rpr_sim.tools.urdf_cli:main",
     "rpr-replay": "rpr_sim.tools.replay:main",
     "rpr-play": "rpr_sim.tools.play:main",
+    "rpr-sweep": "rpr_sim.tools.sweep:main",
 }
 
 setup(

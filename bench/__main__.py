@@ -1,8 +1,8 @@
 """python -m bench: every benchmark, side by side in one run, one table, bench/results.json.
 
-    python -m bench                       # everything (make bench): about 20 minutes on 2 shared cores
+    python -m bench                       # everything (make bench): about 22 minutes on 2 shared cores
     python -m bench --only core,model     # some sections (of: core, graph, realtime, model, scaling, bag, wait,
-                                          # figures, play)
+                                          # figures, play, sweep)
     python -m bench --quick               # a smoke run: short horizons, one repeat (numbers not comparable)
 
 Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and a lean Pinocchio loop;
@@ -11,7 +11,8 @@ Sections (the issue's targets): 1 core_loop against Drake, Robotics Toolbox and 
 codec's CDR encoders against mcap's Writer and mcap_ros2's Writer on the messages of one run (bench.bag_writer);
 7 the time a user waits: the whole command, enter to figures, in phases, on the graph and in-process, and
 rpr-report's reading against rosbags (bench.wait); 8 ``make figures``: ``rpr-run --all`` end to end, on the
-graph and in-process, with the phase totals; 9 rpr-play's pacing at --rate 1, 2 and 0 (bench.play).
+graph and in-process, with the phase totals; 9 rpr-play's pacing at --rate 1, 2 and 0 (bench.play);
+10 rpr-sweep's Dask engine: a sweep serial, on one worker and on two (bench.sweeps).
 Each section runs in a child process bounded by SECTION_BOUNDS_S (bench.bounded): one that hangs is
 killed with everything it started and is a MISS with the reason, and a failed run is a MISS too. The
 machine's state (its cross-CPU wake-up cost) is measured first and printed next to the ratios; targets
@@ -39,7 +40,7 @@ import numpy as np
 from bench import REPO, bag_completeness, loadavg, machine_info, machine_line, scenario_copy
 
 SCENARIO = "bench_inverse_dynamics"
-SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "figures", "play")
+SECTIONS = ("core", "graph", "realtime", "model", "scaling", "bag", "wait", "figures", "play", "sweep")
 #: graph vs ceiling: how many back-to-back pairs the ratio is the median of (pair ratios spread 0.63-0.92x
 #: on this VM; with five, one or two pairs split by a busy moment cannot decide the median)
 GRAPH_PAIRS = 5
@@ -55,7 +56,9 @@ TARGETS = {"core_vs_drake": 1.0, "core_vs_lean": 0.5, "core_rec_vs_drake": 0.5, 
            # 8, make figures: rpr-run --all end to end
            "figures_graph_whole_vs_sim": 1.5,
            # 9, rpr-play
-           "play_rate2_vs_recorded": 0.5}
+           "play_rate2_vs_recorded": 0.5,
+           # 10, rpr-sweep (bench.sweeps)
+           "sweep_speedup_2_workers": 1.7, "sweep_overhead_vs_core_loop": 0.20}
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -857,13 +860,38 @@ def play_section(work: Path, table: Table, seconds: float) -> dict[str, Any]:
     return r
 
 
+# ------------------------------------------------------------------------------------------------ 10 sweep
+
+def sweep_section(work: Path, table: Table, runs: int, duration: float) -> dict[str, Any]:
+    from bench import sweeps
+
+    r = sweeps.run(work, runs, duration)
+    errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"]
+    what = (f"{runs} runs of joint_pd_gravity, {duration:g} s each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms "
+            "a run)")
+    speed, over = r["speedup_2_workers"], r["overhead_vs_core_loop"]
+    t_speed, t_over = TARGETS["sweep_speedup_2_workers"], TARGETS["sweep_overhead_vs_core_loop"]
+    table.add("10", "rpr-sweep, 2 local Dask workers vs the same sweep serial", f"{_n(r['workers_2_s'], 1)} s",
+              f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
+              "MISS" if errors else ("ok" if speed >= t_speed else "MISS"),
+              (f"{errors} runs FAILED; " if errors else "")
+              + f"{what}; the cluster's start ({_n(r['workers_2_startup_s'], 1)} s) included; needs a quiet machine")
+    table.add("10", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
+              f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
+              f"{over:.0%}", f"< {t_over:.0%}", "MISS" if errors else ("ok" if over < t_over else "MISS"),
+              f"1 worker: {_n(r['workers_1_s'], 1)} s of which the cluster's start {_n(r['workers_1_startup_s'], 1)} s "
+              f"(once a sweep, not counted), serial {_n(r['serial_s'], 1)} s (run_point: scenario, core_loop, metrics)")
+    return r
+
+
 # ------------------------------------------------------------------------------------------------ main
 
 #: a section still running after this many seconds is hung: it and everything it started are killed
 #: (bench.bounded) and it counts as a miss with that reason. Each is several times the section's usual
 #: wall time on this machine, and each section's own runs are bounded more tightly inside it.
 SECTION_BOUNDS_S = {"core": 900, "graph": 1200, "realtime": 1800, "model": 300, "scaling": 900, "bag": 600,
-                    "wait": 1200, "figures": 2 * 900 + 120, "play": 300}
+                    "wait": 1200, "figures": 2 * 900 + 120, "play": 300,
+                    "sweep": 900}
 FIGURES_BOUND_S = 900.0
 
 
@@ -1033,6 +1061,7 @@ def _section_child(a: argparse.Namespace, work: Path) -> int:
         "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
         "figures": lambda: figures_section(work / "figures", table, a.quick),
         "play": lambda: play_section(work / "play", table, 2.0 if a.quick else 4.0),
+        "sweep": lambda: sweep_section(work / "sweep", table, 20 if a.quick else 200, 0.5 if a.quick else 1.0),
     }
     (work / name).mkdir(parents=True, exist_ok=True)
     try:
