@@ -17,8 +17,9 @@ scenarios choose their own end time.
 The shapes of the report (sections 3-5): :class:`Setpoint` (3.1, 4.1, 5.2), :class:`SetpointSequence`
 (5.1: the desired frame switches at t = 5 s), :class:`SumOfSines` (3.2: one sine per joint, 3.3),
 :class:`SquareWaveAcceleration` (3.3, figure 3.8), :class:`Circle` (5.4: a circle in the (y, z) plane),
-:func:`section_4_2` (4.2: a circle at angular velocity omega = t) and :class:`Quintic` (smooth
-point-to-point moves for the controllers that feed reference accelerations forward).
+:func:`section_4_2` (4.2: a circle at angular velocity omega = t), :class:`Quintic` (smooth
+point-to-point moves for the controllers that feed reference accelerations forward) and
+:class:`FourierSeries` (the excitation trajectory of identification, docs/identification.md).
 
 :func:`reference_from_config` builds one from a YAML mapping; :func:`validate_reference` refuses,
 before a run starts, a reference that leaves the joint limits or the workspace.
@@ -39,7 +40,7 @@ from rpr_sim.model.config import ConfigError, Section
 
 KINDS = ("joint", "cartesian", "force")
 TYPES = ("setpoint", "setpoint_sequence", "sum_of_sines", "square_wave_acceleration", "circle",
-         "section_4_2", "quintic")
+         "section_4_2", "quintic", "fourier_series")
 
 _TWO_PI = 2.0 * math.pi
 
@@ -313,6 +314,67 @@ def _orthonormal_axes(normal: Any, u: Any, v: Any) -> tuple[np.ndarray, np.ndarr
     return uu, vv
 
 
+class FourierSeries(Reference):
+    """A finite Fourier series per axis (Swevers' excitation trajectory), derivatives analytic:
+
+        q_j(t)  = q0_j + sum_l [a_jl / (w_f l) sin(w_f l t) - b_jl / (w_f l) cos(w_f l t)]
+        q̇_j(t)  = sum_l [a_jl cos(w_f l t) + b_jl sin(w_f l t)]
+        q̈_j(t)  = sum_l w_f l [-a_jl sin(w_f l t) + b_jl cos(w_f l t)]
+
+    with w_f = 2 pi ``base_frequency_hz`` and l = 1 .. L harmonics. ``a`` and ``b`` are one list of L
+    numbers per axis (the velocity amplitudes, in rad/s or m/s); the series is periodic with period
+    1 / base_frequency_hz, so an excitation repeated over whole periods averages the noise. Swevers,
+    Ganseman, Tükel, De Schutter, Van Brussel, IEEE Trans. Robotics and Automation 13(5), 1997.
+    """
+
+    def __init__(self, offset: Sequence[float] | np.ndarray, base_frequency_hz: float, a: Any, b: Any,
+                 kind: str = "joint"):
+        self.kind = _check_kind(kind)
+        self._offset = _vec(offset, "offset")
+        dim = self.dim = self._offset.size
+        if isinstance(base_frequency_hz, bool) or not isinstance(base_frequency_hz, int | float | np.floating) \
+                or not math.isfinite(float(base_frequency_hz)) or base_frequency_hz <= 0.0:
+            raise _BadArgumentError("base_frequency_hz", f"expected a frequency > 0, got {base_frequency_hz!r}")
+        rows = {}
+        for key, value in (("a", a), ("b", b)):
+            r = _ragged(value, key, dim)
+            if len({len(x) for x in r}) != 1:
+                raise _BadArgumentError(key, "expected the same number of harmonics on every axis, got "
+                                             f"{[len(x) for x in r]}")
+            rows[key] = np.array(r)
+        if rows["a"].shape != rows["b"].shape:
+            raise _BadArgumentError("b", f"expected {rows['a'].shape[1]} harmonics per axis (as a), "
+                                         f"got {rows['b'].shape[1]}")
+        self._A, self._B = rows["a"], rows["b"]
+        self.harmonics = self._A.shape[1]
+        self.base_frequency_hz = float(base_frequency_hz)
+        self._w = _TWO_PI * self.base_frequency_hz * np.arange(1, self.harmonics + 1)  # w_f l
+        self.duration = math.inf
+
+    @property
+    def offset(self) -> np.ndarray:
+        return self._offset.copy()
+
+    @property
+    def a(self) -> np.ndarray:
+        return self._A.copy()
+
+    @property
+    def b(self) -> np.ndarray:
+        return self._B.copy()
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.base_frequency_hz
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = self._w * t
+        s, c = np.sin(arg), np.cos(arg)
+        A, B, w = self._A, self._B, self._w
+        return (self._offset + ((A * s - B * c) / w).sum(axis=1), (A * c + B * s).sum(axis=1),
+                ((B * c - A * s) * w).sum(axis=1))
+
+
 class Circle(Reference):
     """A Cartesian circle in any plane: ``p = c + r (cos(theta) u + sin(theta) v)``.
 
@@ -515,6 +577,8 @@ def reference_from_config(section: Section, kind: str, dim: int) -> Reference:
         section_4_2:              center, radius, normal | (u, v), phase (0),
                                   angular_acceleration (1)                          [cartesian, dim 3]
         quintic:                  start, goal, t0 (default 0), duration (> 0)
+        fourier_series:           offset, base_frequency_hz (> 0), a, b (one list of L harmonics per
+                                  axis each) - see FourierSeries (Swevers' excitation)
 
     Raises :class:`ConfigError` naming the bad key; unknown keys are errors.
     """
@@ -552,6 +616,9 @@ def reference_from_config(section: Section, kind: str, dim: int) -> Reference:
                              ramp_time=section.number("ramp_time", 0.0, min=0.0))
             else:
                 ref = section_4_2(**args, angular_acceleration=section.number("angular_acceleration", 1.0))
+        elif typ == "fourier_series":
+            ref = FourierSeries(section.vector("offset", length=dim), section.number("base_frequency_hz"),
+                                _per_axis(section, "a"), _per_axis(section, "b"), kind=kind)
         else:  # quintic
             ref = Quintic(section.vector("start", length=dim), section.vector("goal", length=dim),
                           section.number("t0", 0.0), section.number("duration", min=0.0, exclusive_min=True),
@@ -645,6 +712,7 @@ __all__ = [
     "TYPES",
     "Circle",
     "ConfigError",
+    "FourierSeries",
     "Quintic",
     "Reference",
     "Setpoint",
