@@ -35,6 +35,7 @@ TOOLS = {
     "rpr-report": "rpr_sim.tools.report:main",
     "rpr-bag-recover": "rpr_sim.tools.bag_recover:main",
     "rpr-urdf": "rpr_sim.tools.urdf_cli:main",
+    "rpr-identify": "rpr_sim.tools.identify:main",
 }
 
 setup(

@@ -32,9 +32,19 @@ import numpy as np
 from rpr_sim.model.ident import BODY_PARAMETERS, parameter_names, stacked_regressor, standard_parameters
 from rpr_sim.model.robot import RobotModel
 
-__all__ = ["BaseParameters", "Estimate", "IdentificationError", "Samples", "base_parameters",
-           "consistent_parameters", "discretisation_correction", "samples_from_joint_states", "weighted_least_squares",
-           "zero_phase_lowpass"]
+__all__ = [
+    "BaseParameters",
+    "Estimate",
+    "IdentificationError",
+    "Samples",
+    "base_parameters",
+    "consistent_parameters",
+    "discretisation_correction",
+    "pseudo_inertia",
+    "samples_from_joint_states",
+    "weighted_least_squares",
+    "zero_phase_lowpass",
+]
 
 #: relative threshold on |R_ii| / |R_00| below which a column of the pivoted QR is dependent
 RANK_TOLERANCE = 1e-8
@@ -303,69 +313,65 @@ def weighted_least_squares(W1: np.ndarray, tau: np.ndarray, n: int, *,
 
 # --- 4. physically consistent parameters --------------------------------------------------------------
 
-def _body_from_x(x: np.ndarray) -> np.ndarray:
-    """10 dynamic parameters from the 10 free numbers of one body: log m, c (3), L (6, lower-triangular).
+def pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """J = [[Σ_o, m c], [m cᵀ, m]] of one body's 10 dynamic parameters, Σ_o = ½ tr(I_o) 1 − I_o.
 
-    Σ = L Lᵀ (positive semidefinite), I_c = tr(Σ) 1 − Σ (the triangle inequalities hold), and the
-    inertia about the frame's origin I_o = I_c + m (|c|² 1 − c cᵀ) (Steiner).
+    J ≻ 0 exactly when the body is physical: m > 0 and the second moment about the COM
+    Σ_c = Σ_o − m c cᵀ (its Schur complement) positive definite, which is I_c = tr(Σ_c) 1 − Σ_c with
+    positive principal moments that satisfy the triangle inequalities (Wensing, Kim, Slotine, IEEE RA-L
+    2018, "Linear matrix inequalities for physically consistent inertial parameter identification").
     """
-    m = math.exp(x[0])
-    c = x[1:4]
-    L = np.array([[x[4], 0.0, 0.0], [x[5], x[6], 0.0], [x[7], x[8], x[9]]])
-    S = L @ L.T
-    Ic = np.trace(S) * np.eye(3) - S
-    Io = Ic + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
-    return np.array([m, m * c[0], m * c[1], m * c[2], Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]])
-
-
-def _x_from_body(p: np.ndarray) -> np.ndarray:
-    """The inverse of _body_from_x for a physical body (Σ = tr(I_c)/2 1 − I_c, its Cholesky factor)."""
-    m = float(p[0])
-    c = np.asarray(p[1:4]) / m
     Io = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
-    Ic = Io - m * (float(c @ c) * np.eye(3) - np.outer(c, c))
-    S = 0.5 * np.trace(Ic) * np.eye(3) - Ic
-    w, V = np.linalg.eigh(0.5 * (S + S.T))
-    S = V @ np.diag(np.maximum(w, 1e-12 * max(w.max(), 1e-12))) @ V.T
-    L = np.linalg.cholesky(S)
-    return np.array([math.log(m), *c, L[0, 0], L[1, 0], L[1, 1], L[2, 0], L[2, 1], L[2, 2]])
+    J = np.empty((4, 4))
+    J[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
+    J[:3, 3] = J[3, :3] = p[1:4]
+    J[3, 3] = p[0]
+    return J
 
 
-def _standard_from_x(x: np.ndarray, n: int) -> np.ndarray:
-    bodies = [_body_from_x(x[10 * k:10 * k + 10]) for k in range(n)]
-    friction = x[10 * n:] ** 2  # F_v, F_s >= 0
-    return np.concatenate([*bodies, friction])
+def consistent_parameters(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, n: int, *,
+                          margin: float = 1e-6) -> tuple[np.ndarray, dict[str, float]]:
+    """Standard parameters π that give β (E π = β), each body physical, nearest the prior.
 
-
-def consistent_parameters(base: BaseParameters, beta: np.ndarray, std: np.ndarray, prior: np.ndarray,
-                          n: int, *, prior_weight: float = 1e-3) -> tuple[np.ndarray, dict[str, float]]:
-    """Standard parameters π (a physical body per link, friction ≥ 0) with E π = β, nearest the prior.
-
-    Solved by scipy.optimize.least_squares over the parametrisation of :func:`_body_from_x`, the
-    residuals being (E π − β)/s (s: the larger of β's standard deviation and 1e-9 (1 + |β|)) and
-    ``prior_weight`` · (π − π_prior)/(|π_prior| + 1e-3), which picks one point of the null space of E.
-    Returns π and how well it reproduces β: the largest |E π − β| / max(std, 1e-12 |β|)... as
-    ``{"max_sigma": .., "max_relative": ..}``.
+    π is parametrised by its dependent part z: π[dependent] = z, π[independent] = β − K z, which
+    reproduces β exactly for every z. Over z, scipy's SLSQP minimises Σ ((π − π_prior)/s)², s = |π_prior|
+    + 1e-3, subject to λ_min(J_k) ≥ ``margin`` · tr(J_k of the prior) for each body's pseudo-inertia
+    (:func:`pseudo_inertia`): positive masses, inertias within the triangle inequalities. Friction
+    (F_v, F_s) that β gives negative is set to zero, the one place where π may not reproduce β; the
+    returned numbers say by how much: ``max_abs`` |E π − β| and ``violation`` (the smallest
+    λ_min(J_k) / tr(J_k), negative if the optimiser failed to reach a physical point).
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import minimize
 
-    E = base.matrix()
     beta = np.asarray(beta, dtype=float)
-    s = np.maximum(np.asarray(std, dtype=float), 1e-9 * (1.0 + np.abs(beta)))
     prior = np.asarray(prior, dtype=float)
-    pscale = np.abs(prior) + 1e-3
+    ind, dep, K = base.independent, base.dependent, base.K
+    scale = np.abs(prior) + 1e-3
+    traces = [float(np.trace(pseudo_inertia(prior[10 * k:10 * k + 10]))) for k in range(n)]
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        pi = _standard_from_x(x, n)
-        return np.concatenate([(E @ pi - beta) / s, prior_weight * (pi - prior) / pscale])
+    def standard(z: np.ndarray) -> np.ndarray:
+        pi = np.empty(prior.size)
+        pi[dep] = z
+        pi[ind] = beta - K @ z
+        return pi
 
-    x0 = np.concatenate([*[_x_from_body(prior[10 * k:10 * k + 10]) for k in range(n)],
-                         np.sqrt(np.maximum(prior[10 * n:], 0.0)) + 1e-3])
-    sol = least_squares(residual, x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=20000)
-    pi = _standard_from_x(sol.x, n)
-    err = E @ pi - beta
-    return pi, {"max_sigma": float(np.max(np.abs(err) / np.maximum(std, 1e-300))),
-                "max_relative": float(np.max(np.abs(err) / np.maximum(np.abs(beta), 1e-12)))}
+    def cost(z: np.ndarray) -> float:
+        return float(np.sum(((standard(z) - prior) / scale) ** 2))
+
+    def physical(z: np.ndarray) -> np.ndarray:
+        pi = standard(z)
+        return np.array([np.linalg.eigvalsh(pseudo_inertia(pi[10 * k:10 * k + 10]))[0] / traces[k] - margin
+                         for k in range(n)])
+
+    z0 = prior[dep].copy()
+    sol = minimize(cost, z0, method="SLSQP", constraints=[{"type": "ineq", "fun": physical}],
+                   options={"maxiter": 500, "ftol": 1e-14})
+    pi = standard(sol.x)
+    friction = pi[10 * n:]
+    np.maximum(friction, 0.0, out=friction)
+    err = base.beta(pi) - beta
+    return pi, {"max_abs": float(np.max(np.abs(err))), "violation": float(np.min(physical(sol.x)) + margin),
+                "iterations": int(sol.nit)}
 
 
 def body_summary(pi: np.ndarray, n: int) -> list[dict[str, Any]]:
