@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -128,7 +127,7 @@ def design(model: RobotModel, *, harmonics: int = 5, base_frequency_hz: float = 
 
 
 def scenario_text(model: RobotModel, d: Design, *, robot: str, periods: int, settle: float, command: str,
-                  controller_robot: str | None = None, sensors: Any = None) -> str:
+                  controller_robot: str | None = None, sensors: str | None = None) -> str:
     """The scenario YAML of an excitation run: the plant starts on the trajectory (q_d(0), q̇_d(0)),
     inverse dynamics tracks it for ``settle`` s plus ``periods`` periods, and it is recorded."""
     ref = d.reference()
@@ -149,7 +148,9 @@ def scenario_text(model: RobotModel, d: Design, *, robot: str, periods: int, set
         f"(from {d.start_condition:.4g} at the seeded start).",
         "# The plant starts on the trajectory; rpr-identify leaves out the first --skip seconds (0.5).",
         "description: \"Identification: Swevers' Fourier-series excitation, tracked by inverse dynamics "
-        f"({periods} periods of {1 / d.base_frequency_hz:g} s)\"",
+        f"({periods} periods of {1 / d.base_frequency_hz:g} s)"
+        + (f"; the plant is {robot}, the controller's model {controller_robot}" if controller_robot else "")
+        + (f"; sensors {sensors}" if sensors else "") + "\"",
         f"robot: {robot}",
         f"duration: {duration:g}",
         "physics: {dt: 0.001, substeps: 1, integrator: rk4}",
@@ -187,6 +188,10 @@ def design_main(argv: Sequence[str]) -> int:
                    help="per joint (rad/s^2, m/s^2; one number for all; default 10)")
     p.add_argument("--seed", type=int, default=0, help="the random start's seed (0)")
     p.add_argument("--iterations", type=int, default=60, help="SLSQP iterations at most (60)")
+    p.add_argument("--plant-robot", default=None, help="the arm the plant simulates (e.g. rpr_payload: a tool the "
+                   "controller does not know); default: --robot. The design and the controller use --robot")
+    p.add_argument("--sensors", default=None, metavar="PRESET",
+                   help="a sensors: preset for the run (e.g. default: config/sensors/default.yaml), seed 1")
     a = p.parse_args(argv)
     model = load_robot(a.robot)
     if model.description.kind != "dh":
@@ -208,11 +213,21 @@ def design_main(argv: Sequence[str]) -> int:
             raise ValueError(f"--max-acceleration: expected 1 or {model.nq} numbers > 0, got {a.max_acceleration}")
     d = design(model, harmonics=a.harmonics, base_frequency_hz=a.base_frequency, margin=a.margin,
                max_acceleration=acc, seed=a.seed, max_iterations=a.iterations)
-    robot = a.robot if not a.robot.endswith((".yaml", ".yml")) else str(Path(a.robot).resolve())
+    def name_of(r: str) -> str:
+        return r if not r.endswith((".yaml", ".yml")) else str(Path(r).resolve())
+
+    robot = name_of(a.robot)
+    if a.plant_robot is not None:
+        load_robot(a.plant_robot)  # a bad name fails here, before the design's work
     command = ("rpr-identify design --robot " + a.robot + (f" --harmonics {a.harmonics}" if a.harmonics != 5 else "")
                + (f" --base-frequency {a.base_frequency:g}" if a.base_frequency != 0.1 else "")
-               + (f" --periods {a.periods}" if a.periods != 2 else "") + (f" --seed {a.seed}" if a.seed else ""))
-    text = scenario_text(model, d, robot=robot, periods=a.periods, settle=a.settle, command=command)
+               + (f" --periods {a.periods}" if a.periods != 2 else "") + (f" --seed {a.seed}" if a.seed else "")
+               + (f" --plant-robot {a.plant_robot}" if a.plant_robot else "")
+               + (f" --sensors {a.sensors}" if a.sensors else ""))
+    plant = name_of(a.plant_robot) if a.plant_robot else robot
+    text = scenario_text(model, d, robot=plant, periods=a.periods, settle=a.settle, command=command,
+                         controller_robot=robot if plant != robot else None,
+                         sensors=f"{{preset: {a.sensors}, seed: 1}}" if a.sensors else None)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)

@@ -14,7 +14,8 @@ The steps, each a function here (numpy, scipy and the model; no rclpy):
    first r of W P) and W_2 = W_1 K, K = R_11⁻¹ R_12, so that W π = W_1 (π_1 + K π_2) = W_1 β.
 3. :func:`weighted_least_squares`: β̂ by ordinary least squares, then each joint's rows weighted by
    1/σ_j, σ_j² = ‖ρ_j‖² / (N − r) its residual variance (Gautier's weighting), and solved again;
-   cov(β̂) = (W_wᵀ W_w)⁻¹, the standard deviations its diagonal's square roots.
+   cov(β̂) = (Σ_j W_jᵀ W_j / (σ_j² τ_j))⁻¹, the standard deviations its diagonal's square roots, where
+   τ_j is the residual's integrated autocorrelation time (filtered samples are not independent).
 4. :func:`consistent_parameters`: standard parameters that reproduce β̂ and are a physical body each:
    m > 0, and the rotational inertia about the COM I_c = tr(Σ) 1 − Σ with Σ = L Lᵀ the (positive
    definite) second moment of the mass distribution, which is exactly the set of inertias that satisfy
@@ -40,6 +41,7 @@ __all__ = [
     "base_parameters",
     "consistent_parameters",
     "discretisation_correction",
+    "integrated_autocorrelation",
     "pseudo_inertia",
     "samples_from_joint_states",
     "weighted_least_squares",
@@ -302,13 +304,33 @@ def weighted_least_squares(W1: np.ndarray, tau: np.ndarray, n: int, *,
     beta, *_ = np.linalg.lstsq(Ww, yw, rcond=None)
     rho = (y - W1 @ beta).reshape(n, N)
     sigma = np.sqrt(np.sum(rho**2, axis=1) / dof)
-    w = np.repeat(1.0 / np.maximum(sigma, floor), N)
+    # filtered samples are correlated: each joint's residual variance counts τ_j = 1 + 2 Σ ρ_j(l) times
+    # (its integrated autocorrelation time, in samples), as the regressor varies slowly against it
+    tau_int = np.array([integrated_autocorrelation(rho[j]) for j in range(n)])
+    w = np.repeat(1.0 / np.maximum(sigma * np.sqrt(tau_int), floor), N)
     Ww = W1 * w[:, None]
-    rw = (y - W1 @ beta) * w
-    scale2 = float(rw @ rw) / max(N * n - r, 1)  # 1 when the weights are the noise's
-    cov = scale2 * np.linalg.pinv(Ww.T @ Ww)
+    cov = np.linalg.pinv(Ww.T @ Ww)
     return Estimate(beta=beta, std=np.sqrt(np.maximum(np.diag(cov), 0.0)), condition=condition, sigma=sigma,
-                    residual_rms=np.sqrt(np.mean(rho**2, axis=1)), samples=N)
+                    residual_rms=np.sqrt(np.mean(rho**2, axis=1)), samples=N,
+                    extra={"autocorrelation_time": tau_int.tolist()})
+
+
+def integrated_autocorrelation(x: np.ndarray, max_lag: int | None = None) -> float:
+    """1 + 2 Σ_(l ≥ 1) ρ(l) of a residual series, summed until ρ first drops below zero (at least 1)."""
+    x = np.asarray(x, dtype=float) - np.mean(x)
+    N = x.size
+    var = float(x @ x)
+    if N < 4 or var <= 0:
+        return 1.0
+    L = min(N // 4, max_lag or 2000)
+    f = np.fft.rfft(x, 2 * N)
+    acf = np.fft.irfft(f * np.conj(f))[: L + 1] / var
+    total = 1.0
+    for l in range(1, L + 1):
+        if acf[l] <= 0:
+            break
+        total += 2.0 * acf[l]
+    return max(total, 1.0)
 
 
 # --- 4. physically consistent parameters --------------------------------------------------------------
