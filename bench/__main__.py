@@ -587,6 +587,14 @@ def model_section(sc, table: Table) -> dict[str, Any]:
               f"{s['off_us']:.1f} us", _x(s["ratio"]), "(info)", "-",
               f"the sensors add {s['added_us']:.1f} us a step (3n + 6 normals, noise, encoder rounding)")
     r["sensors"] = s
+    from bench import identification
+
+    ident = identification.run(repeats=1 if sc.name.endswith("quick") else 2)
+    table.add("4", "rpr-identify on the shipped excitation bag (identification_excitation)",
+              f"{ident['read_s'] + ident['identify_s']:.1f} s", "", "", "(info)", "-",
+              f"read {ident['read_s']:.2f} s + identify {ident['identify_s']:.2f} s (best of {ident['repeats']}); "
+              f"{ident['steps']} steps, {ident['samples']} samples; quiet machine needed")
+    r["identification"] = ident
     return r
 
 

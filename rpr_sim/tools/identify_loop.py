@@ -103,7 +103,7 @@ def draw(summary: dict[str, Any], path: Path) -> None:
 
     names = summary["joint_names"]
     t = summary["tracking_rms"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
     x = np.arange(len(names))
     for i, (label, color) in enumerate((("nominal", "tab:red"), ("identified", "tab:green"), ("true", "tab:blue"))):
         ax1.bar(x + (i - 1) * 0.27, t[label], 0.27, label=f"{label} model", color=color)
@@ -123,7 +123,7 @@ def draw(summary: dict[str, Any], path: Path) -> None:
     if m:
         fig.suptitle(f"payload identified: {m['difference']:.4f} kg (true {summary['payload_mass']:g} kg); "
                      f"condition number {summary['identification']['condition_number']:.3g}", fontsize=10)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
