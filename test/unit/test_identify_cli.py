@@ -131,10 +131,11 @@ def test_fourier_series_config_names_the_bad_key():
             "a": [[0.1, 0.2], [0.0, 0.1], [0.3, 0.0]], "b": [[0.0, 0.1], [0.1, 0.0], [0.0, 0.2]]}
     ref = reference_from_config(Section(dict(good), file="x"), "joint", 3)
     assert ref.harmonics == 2 and ref.period == 5.0
-    for key, value, match in (("b", [[0.0], [0.1], [0.0]], "b"), ("base_frequency_hz", 0, "base_frequency_hz"),
-                              ("a", [[0.1, 0.2], [0.1], [0.3, 0.0]], "a")):
-        with pytest.raises(ConfigError, match=match):
-            reference_from_config(Section({**good, key: value}, file="x"), "joint", 3)
+    for key, value in (("b", [[0.0], [0.1], [0.0]]), ("base_frequency_hz", 0), ("a", [[0.1, 0.2], [0.1], [0.3, 0.0]]),
+                       ("offset", [0, 0])):
+        with pytest.raises(ConfigError) as info:
+            reference_from_config(Section({**good, key: value}, file="x", path="reference"), "joint", 3)
+        assert info.value.key == f"reference.{key}", str(info.value)
 
 
 def test_fourier_series_derivatives_are_analytic():
