@@ -226,7 +226,7 @@ def draw_figure(result: dict[str, Any], path: Path) -> None:
     units = ["N m" if "prismatic" != t else "N" for t in result.get("_types", ["revolute"] * n)]
     for j in range(n):
         ax = axes[j]
-        ax.plot(s["t"], s["measured"][:, j], lw=0.8, label="measured effort")
+        ax.plot(s["t"], s["measured"][:, j], lw=0.8, label="measured effort (the samples fitted)")
         ax.plot(s["t"], s["predicted"][:, j], lw=0.8, ls="--", label="identified model")
         ax.set_ylabel(f"{result['joint_names'][j]} ({units[j]})")
         ax.set_title(f"{result['joint_names'][j]}: residual RMS {result['residual_rms'][j]:.3g}", fontsize=9)
@@ -249,6 +249,15 @@ def _public(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if not k.startswith("_")}
 
 
+def _check_options(a: Any) -> None:
+    if a.cutoff is not None and (not math.isfinite(a.cutoff) or a.cutoff < 0):
+        raise ValueError(f"--cutoff: expected 0 or a frequency > 0 Hz, got {a.cutoff:g}")
+    if a.skip < 0 or not math.isfinite(a.skip):
+        raise ValueError(f"--skip: expected seconds >= 0, got {a.skip:g}")
+    if a.stride < 1:
+        raise ValueError(f"--stride: expected an integer >= 1, got {a.stride}")
+
+
 def _identify_main(argv: Sequence[str]) -> int:
     import yaml
 
@@ -267,12 +276,7 @@ def _identify_main(argv: Sequence[str]) -> int:
                    "below the decimated Nyquist frequency)")
     p.add_argument("--no-figure", action="store_true", help="write no figure")
     a = p.parse_args(argv)
-    if a.cutoff is not None and (not math.isfinite(a.cutoff) or a.cutoff < 0):
-        raise ValueError(f"--cutoff: expected 0 or a frequency > 0 Hz, got {a.cutoff:g}")
-    if a.skip < 0 or not math.isfinite(a.skip):
-        raise ValueError(f"--skip: expected seconds >= 0, got {a.skip:g}")
-    if a.stride < 1:
-        raise ValueError(f"--stride: expected an integer >= 1, got {a.stride}")
+    _check_options(a)
     model = load_robot(a.robot)
     if model.description.kind != "dh":
         raise ValueError(f"--robot: '{model.name}' is a {model.description.kind}; identification needs a DH arm")
@@ -328,10 +332,7 @@ def _validate_main(argv: Sequence[str]) -> int:
     p.add_argument("--stride", type=int, default=5, help="use every stride-th step (5)")
     p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     a = p.parse_args(argv)
-    if a.stride < 1:
-        raise ValueError(f"--stride: expected an integer >= 1, got {a.stride}")
-    if a.skip < 0 or not math.isfinite(a.skip):
-        raise ValueError(f"--skip: expected seconds >= 0, got {a.skip:g}")
+    _check_options(a)
     model = load_robot(a.robot)
     rec = read_joint_states(a.bag)
     _check_joints(model, rec, a.bag)

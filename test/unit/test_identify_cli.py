@@ -116,6 +116,13 @@ def test_bad_arguments(args, match, tmp_path, capsys):
     assert_one_line_exit_2([*argv, *args], capsys, match)
 
 
+@pytest.mark.parametrize("args, match", [(["--cutoff", "-3"], "--cutoff"), (["--stride", "0"], "--stride")])
+def test_validate_bad_arguments(args, match, tmp_path, capsys):
+    ref = FourierSeries([0, 0, 0], 0.5, [[0.5], [0.1], [0.5]], [[0.2], [0.05], [0.3]])
+    bag = write_states(tmp_path / "bag", *model_record(ref, 50))
+    assert_one_line_exit_2(["validate", "rpr", str(bag), *args], capsys, match)
+
+
 @pytest.mark.parametrize("args, match", [
     (["--harmonics", "0"], "--harmonics"), (["--margin", "1.5"], "--margin"),
     (["--max-acceleration", "1", "2"], "--max-acceleration"), (["--robot", "pendulum"], "needs a DH arm"),
