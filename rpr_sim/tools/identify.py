@@ -105,6 +105,12 @@ def make_samples(model: RobotModel, rec: dict[str, np.ndarray], *, cutoff: float
 
 # --- identification -------------------------------------------------------------------------------------
 
+def _correction(model: RobotModel, samples: ID.Samples) -> np.ndarray:
+    """The step-average correction of every sample, stacked by joint as the regressor."""
+    D = ID.discretisation_correction(model, samples.q_start, samples.qd_start, samples.tau, samples.period)
+    return D.transpose(1, 0, 2).reshape(-1, D.shape[2])
+
+
 def identify(model: RobotModel, rec: dict[str, np.ndarray], *, cutoff: float | None = None, skip: float = 0.5,
              stride: int = 5) -> dict[str, Any]:
     """Everything the command prints and writes, from a record and the robot (kinematics and prior)."""
@@ -119,12 +125,12 @@ def identify(model: RobotModel, rec: dict[str, np.ndarray], *, cutoff: float | N
     est = ID.weighted_least_squares(base.columns(W), samples.tau, n)
     prior = standard_parameters(model)
     E = base.matrix()
-    # one pass of the step-average correction (identification.discretisation_correction), at β̂
-    pi_hat = prior + np.linalg.pinv(E) @ (est.beta - E @ prior)
-    D = ID.discretisation_correction(model_with_parameters(model, pi_hat), samples.q_start, samples.qd_start,
-                                     samples.tau, samples.period)
-    W = W + D.transpose(1, 0, 2).reshape(-1, D.shape[2])
-    est = ID.weighted_least_squares(base.columns(W), samples.tau, n)
+    if not math.isfinite(samples.cutoff_hz):
+        # a noise-free record: one pass of the step-average correction (identification.
+        # discretisation_correction), at β̂; with noise its O(T²) is far below the standard deviations
+        pi_hat = prior + np.linalg.pinv(E) @ (est.beta - E @ prior)
+        W = W + _correction(model_with_parameters(model, pi_hat), samples)
+        est = ID.weighted_least_squares(base.columns(W), samples.tau, n)
     pi, fit = ID.consistent_parameters(base, est.beta, prior, n)
     labels = base.labels()
     masses = []
@@ -308,8 +314,8 @@ def validate(model: RobotModel, rec: dict[str, np.ndarray], *, cutoff: float | N
     samples = make_samples(model, rec, cutoff=cutoff, skip=skip, stride=stride)
     W = stacked_regressor(model, samples.q, samples.qd, samples.qdd)
     n = model.nq
-    D = ID.discretisation_correction(model, samples.q_start, samples.qd_start, samples.tau, samples.period)
-    W = W + D.transpose(1, 0, 2).reshape(-1, D.shape[2])
+    if not math.isfinite(samples.cutoff_hz):
+        W = W + _correction(model, samples)
     predicted = (W @ standard_parameters(model)).reshape(n, samples.count).T
     # the measured effort of each sample's step, unfiltered: the error includes the effort noise
     t_mid = (rec["t_ns"][:-1] + rec["t_ns"][1:]) / 2e9
