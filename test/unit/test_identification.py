@@ -246,3 +246,38 @@ def test_pseudo_inertia_is_positive_exactly_for_physical_bodies():
     bad = pin.Inertia(2.0, np.array([0.1, 0.0, 0.2]), np.diag([0.01, 0.02, 0.04])).toDynamicParameters()
     assert np.linalg.eigvalsh(ID.pseudo_inertia(bad))[0] < 0  # 0.01 + 0.02 < 0.04: no body has it
     assert not ID.triangle_ok(np.diag([0.01, 0.02, 0.04])) and ID.triangle_ok(np.diag([0.01, 0.02, 0.025]))
+
+
+# --- the step-average correction ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("friction, bound", [(False, 1e-9), (True, 1e-7)])
+def test_the_step_average_correction_makes_the_plants_steps_exact(friction, bound, tmp_path):
+    """The plant (RK4, zero-order-hold torque) under a smooth torque: the midpoint regressor misses each
+    step's torque by O(T²); with the correction from the true model it gives the torque to 1e-9 on rpr.
+    The correction is the continuous motion's, so what is left is the plant's own RK4 error, larger with
+    friction (1e-8; with Coulomb friction smoothed over 0.05 rad/s, crossing zero at 50 rad/s², 1e-5)."""
+    from rpr_sim.world.plant import Plant
+
+    model = load_robot(write_robot(tmp_path, "rpr_smooth_friction", viscous_friction=FV, coulomb_friction=FS,
+                                   coulomb_smoothing=0.5)) if friction else load_robot("rpr")
+    q0 = np.array([0.2, 0.0, -0.3])
+    plant = Plant(model, q0, np.array([0.3, 0.05, 0.4]), dt=0.001)
+    T, steps = 0.001, 400
+    rows = []
+    for k in range(steps + 1):
+        o = plant.outputs()
+        rows.append((o.t_ns, o.q.copy(), o.qd.copy(), o.effort.copy()))
+        t = k * T
+        tau = model.gravity(o.q) + np.array([3.0 * math.sin(7 * t), 2.0 * math.sin(5 * t), 0.3 * math.cos(9 * t)])
+        if k < steps:
+            plant.apply(tau)
+    t_ns = np.array([r[0] for r in rows])
+    q, qd, eff = (np.array([r[i] for r in rows]) for i in (1, 2, 3))
+    s = ID.samples_from_joint_states(t_ns, q, qd, eff, cutoff_hz=math.inf)
+    pi = standard_parameters(model)
+    W = stacked_regressor(model, s.q, s.qd, s.qdd)
+    y = s.tau.T.reshape(-1)
+    before = np.max(np.abs(W @ pi - y))
+    D = ID.discretisation_correction(model, s.q_start, s.qd_start, s.tau, s.period)
+    after = np.max(np.abs((W + D.transpose(1, 0, 2).reshape(-1, D.shape[2])) @ pi - y))
+    assert before > 1e-6 and after < bound, (before, after)
