@@ -41,6 +41,7 @@ TOOLS = {
     "rpr-replay": "rpr_sim.tools.replay:main",
     "rpr-play": "rpr_sim.tools.play:main",
     "rpr-sweep": "rpr_sim.tools.sweep:main",
+    "rpr-identify": "rpr_sim.tools.identify:main",
 }
 
 setup(

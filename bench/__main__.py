@@ -609,6 +609,14 @@ def model_section(sc, table: Table) -> dict[str, Any]:
               f"{law['ms']:.0f} ms", "", "", "(info)", "-",
               f"median of {law['repeats']} fresh processes, {law['laws']} laws registered; once per node start "
               "and per rpr-run (after the imports of rpr_controllers.base)")
+    from bench import identification
+
+    ident = identification.run(repeats=1 if sc.name.endswith("quick") else 2)
+    table.add("4", "rpr-identify on the shipped excitation bag (identification_excitation)",
+              f"{ident['read_s'] + ident['identify_s']:.1f} s", "", "", "(info)", "-",
+              f"read {ident['read_s']:.2f} s + identify {ident['identify_s']:.2f} s (best of {ident['repeats']}); "
+              f"{ident['steps']} steps, {ident['samples']} samples; quiet machine needed")
+    r["identification"] = ident
     return r
 
 
