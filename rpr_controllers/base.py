@@ -255,16 +255,33 @@ def _check_spec(label: str, i: int, spec: Any, names: set[str]) -> None:
             raise LawError(f"law '{label}': default of {exc}") from None
 
 
+def _with_base(law: type, label: str) -> type[ControlLaw]:
+    """A class that keeps the contract without deriving from ControlLaw (PARAMS, NEEDS, compute,
+    diagnostics, reset; no __init__ of its own), with ControlLaw mixed in after it: its __init__(model,
+    params) builds ``self.model`` and ``self.p``, and the node's parameter checks come with it. NAME
+    defaults to the class's name. LawError names what is missing."""
+    where = f"law '{label}': {law.__module__}.{law.__qualname__}"
+    missing = [m for m in ("PARAMS", "NEEDS", *CONTRACT_METHODS) if not hasattr(law, m)]
+    if missing:
+        raise LawError(f"{where} does not derive from rpr_controllers.base.ControlLaw and has no "
+                       f"{', '.join(missing)} (the contract: PARAMS, NEEDS, compute, diagnostics, reset)")
+    if law.__init__ is not object.__init__:
+        raise LawError(f"{where} has an __init__ of its own: derive from rpr_controllers.base.ControlLaw and call "
+                       "super().__init__(model, params), which builds self.model and self.p")
+    return type(law.__name__, (law, ControlLaw), {"__module__": law.__module__, "__qualname__": law.__qualname__,
+                                                  "__doc__": law.__doc__, "NAME": getattr(law, "NAME", law.__name__)})
+
+
 def check_law_class(law: Any, label: str) -> type[ControlLaw]:
-    """The contract a law class keeps, checked without a model: a ControlLaw subclass (which gives it
-    the parameter checks the node uses), NAME an identifier, NEEDS a set of names, every PARAMS
-    entry a well-formed ParamSpec, and compute, diagnostics and reset methods (compute its own).
-    Returns the class; LawError naming ``label`` (the scheme) and the first thing wrong."""
+    """The contract a law class keeps, checked without a model: NAME an identifier, NEEDS a set of
+    names, every PARAMS entry a well-formed ParamSpec, and compute, diagnostics and reset methods
+    (compute its own). A class that does not derive from ControlLaw gets it as a mixin (_with_base),
+    which gives it the parameter checks the node uses. Returns the class, a ControlLaw; LawError
+    naming ``label`` (the scheme) and the first thing wrong."""
     if not isinstance(law, type):
         raise LawError(f"law '{label}' is a {type(law).__name__}, not a class")
     if not issubclass(law, ControlLaw):
-        raise LawError(f"law '{label}': {law.__module__}.{law.__qualname__} does not derive from "
-                       "rpr_controllers.base.ControlLaw")
+        law = _with_base(law, label)
     if not isinstance(law.NAME, str) or not law.NAME.isidentifier():
         raise LawError(f"law '{label}': NAME {law.NAME!r} is not an identifier (it names the controller's node)")
     needs = law.NEEDS  # which kinds a topic provides is the topic table's (plan.conditions_of, the node)

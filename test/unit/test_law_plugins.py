@@ -18,7 +18,15 @@ import pytest
 import yaml
 
 from rpr_controllers import plugins
-from rpr_controllers.base import ControlLaw, LawError, ParamSpec, check_law_class, check_law_runs, load_law
+from rpr_controllers.base import (
+    ControlLaw,
+    LawError,
+    ParameterError,
+    ParamSpec,
+    check_law_class,
+    check_law_runs,
+    load_law,
+)
 from rpr_controllers.nodes.base import scheme_of_args
 from rpr_sim.model import load_robot
 from rpr_sim.model.config import ConfigError
@@ -116,6 +124,40 @@ class NotALaw:
         return np.zeros(3)
 
 
+class PlainWithInit:
+    PARAMS = ()
+    NEEDS = frozenset({"joint"})
+
+    def __init__(self, gain):
+        self.gain = gain
+
+    def compute(self, t, state, reference, wrench):
+        return np.zeros(3)
+
+    def diagnostics(self):
+        return [], np.zeros(0)
+
+    def reset(self):
+        pass
+
+
+class Plain:
+    """A law that keeps the contract without deriving from ControlLaw: tau = KP (q_d - q)."""
+
+    PARAMS = (ParamSpec("KP", "vector", 5.0, "stiffness", min=0.0),)
+    NEEDS = frozenset({"joint"})
+
+    def compute(self, t, state, reference, wrench):
+        self.error = reference.joint[0] - state.q
+        return self.p["KP"] * self.error
+
+    def diagnostics(self):
+        return ["error_" + str(i) for i in range(len(self.error))], self.error
+
+    def reset(self):
+        self.error = np.zeros(self.nq)
+
+
 not_a_class = 42
 '''
 
@@ -185,7 +227,10 @@ BROKEN = [  # (class, words of the one line after "law 'rpr_test_laws:<class>'")
     ("Twice", "parameter 'KP' is declared twice in PARAMS"),
     ("BadChoice", "parameter 'mode_of': default 'fast' is not one of its choices ['slow', 'safe']"),
     ("NotASpec", "PARAMS[0] is a dict, not a rpr_controllers.base.ParamSpec"),
-    ("NotALaw", "rpr_test_laws.NotALaw does not derive from rpr_controllers.base.ControlLaw"),
+    ("NotALaw", "rpr_test_laws.NotALaw does not derive from rpr_controllers.base.ControlLaw and has no PARAMS, "
+                "NEEDS, diagnostics, reset"),
+    ("PlainWithInit", "rpr_test_laws.PlainWithInit has an __init__ of its own: derive from "
+                      "rpr_controllers.base.ControlLaw"),
     ("not_a_class", "is a int, not a class"),
 ]
 
@@ -217,6 +262,19 @@ def test_a_law_whose_torque_is_no_torque_is_refused_when_built(laws_dir, cls, wo
 def test_every_built_in_law_passes_the_load_checks():
     for name in BUILTIN:
         check_law_runs(load_law(name), load_robot("rpr"))
+
+
+def test_a_class_that_keeps_the_contract_without_the_base_class_is_a_law(laws_dir):
+    from rpr_sim.model import load_robot
+
+    law_cls = load_law("rpr_test_laws:Plain")
+    assert issubclass(law_cls, ControlLaw) and law_cls.NAME == "Plain" and law_cls.__name__ == "Plain"
+    model = load_robot("rpr")
+    check_law_runs(law_cls, model, {"KP": [1.0, 2.0, 3.0]})
+    law = law_cls(model, {"KP": [1.0, 2.0, 3.0]})
+    assert law.check_param("KP", 7.0).tolist() == [7.0, 7.0, 7.0]
+    with pytest.raises(ParameterError, match="KP"):
+        law.set_param("KP", -1.0)
 
 
 def test_the_class_check_refuses_a_bad_name_and_bad_needs():
