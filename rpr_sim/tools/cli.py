@@ -126,9 +126,29 @@ def run_cli(prog: str, main: Callable[[Sequence[str] | None], int | None],
             signal.signal(s, h)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, except that an option it does not know is named before a required one that is missing
+    (argparse checks the required ones first: ``rpr-replay --oops`` said only that --out is missing)."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        raw = list(sys.argv[1:] if args is None else args)
+        unknown = [a for a in raw[:raw.index("--")] if "--" in raw] if "--" in raw else raw
+        unknown = [a for a in unknown if a.startswith("-") and len(a) > 1 and not a[1].isdigit()
+                   and not self._knows(a.split("=", 1)[0])]
+        if unknown:
+            self.error(f"unrecognized arguments: {' '.join(unknown)}")
+        return super().parse_known_args(args, namespace)
+
+    def _knows(self, option: str) -> bool:
+        if option in self._option_string_actions:
+            return True
+        return self.allow_abbrev and option.startswith("--") and any(
+            known.startswith(option) for known in self._option_string_actions)
+
+
 def parser(prog: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
     """An ArgumentParser that exits with code 2 on bad arguments and knows --debug."""
-    p = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(prog=prog, description=description, epilog=epilog,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     return p

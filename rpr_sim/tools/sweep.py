@@ -656,17 +656,27 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
             t_start = time.monotonic()
             client, cluster = _client(workers, scheduler)
             startup = time.monotonic() - t_start
+            from distributed import KilledWorker
+
             futures = [client.submit(run_point, t, key=f"rpr-sweep-{sweep.name}-{fp[:8]}-{t['run']}", pure=False)
                        for t in todo]
-            by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
-            for fut in as_completed(futures):
+            by_key = {f.key: (t, 0) for f, t in zip(futures, todo, strict=True)}
+            pending = as_completed(futures)
+            for fut in pending:
+                t, attempt = by_key[fut.key]
                 try:
                     row = fut.result()
-                except Exception as exc:  # KilledWorker: the run killed its worker allowed-failures times
-                    t = by_key[fut.key]
-                    row = {"run": t["run"], **t["values"], "status": STATUS_ERROR,
-                           "error": f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}",
-                           "wall_time": math.nan}
+                except KilledWorker as exc:  # the run killed its worker allowed-failures times: a row, no retry
+                    row = _error_row(t, exc)
+                except Exception as exc:  # its result was lost with a worker that died after it: run it again
+                    if attempt >= LOST_RESULT_RETRIES:
+                        row = _error_row(t, exc)
+                    else:
+                        again = client.submit(run_point, t, key=f"{fut.key}-again{attempt + 1}", pure=False)
+                        by_key[again.key] = (t, attempt + 1)
+                        pending.add(again)
+                        fut.release()
+                        continue
                 table.append(row)
                 fut.release()
                 ok += row["status"] == STATUS_OK
@@ -695,6 +705,16 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
 
         outcome.figures = draw(sweep, rows, out / "figures")
     return outcome
+
+
+#: how many times a run whose finished result was lost with its worker is run again (run_point itself
+#: never raises: a run that fails is a row with its error)
+LOST_RESULT_RETRIES = 3
+
+
+def _error_row(t: Mapping[str, Any], exc: BaseException) -> dict[str, Any]:
+    return {"run": t["run"], **t["values"], "status": STATUS_ERROR,
+            "error": f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}", "wall_time": math.nan}
 
 
 def criterion_share(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> float | None:

@@ -387,7 +387,7 @@ def test_ctrl_c_on_rpr_run_stops_every_child_and_keeps_a_complete_bag(tmp_path, 
     try:
         time.sleep(1.0)  # let it record for a while
         children = descendants(run.pid)
-        for name in ("plant", "recorder", "trajectory", "joint_pd_gravity"):
+        for name in ("plant", "recorder", "trajectory", "controller"):  # every law runs in the controller node
             assert any(f"bin/{name} " in cmd for cmd in children.values()), (name, children)
         os.killpg(run.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: SIGINT to the foreground group
         code = run.wait(90)

@@ -152,12 +152,13 @@ def test_sustained_60_s_at_1_khz_lockstep_keeps_every_message_and_flat_memory(tm
     samples: list[tuple[int, dict[str, float]]] = []  # (plant step, node -> RSS MB)
     children: dict[int, str] = {}
     names = ("plant", "recorder", "trajectory", "joint_pd_gravity")
+    executable_of = {"joint_pd_gravity": "controller"}  # rpr-run runs every law in the controller node
     try:
         plant_log = out / "logs" / "plant.log"
         wait_until("the plant running", lambda: plant_log.exists() and "lockstep: robot" in plant_log.read_text(),
                    timeout=180, watch=run, log=log)
         children = descendants(run.pid)
-        pids = {n: next(p for p, cmd in children.items() if f"bin/{n} " in cmd) for n in names}
+        pids = {n: next(p for p, cmd in children.items() if f"bin/{executable_of.get(n, n)} " in cmd) for n in names}
         t0 = time.monotonic()
         while run.poll() is None and time.monotonic() - t0 < 1500:
             steps_done = [int(m) for m in re.findall(r"step (\d+)/", log.read_text())]

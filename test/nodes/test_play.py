@@ -5,6 +5,7 @@ exit 2. (How long --rate 2 takes is measured in bench, `python -m bench --only p
 
 from __future__ import annotations
 
+import importlib
 import signal
 from pathlib import Path
 
@@ -19,9 +20,14 @@ NAMES = ["joint1", "joint2", "joint3"]
 N = 200
 
 
-def raw_subscription(ros, topic: str, type_name: str, qos=None) -> list[bytes]:
-    from conftest import msg_class
+def msg_class(type_name: str):
+    """The Python class of a ROS type name, pkg/msg/Type (not imported from conftest: under `make test`
+    the module named conftest is test/unit's)."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
+
+def raw_subscription(ros, topic: str, type_name: str, qos=None) -> list[bytes]:
     got: list[bytes] = []
     ros.node.create_subscription(msg_class(type_name), topic, lambda data: got.append(bytes(data)),
                                  qos or ros.qos(), raw=True)

@@ -28,7 +28,7 @@ def test_a_recorded_change_reaches_the_node_between_two_steps(tmp_path):
 
 
 def test_a_run_whose_gain_changed_mid_run_replays_bit_for_bit(ros, demo_yaml):
-    """A real graph run (demo, joint_pd_gravity) with KP doubled at about 1 s: the bag holds the change and
+    """A real graph run (demo, joint_pd_gravity, 10 s) with KP doubled at about 1 s: the bag holds the change and
     the params file the start values; the replay applies the change where the node did."""
     from test_parameter_events import _wait_step
     from test_runtime_gains import _set
@@ -37,7 +37,7 @@ def test_a_run_whose_gain_changed_mid_run_replays_bit_for_bit(ros, demo_yaml):
     from rpr_sim.tools.runner import graph_spec
     from rpr_sim.tools.scenario import load_scenario
 
-    sc = load_scenario(demo_yaml(ros.dir, 2.5))
+    sc = load_scenario(demo_yaml(ros.dir, 10.0))  # long enough that the change lands mid-run on a fast machine
     diags = ros.subscribe(T.PLANT_DIAGNOSTICS)
     procs = {}
     for n in graph_spec(sc, ros.dir, "lockstep"):

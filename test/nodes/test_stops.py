@@ -20,7 +20,7 @@ from rpr_interfaces.process import exit_code_of
 
 PERIOD = 1_000_000  # ns, demo's 1 kHz
 STOP_BOUND_S = 20.0  # a node's stop: ack_timeout (5 s) for its subscribers, the recorder's drain and close
-NODES = ("plant", "recorder", "trajectory", "joint_pd_gravity")
+NODES = ("plant", "recorder", "trajectory", "controller")  # executables: every law runs in the controller node
 
 
 def rosbags_prefix(bag) -> dict[str, list[int]]:
