@@ -28,7 +28,8 @@ def test_the_table_has_each_runs_phases_and_the_totals(tmp_path, capsys, in_proc
                       r"stop ([\d.]+) s, report ([\d.]+) s", out)
     assert total, out
     sim, wall = float(total[1]), float(total[2])
-    assert sim > 0 and wall > 0 and float(total[3]) == pytest.approx(wall / sim, abs=0.01)
+    # the line prints the wall time to 0.1 s and the ratio to 0.01, each rounded from the same unrounded wall
+    assert sim > 0 and wall > 0 and float(total[3]) == pytest.approx(wall / sim, abs=0.005 + 0.05 / sim + 1e-9)
     assert sum(float(total[i]) for i in (4, 5, 7, 8)) <= wall + 0.5  # the phases are inside the command
     summary = json.loads((tmp_path / "all.json").read_text())  # what make bench's section 8 reads
     assert sorted(summary["scenarios"]) == sorted(NAMES) and summary["failed"] == {}
