@@ -960,8 +960,10 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         p.error(f"unknown section '{bad[0]}' (known: {', '.join(SECTIONS)})")
 
+    from bench.bounded import stop_on_sigterm
     from rpr_sim.tools.scenario import load_scenario
 
+    stop_on_sigterm()
     work = a.work
     if a.section_child:
         return _section_child(a, work)

@@ -91,4 +91,18 @@ def timed(cmd: list[str], timeout: float, log: Path, env: dict[str, str] | None 
         except subprocess.TimeoutExpired:
             kill_tree(p, term_wait_s)
             code, why = None, f"hung: killed after {timeout:g} s (see {log})"
+        except KeyboardInterrupt:  # the bench itself stopped (Ctrl-C, or SIGTERM: stop_on_sigterm)
+            kill_tree(p, 5.0)
+            raise
     return {"cmd": cmd, "wall_s": time.monotonic() - t0, "exit_code": code, "failed": why}
+
+
+def stop_on_sigterm() -> None:
+    """SIGTERM (timeout, CI) stops this process as Ctrl-C does, so that what it started in sessions of
+    their own is killed on the way out (timed, run_section_bounded) instead of left running."""
+    import signal
+
+    def interrupt(signum, _frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, interrupt)

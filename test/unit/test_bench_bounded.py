@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 
 from bench.bounded import timed
 
@@ -57,3 +58,24 @@ def test_a_command_that_ignores_sigterm_is_killed(tmp_path):
 def test_a_command_that_succeeds_has_no_failure(tmp_path):
     r = timed(["true"], 10.0, tmp_path / "log")
     assert r["exit_code"] == 0 and r["failed"] is None and r["wall_s"] >= 0.0
+
+
+def test_a_bench_stopped_by_sigterm_kills_the_command_it_was_timing(tmp_path):
+    """SIGTERM to the bench (timeout, CI) stops it as Ctrl-C does: the command it was timing, which runs
+    in a session of its own, goes with it."""
+    import signal
+    import subprocess
+
+    pidfile = tmp_path / "child.pid"
+    code = ("import sys\n"
+            "from pathlib import Path\n"
+            "from bench.bounded import stop_on_sigterm, timed\n"
+            "stop_on_sigterm()\n"
+            f"timed(['sh', '-c', 'sleep 60 & echo $! > {pidfile}; wait'], 120.0, Path({str(tmp_path / 'log')!r}))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[2])
+    deadline = time.monotonic() + 30.0
+    while not (pidfile.exists() and pidfile.read_text().strip()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGTERM)
+    p.wait(30)
+    _assert_gone(int(pidfile.read_text()))
