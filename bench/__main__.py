@@ -870,25 +870,27 @@ def play_section(work: Path, table: Table, seconds: float) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------ 10 sweep
 
-def sweep_section(work: Path, table: Table, runs: int, duration: float) -> dict[str, Any]:
+def sweep_section(work: Path, table: Table, runs: int, duration: float | None) -> dict[str, Any]:
     from bench import sweeps
 
     r = sweeps.run(work, runs, duration)
     errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"]
-    what = (f"{runs} runs of joint_pd_gravity, {duration:g} s each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms "
-            "a run)")
+    long = "5 s (the scenario's own)" if duration is None else f"{duration:g} s"
+    what = (f"{runs} runs of joint_pd_gravity, {long} each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms a run), "
+            f"in {r['rounds']} interleaved parts, {r['runs_per_task']['2']} runs a task")
     speed, over = r["speedup_2_workers"], r["overhead_vs_core_loop"]
     t_speed, t_over = TARGETS["sweep_speedup_2_workers"], TARGETS["sweep_overhead_vs_core_loop"]
     table.add("10", "rpr-sweep, 2 local Dask workers vs the same sweep serial", f"{_n(r['workers_2_s'], 1)} s",
               f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
               "MISS" if errors else ("ok" if speed >= t_speed else "MISS"),
               (f"{errors} runs FAILED; " if errors else "")
-              + f"{what}; the cluster's start ({_n(r['workers_2_startup_s'], 1)} s) included; needs a quiet machine")
+              + f"{what}; the cluster's start and stop ({_n(r['workers_2_startup_s'], 1)} s) included")
     table.add("10", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
               f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
               f"{over:.0%}", f"< {t_over:.0%}", "MISS" if errors else ("ok" if over < t_over else "MISS"),
-              f"1 worker: {_n(r['workers_1_s'], 1)} s of which the cluster's start {_n(r['workers_1_startup_s'], 1)} s "
-              f"(once a sweep, not counted), serial {_n(r['serial_s'], 1)} s (run_point: scenario, core_loop, metrics)")
+              f"1 worker: {_n(r['workers_1_s'], 1)} s of which the cluster's start and stop "
+              f"{_n(r['workers_1_startup_s'], 1)} s (once a sweep, not counted), serial {_n(r['serial_s'], 1)} s "
+              "(run_point: scenario, core_loop, metrics)")
     return r
 
 
@@ -1071,7 +1073,7 @@ def _section_child(a: argparse.Namespace, work: Path) -> int:
         "wait": lambda: wait_section(sc, work / "wait", table, 2 if a.quick else 5),
         "figures": lambda: figures_section(work / "figures", table, a.quick),
         "play": lambda: play_section(work / "play", table, 2.0 if a.quick else 4.0),
-        "sweep": lambda: sweep_section(work / "sweep", table, 20 if a.quick else 200, 0.5 if a.quick else 1.0),
+        "sweep": lambda: sweep_section(work / "sweep", table, 20 if a.quick else 200, 0.5 if a.quick else None),
     }
     (work / name).mkdir(parents=True, exist_ok=True)
     try:

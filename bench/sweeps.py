@@ -1,16 +1,24 @@
-"""Section 8: rpr-sweep's engine. One sweep of short core_loop runs, side by side in one bench run:
+"""Section 10: rpr-sweep's engine. One sweep of short core_loop runs, three ways, side by side in one
+bench run:
 
-- serial: every run's task through rpr_sim.tools.sweep.run_point in this process, one after the other
-  (no Dask): the work itself;
-- 1 worker: the same sweep through rpr_sim.tools.sweep.run_sweep on a LocalCluster of one worker
-  process: the engine's cost on top of the serial work per run (task shipping, result streaming, the
-  table, the worker's first imports), against a run's own core_loop time (target: under 20 %). The
-  cluster's start, once per sweep, is measured apart (``startup``) and not spread over the runs;
-- 2 workers: the same on two worker processes (target: at least 1.7x the serial speed).
+- serial: every run through rpr_sim.tools.sweep.run_point in this process, one after the other (no
+  Dask): the work itself;
+- 1 worker: the same runs through rpr_sim.tools.sweep.run_sweep on a LocalCluster of one worker process:
+  the engine's cost on top of the serial work per run (task shipping, result streaming, the table),
+  against a run's own core_loop time (target: under 20 %);
+- 2 workers: the same on two worker processes (target: at least 1.7x the serial speed, the cluster's
+  start included).
 
-The sweep: joint_pd_gravity's gains (K_P of joint 1 over a linspace, so every run differs), each run
-``duration`` s of sim time. Needs a quiet machine: other processes on the two cores take from the
-workers, and the speed-up then says nothing.
+The machine's speed drifts by tens of per cent within a minute, so the three are interleaved: the sweep's
+runs are cut into ROUNDS parts, and each part runs serial, on 1 worker and on 2 workers, in the order
+ABC, then CBA, ... (a linear drift cancels). Each part's rpr-sweep starts its own cluster: that start
+(the processes, and the workers' imports of rpr_arm: rpr_sim.tools.sweep.warm_workers) is measured
+apart, and the whole sweep's time is the parts' run time plus one start (the median of the parts'). Each
+part's tasks carry as many runs as the whole sweep's would (default_runs_per_task of all the runs).
+
+The sweep: joint_pd_gravity's gains (K_P of joint 1 over a linspace, so every run differs), each run as
+long as in the shipped studies (the scenario's own 5 s of sim time; pd_gains, pd_gains_sample; the others
+run 3-6 s), or ``duration`` s (make bench-quick: 0.5 s).
 """
 
 from __future__ import annotations
@@ -22,38 +30,78 @@ from typing import Any
 
 import yaml
 
+#: parts of the sweep, each run three ways (serial, 1 worker, 2 workers) before the next part
+ROUNDS = 4
 
-def sweep_file(work: Path, runs: int, duration: float) -> Path:
+
+def sweep_file(work: Path, runs: int, duration: float | None, lo: float = 40.0, hi: float = 400.0,
+               name: str = "bench_sweep") -> Path:
+    """The bench's sweep file; ``duration`` None: the scenario's own (5 s, as the shipped studies run it)."""
     work.mkdir(parents=True, exist_ok=True)
-    path = work / "bench_sweep.yaml"
-    path.write_text(yaml.safe_dump({
-        "description": "bench: joint PD gains", "scenario": "joint_pd_gravity", "set": {"duration": duration},
-        "vary": {"controller.params.KP[0]": {"linspace": [40.0, 400.0, runs]}},
-        "metrics": {"settling": "experiment.joints.joint1.settling_time", "rms": "joint_error.joint1.rms"}},
-        sort_keys=False))
+    path = work / f"{name}.yaml"
+    data: dict[str, Any] = {"description": "bench: joint PD gains", "scenario": "joint_pd_gravity"}
+    if duration is not None:
+        data["set"] = {"duration": duration}
+    data["vary"] = {"controller.params.KP[0]": {"linspace": [lo, hi, runs]}}
+    data["metrics"] = {"settling": "experiment.joints.joint1.settling_time", "rms": "joint_error.joint1.rms"}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
 
 
-def run(work: Path, runs: int = 200, duration: float = 1.0) -> dict[str, Any]:
+def parts(runs: int, rounds: int) -> list[tuple[int, float, float]]:
+    """The sweep's linspace 40..400 cut into ``rounds`` consecutive parts: (runs, lo, hi) each."""
+    step = (400.0 - 40.0) / max(1, runs - 1)
+    out, start = [], 0
+    for k in range(rounds):
+        n = runs // rounds + (1 if k < runs % rounds else 0)
+        if n:
+            out.append((n, 40.0 + start * step, 40.0 + (start + n - 1) * step))
+        start += n
+    return out
+
+
+def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int = ROUNDS) -> dict[str, Any]:
     from rpr_sim.tools import sweep as S
 
-    sweep = S.load_sweep(sweep_file(work, runs, duration))
-    tasks = S.tasks_of(sweep, None)
-    t0 = time.perf_counter()
-    rows = [S.run_point(t) for t in tasks]
-    serial = time.perf_counter() - t0
-    loop = [r["run_time"] for r in rows]
-    out: dict[str, Any] = {"runs": runs, "duration_s": duration, "serial_s": serial,
-                           "serial_errors": sum(r["status"] != "ok" for r in rows),
+    size = {w: S.default_runs_per_task(runs, w, False) for w in (1, 2)}
+    walls: dict[str, list[float]] = {"serial": [], "workers_1": [], "workers_2": []}
+    starts: dict[str, list[float]] = {"workers_1": [], "workers_2": []}
+    in_worker: dict[str, list[float]] = {"workers_1": [], "workers_2": []}  # the runs' own time there
+    errors = dict.fromkeys(walls, 0)
+    loop: list[float] = []
+    for k, (n, lo, hi) in enumerate(parts(runs, rounds)):
+        sweep = S.load_sweep(sweep_file(work, n, duration, lo, hi, f"bench_sweep_{k}"), probe=k == 0)
+        order = ["serial", "workers_1", "workers_2"]
+        for how in order if k % 2 == 0 else order[::-1]:
+            if how == "serial":
+                t0 = time.perf_counter()
+                rows = S.run_points(S.tasks_of(sweep, None))
+                walls[how].append(time.perf_counter() - t0)
+                errors[how] += sum(r["status"] != "ok" for r in rows)
+                loop += [r["run_time"] for r in rows]
+                continue
+            w = int(how[-1])
+            t0 = time.perf_counter()
+            o = S.run_sweep(sweep, work / f"{how}_{k}", workers=w, fresh=True, quiet=True, figures=False,
+                            runs_per_task=size[w])
+            walls[how].append(time.perf_counter() - t0 - o.startup - o.shutdown)
+            starts[how].append(o.startup + o.shutdown)
+            in_worker[how].append(o.run_time)
+            errors[how] += o.errors
+    out: dict[str, Any] = {"runs": runs, "duration_s": duration, "rounds": rounds,
+                           "runs_per_task": {str(w): s for w, s in size.items()},
                            "core_loop_mean_s": statistics.fmean(loop), "core_loop_sum_s": sum(loop),
-                           "run_point_mean_s": serial / runs}
-    for workers in (1, 2):
-        t0 = time.perf_counter()
-        o = S.run_sweep(sweep, work / f"workers_{workers}", workers=workers, fresh=True, quiet=True, figures=False)
-        out[f"workers_{workers}_s"] = time.perf_counter() - t0
-        out[f"workers_{workers}_errors"] = o.errors
-        out[f"workers_{workers}_startup_s"] = o.startup
-    out["speedup_2_workers"] = serial / out["workers_2_s"]
-    out["overhead_per_run_s"] = (out["workers_1_s"] - out["workers_1_startup_s"] - serial) / runs
+                           "parts_s": walls, "startups_s": starts, "in_worker_s": in_worker,
+                           "serial_run_point_s": sum(walls["serial"])}
+    out["serial_s"] = sum(walls["serial"])
+    out["serial_errors"] = errors["serial"]
+    out["run_point_mean_s"] = out["serial_s"] / runs
+    for how in ("workers_1", "workers_2"):
+        out[f"{how}_startup_s"] = statistics.median(starts[how])
+        out[f"{how}_runs_s"] = sum(walls[how])
+        out[f"{how}_s"] = out[f"{how}_runs_s"] + out[f"{how}_startup_s"]
+        out[f"{how}_errors"] = errors[how]
+    out["speedup_2_workers"] = out["serial_s"] / out["workers_2_s"]
+    out["overhead_per_run_s"] = (out["workers_1_runs_s"] - out["serial_s"]) / runs
     out["overhead_vs_core_loop"] = out["overhead_per_run_s"] / out["core_loop_mean_s"]
     return out

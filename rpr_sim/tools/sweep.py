@@ -14,9 +14,11 @@ the table is rewritten in run order, the figures are drawn (rpr_sim.tools.sweep_
 is printed.
 
 Dask (distributed) is the engine: a LocalCluster of --workers processes by default, or the cluster of
---scheduler, with no change to the sweep file. A run that raises is a row with status "error" and its
-error, never retried; a run whose worker dies is re-run by Dask on another worker (up to the scheduler's
-allowed-failures, 3 by default), then recorded as an error.
+--scheduler, with no change to the sweep file. In-process runs go several to a Dask task
+(default_runs_per_task; --runs-per-task). A run that raises is a row with status "error" and its error,
+never retried; a task whose worker dies is re-run by Dask on another worker (up to the scheduler's
+allowed-failures, 3 by default); a task of several runs that still fails goes again one run a task, so
+that only a run that kills its worker is recorded as an error.
 """
 
 from __future__ import annotations
@@ -455,6 +457,54 @@ def graph_metrics(scenario_file: str, base: Mapping[str, Any], overrides: Mappin
     return metrics
 
 
+def run_points(tasks: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """A Dask task of several runs, one after the other: their rows, in order."""
+    return [run_point(t) for t in tasks]
+
+
+#: a Dask task costs the scheduler, the client and the worker about 10 ms (a core_loop run of 1 s of sim
+#: time takes 50 ms): in-process runs go several to a task, so that each worker gets about this many
+#: tasks, at most MAX_RUNS_PER_TASK runs each (a stop or a lost worker loses no more than that)
+TASKS_PER_WORKER = 8
+MAX_RUNS_PER_TASK = 8
+
+
+def default_runs_per_task(runs: int, workers: int, graph: bool) -> int:
+    """Runs a Dask task carries: one on the node graph (each run takes seconds), else enough for about
+    TASKS_PER_WORKER tasks a worker, between 1 and MAX_RUNS_PER_TASK."""
+    if graph:
+        return 1
+    return max(1, min(MAX_RUNS_PER_TASK, math.ceil(runs / (TASKS_PER_WORKER * max(1, workers)))))
+
+
+def _import_runner() -> int:
+    """On a worker: import what a run needs (its first run then costs no more than the others)."""
+    from rpr_sim.tools import core_loop, experiments, report  # noqa: F401
+
+    return os.getpid()
+
+
+#: s to wait for a first worker on a cluster that has none yet
+WORKER_WAIT_S = 30.0
+
+
+def warm_workers(client) -> int:
+    """Import rpr_arm's run code on every worker of ``client`` (a worker without rpr_arm fails here, before
+    any run, with one line); return how many workers (threads) run tasks."""
+    try:
+        client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+    except TimeoutError:
+        raise RunFailed(f"the Dask cluster has no worker (waited {WORKER_WAIT_S:g} s)") from None
+    try:
+        client.run(_import_runner)
+    except ImportError as exc:
+        raise RunFailed(f"a Dask worker cannot import rpr_arm: {exc} (install rpr_arm on every worker)") from None
+    threads = sum(client.nthreads().values())
+    if threads < 1:
+        raise RunFailed("the Dask cluster has no worker")
+    return threads
+
+
 def run_point(task: Mapping[str, Any]) -> dict[str, Any]:
     """A Dask task: one run of a sweep and its table row. Everything the run needs is in ``task`` (the
     base scenario's mapping, not its file: a remote worker need not have it). A run that raises is a row
@@ -586,7 +636,8 @@ class Outcome:
     table: Path
     criterion_share: float | None = None
     figures: list[Path] = field(default_factory=list)
-    startup: float = 0.0  # s to start the local cluster (or reach the scheduler) and its client
+    startup: float = 0.0  # s to import Dask, start the local cluster (or reach the scheduler) and warm the workers
+    shutdown: float = 0.0  # s to close the client and stop the local cluster
 
 
 def tasks_of(sweep: Sweep, out: Path | None, *, graph: bool = False, bags: bool = False) -> list[dict[str, Any]]:
@@ -596,6 +647,16 @@ def tasks_of(sweep: Sweep, out: Path | None, *, graph: bool = False, bags: bool 
             for i, v in enumerate(sweep.points())]
 
 
+#: the local cluster's Dask settings. A worker's event loop shares the GIL with the thread that runs the
+#: runs, so each of its wake-ups stalls a run: at Dask's defaults (a stack-sampling profiler every 10 ms,
+#: for a dashboard this cluster does not serve; the loop's tick every 20 ms; the memory and system
+#: monitors every 100 and 500 ms) the loop took 11 % of a core. With these it takes under 2 % (bench
+#: section 10). A cluster of --scheduler keeps its own settings.
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.admin.system-monitor.interval": "2s"}
+
+
 def _client(workers: int, scheduler: str | None):
     """A dask.distributed Client: on the cluster at ``scheduler``, or on a LocalCluster of ``workers``
     processes of one thread each (a run holds the GIL: threads would not run in parallel). The
@@ -603,6 +664,7 @@ def _client(workers: int, scheduler: str | None):
     loopback: by default they would take 8787, or warn when another cluster has it."""
     import logging
 
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -610,16 +672,18 @@ def _client(workers: int, scheduler: str | None):
             return Client(scheduler, timeout="20s"), None
         except OSError as exc:
             raise RunFailed(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
-                           silence_logs=logging.ERROR)
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
 def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | None = None, resume: bool = False,
               fresh: bool = False, graph: bool = False, bags: bool = False, quiet: bool = False,
-              figures: bool = True) -> Outcome:
+              figures: bool = True, runs_per_task: int | None = None) -> Outcome:
     """Run the sweep's missing runs on Dask, each row into <out>/table.csv as it finishes; then sort the
-    table, draw the figures and return the outcome."""
+    table, draw the figures and return the outcome. ``runs_per_task``: runs a Dask task carries (default
+    default_runs_per_task)."""
     out.mkdir(parents=True, exist_ok=True)
     table = Table(out / TABLE, sweep.columns)
     state = out / STATE
@@ -634,6 +698,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                               " --fresh to start over, or another --out", key="--resume")
     state.write_text(json.dumps({"sweep": sweep.name, "file": sweep.file, "fingerprint": fp,
                                  "runs": len(sweep.points())}, indent=1) + "\n")
+    t_start = time.monotonic()  # the start, once a sweep: Dask's import, the cluster, the workers' imports
     from dask.distributed import as_completed  # after the checks: its import takes a second or more
     from tqdm import tqdm
 
@@ -653,39 +718,51 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
     startup = 0.0
     try:
         if todo:
-            t_start = time.monotonic()
             client, cluster = _client(workers, scheduler)
-            startup = time.monotonic() - t_start
             from distributed import KilledWorker
 
-            futures = [client.submit(run_point, t, key=f"rpr-sweep-{sweep.name}-{fp[:8]}-{t['run']}", pure=False)
-                       for t in todo]
-            by_key = {f.key: (t, 0) for f, t in zip(futures, todo, strict=True)}
-            pending = as_completed(futures)
+            n_workers = warm_workers(client)
+            startup = time.monotonic() - t_start
+            size = runs_per_task if runs_per_task is not None else default_runs_per_task(len(todo), n_workers, graph)
+            prefix = f"rpr-sweep-{sweep.name}-{fp[:8]}"
+            by_key: dict[str, tuple[list[dict[str, Any]], int]] = {}
+
+            def submit(chunk: list[dict[str, Any]], attempt: int, suffix: str = ""):
+                fut = client.submit(run_points, chunk, key=f"{prefix}-{chunk[0]['run']}x{len(chunk)}{suffix}",
+                                    pure=False)
+                by_key[fut.key] = (chunk, attempt)
+                return fut
+
+            pending = as_completed([submit(todo[i:i + size], 0) for i in range(0, len(todo), size)])
             for fut in pending:
-                t, attempt = by_key[fut.key]
+                chunk, attempt = by_key.pop(fut.key)
                 try:
-                    row = fut.result()
-                except KilledWorker as exc:  # the run killed its worker allowed-failures times: a row, no retry
-                    row = _error_row(t, exc)
-                except Exception as exc:  # its result was lost with a worker that died after it: run it again
-                    if attempt >= LOST_RESULT_RETRIES:
-                        row = _error_row(t, exc)
-                    else:
-                        again = client.submit(run_point, t, key=f"{fut.key}-again{attempt + 1}", pure=False)
-                        by_key[again.key] = (t, attempt + 1)
-                        pending.add(again)
+                    rows = fut.result()
+                except KilledWorker as exc:  # a run killed its worker allowed-failures times
+                    if len(chunk) > 1:  # which one: each again on its own, so only that run is an error row
+                        for t in chunk:
+                            pending.add(submit([t], attempt, "-alone"))
                         fut.release()
                         continue
-                table.append(row)
+                    rows = [_error_row(chunk[0], exc)]
+                except Exception as exc:  # its result was lost with a worker that died after it: run it again
+                    if attempt >= LOST_RESULT_RETRIES:
+                        rows = [_error_row(t, exc) for t in chunk]
+                    else:
+                        pending.add(submit(chunk, attempt + 1, f"-again{attempt + 1}"))
+                        fut.release()
+                        continue
                 fut.release()
-                ok += row["status"] == STATUS_OK
-                errors += row["status"] != STATUS_OK
-                run_time += row["wall_time"] if math.isfinite(row["wall_time"]) else 0.0
+                for row in rows:
+                    table.append(row)
+                    ok += row["status"] == STATUS_OK
+                    errors += row["status"] != STATUS_OK
+                    run_time += row["wall_time"] if math.isfinite(row["wall_time"]) else 0.0
                 if bar is not None:
                     bar.set_postfix_str(f"{errors} error{'s' if errors != 1 else ''}", refresh=False)
-                    bar.update(1)
+                    bar.update(len(rows))
     finally:
+        t_close = time.monotonic()
         with hold_stop_signals():  # the workers stop and the table closes even on a second Ctrl-C
             table.close()
             if bar is not None:
@@ -694,12 +771,13 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                 client.close()
             if cluster is not None:
                 cluster.close()
+        shutdown = time.monotonic() - t_close
     table.sort()
     rows = read_table(table.path)
     outcome = Outcome(runs=len(rows), ran=len(todo), ok=sum(r["status"] == STATUS_OK for r in rows),
                       errors=sum(r["status"] != STATUS_OK for r in rows), wall=time.monotonic() - t0,
                       run_time=run_time, table=table.path, criterion_share=criterion_share(sweep, rows),
-                      startup=startup)
+                      startup=startup, shutdown=shutdown)
     if figures and rows:
         from rpr_sim.tools.sweep_figures import draw  # matplotlib: only when drawn
 
@@ -763,6 +841,9 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--graph", action="store_true",
                    help="run each on the node graph (rpr-run, its own ROS domain) instead of in-process")
     p.add_argument("--bags", action="store_true", help="keep each run's bag in <out>/runs/<run>/bag")
+    p.add_argument("--runs-per-task", type=int, metavar="N",
+                   help=f"runs a Dask task carries (default: enough for {TASKS_PER_WORKER} tasks a worker, at most "
+                        f"{MAX_RUNS_PER_TASK}; 1 with --graph)")
     p.add_argument("--no-figures", action="store_true", help="write the table, skip the figures")
     p.add_argument("--dry-run", action="store_true", help="validate, print the runs, run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -770,6 +851,8 @@ def _main(argv: Sequence[str] | None) -> int:
     if a.workers is not None and a.workers < 1:
         p.error("--workers must be >= 1")
     workers = 2 if a.workers is None else a.workers
+    if a.runs_per_task is not None and a.runs_per_task < 1:
+        p.error("--runs-per-task must be >= 1")
     if a.resume and a.fresh:
         p.error("--resume keeps the table, --fresh replaces it: give one")
     sweep = load_sweep(a.sweep)
@@ -782,7 +865,8 @@ def _main(argv: Sequence[str] | None) -> int:
             print(f"{i:5d}  " + "  ".join(f"{k}={v!r}" for k, v in pt.items()))
         return EXIT_OK
     outcome = run_sweep(sweep, out, workers=workers, scheduler=a.scheduler, resume=a.resume, fresh=a.fresh,
-                        graph=a.graph, bags=a.bags, quiet=a.quiet, figures=not a.no_figures)
+                        graph=a.graph, bags=a.bags, quiet=a.quiet, figures=not a.no_figures,
+                        runs_per_task=a.runs_per_task)
     print(summary(sweep, outcome))
     return EXIT_OK
 

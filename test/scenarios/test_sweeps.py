@@ -185,6 +185,69 @@ def test_a_worker_killed_mid_sweep_loses_only_its_runs_in_flight(uninterrupted, 
 
 
 @pytest.mark.slow
+def test_a_task_of_several_runs_whose_worker_dies_is_run_again_one_run_a_task(uninterrupted, tmp_path):
+    """Four runs a task, no failure allowed: the worker killed while it runs a task makes that task a
+    KilledWorker; its runs go again one a task (none of them killed its worker again), so every row is
+    the uninterrupted one's, and none is an error."""
+    import logging
+
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    sweep = S.load_sweep(resume_sweep(tmp_path))
+    out = tmp_path / "out"
+    killed: list[int] = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                         silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        (address, pid), *_ = client.run(os.getpid).items()
+
+        def kill_while_running() -> None:
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and not client.processing(workers=[address]).get(address):
+                time.sleep(0.005)
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+        killer = threading.Thread(target=kill_while_running, daemon=True)
+        killer.start()
+        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False,
+                              runs_per_task=4)
+        killer.join(10)
+    assert killed, "no worker was killed"
+    assert outcome.ok == RESUME_RUNS and outcome.errors == 0
+    assert _values(S.read_table(outcome.table)) == _values(uninterrupted)
+
+
+def test_a_cluster_without_workers_fails_before_any_run_with_one_line(tmp_path, monkeypatch):
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    monkeypatch.setattr(S, "WORKER_WAIT_S", 0.5)
+    sweep = S.load_sweep(resume_sweep(tmp_path), probe=False)
+    with LocalCluster(n_workers=0, processes=True, dashboard_address="127.0.0.1:0",
+                      silence_logs=logging.ERROR) as cluster:
+        with pytest.raises(S.RunFailed, match="has no worker"):
+            S.run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, quiet=True, figures=False)
+    assert S.read_table(tmp_path / "out" / S.TABLE) == []
+
+
+def test_the_local_clusters_workers_get_its_settings():
+    """rpr-sweep's own cluster: no stack-sampling profiler and slow event-loop ticks on its workers (each
+    wake-up takes the GIL from the runs: bench section 10)."""
+    import dask
+
+    client, cluster = S._client(1, None)
+    try:
+        got = list(client.run(lambda: {k: dask.config.get(k) for k in S.LOCAL_CLUSTER_CONFIG}).values())
+    finally:
+        client.close()
+        cluster.close()
+    assert got == [S.LOCAL_CLUSTER_CONFIG]
+
+
+@pytest.mark.slow
 def test_a_run_whose_worker_dies_past_allowed_failures_is_a_row_with_its_error(uninterrupted, tmp_path):
     """With no failure allowed (distributed.scheduler.allowed-failures 0), a worker killed while it runs a
     task makes that run a KilledWorker row, not a retry; every other run is the uninterrupted one's."""

@@ -90,7 +90,8 @@ def test_a_bad_sweep_file_fails_before_any_run_with_one_line_naming_the_key(case
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
     path = write(tmp_path, pd_sweep())
-    for args in (["--workers", "0"], ["--resume", "--fresh"], ["--workers", "2", "--scheduler", "tcp://x:1"]):
+    for args in (["--workers", "0"], ["--resume", "--fresh"], ["--workers", "2", "--scheduler", "tcp://x:1"],
+                 ["--runs-per-task", "0"], ["--runs-per-task", "two"]):
         with pytest.raises(SystemExit) as exc:
             S._main([str(path), *args])
         assert exc.value.code == 2, args
@@ -108,6 +109,23 @@ def test_an_existing_table_is_kept_unless_resume_or_fresh(tmp_path, capsys):
     with pytest.raises(ConfigError, match="holds another sweep"):  # no state: not this sweep's table
         S.run_sweep(sweep, out, workers=1, resume=True, quiet=True)
     assert (out / S.TABLE).read_text() == "run\n"  # nothing lost
+
+
+def test_runs_go_several_to_a_task_in_process_and_one_on_the_graph():
+    assert S.default_runs_per_task(200, 2, graph=False) == S.MAX_RUNS_PER_TASK  # 200 / (8 * 2) = 13, capped
+    assert S.default_runs_per_task(48, 2, graph=False) == 3  # 8 tasks a worker
+    assert S.default_runs_per_task(8, 2, graph=False) == 1
+    assert S.default_runs_per_task(0, 4, graph=False) == 1
+    assert S.default_runs_per_task(10_000, 1, graph=True) == 1  # each graph run takes seconds
+
+
+def test_a_task_of_several_runs_gives_their_rows_in_order(tmp_path):
+    sweep = S.load_sweep(write(tmp_path, pd_sweep()), probe=False)
+    tasks = S.tasks_of(sweep, None)
+    rows = S.run_points(tasks)
+    assert [r["run"] for r in rows] == [0, 1] and all(r["status"] == "ok" for r in rows)
+    assert [r["controller.params.KP[0]"] for r in rows] == [50.0, 100.0]
+    assert rows[1]["rms"] == S.run_point(tasks[1])["rms"]
 
 
 # --- points ------------------------------------------------------------------------------------------
