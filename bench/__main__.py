@@ -877,7 +877,7 @@ def sweep_section(work: Path, table: Table, runs: int, duration: float | None) -
     errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"]
     long = "5 s (the scenario's own)" if duration is None else f"{duration:g} s"
     what = (f"{runs} runs of joint_pd_gravity, {long} each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms a run), "
-            f"in {r['rounds']} interleaved parts, {r['runs_per_task']['2']} runs a task")
+            f"in {r['rounds']} interleaved parts, {max(r['task_sizes']['2'])} runs a task down to 1")
     speed, over = r["speedup_2_workers"], r["overhead_vs_core_loop"]
     t_speed, t_over = TARGETS["sweep_speedup_2_workers"], TARGETS["sweep_overhead_vs_core_loop"]
     table.add("10", "rpr-sweep, 2 local Dask workers vs the same sweep serial", f"{_n(r['workers_2_s'], 1)} s",

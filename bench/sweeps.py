@@ -13,8 +13,9 @@ The machine's speed drifts by tens of per cent within a minute, so the three are
 runs are cut into ROUNDS parts, and each part runs serial, on 1 worker and on 2 workers, in the order
 ABC, then CBA, ... (a linear drift cancels). Each part's rpr-sweep starts its own cluster: that start
 (the processes, and the workers' imports of rpr_arm: rpr_sim.tools.sweep.warm_workers) is measured
-apart, and the whole sweep's time is the parts' run time plus one start (the median of the parts'). Each
-part's tasks carry as many runs as the whole sweep's would (default_runs_per_task of all the runs).
+apart, and the whole sweep's time is the parts' run time plus one start and stop (the median of the
+parts'). Each part is a sweep of its own, with rpr-sweep's task sizes (task_sizes: guided, 8 runs a task
+down to 1 at its end), so the four parts pay four tails where the whole sweep would pay one.
 
 The sweep: joint_pd_gravity's gains (K_P of joint 1 over a linspace, so every run differs), each run as
 long as in the shipped studies (the scenario's own 5 s of sim time; pd_gains, pd_gains_sample; the others
@@ -63,7 +64,6 @@ def parts(runs: int, rounds: int) -> list[tuple[int, float, float]]:
 def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int = ROUNDS) -> dict[str, Any]:
     from rpr_sim.tools import sweep as S
 
-    size = {w: S.default_runs_per_task(runs, w, False) for w in (1, 2)}
     walls: dict[str, list[float]] = {"serial": [], "workers_1": [], "workers_2": []}
     starts: dict[str, list[float]] = {"workers_1": [], "workers_2": []}
     in_worker: dict[str, list[float]] = {"workers_1": [], "workers_2": []}  # the runs' own time there
@@ -82,14 +82,13 @@ def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int 
                 continue
             w = int(how[-1])
             t0 = time.perf_counter()
-            o = S.run_sweep(sweep, work / f"{how}_{k}", workers=w, fresh=True, quiet=True, figures=False,
-                            runs_per_task=size[w])
+            o = S.run_sweep(sweep, work / f"{how}_{k}", workers=w, fresh=True, quiet=True, figures=False)
             walls[how].append(time.perf_counter() - t0 - o.startup - o.shutdown)
             starts[how].append(o.startup + o.shutdown)
             in_worker[how].append(o.run_time)
             errors[how] += o.errors
     out: dict[str, Any] = {"runs": runs, "duration_s": duration, "rounds": rounds,
-                           "runs_per_task": {str(w): s for w, s in size.items()},
+                           "task_sizes": {str(w): S.task_sizes(n, w, False) for w in (1, 2)},
                            "core_loop_mean_s": statistics.fmean(loop), "core_loop_sum_s": sum(loop),
                            "parts_s": walls, "startups_s": starts, "in_worker_s": in_worker,
                            "serial_run_point_s": sum(walls["serial"])}

@@ -15,7 +15,7 @@ is printed.
 
 Dask (distributed) is the engine: a LocalCluster of --workers processes by default, or the cluster of
 --scheduler, with no change to the sweep file. In-process runs go several to a Dask task
-(default_runs_per_task; --runs-per-task). A run that raises is a row with status "error" and its error,
+(task_sizes; --runs-per-task). A run that raises is a row with status "error" and its error,
 never retried; a task whose worker dies is re-run by Dask on another worker (up to the scheduler's
 allowed-failures, 3 by default); a task of several runs that still fails goes again one run a task, so
 that only a run that kills its worker is recorded as an error.
@@ -462,19 +462,28 @@ def run_points(tasks: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return [run_point(t) for t in tasks]
 
 
-#: a Dask task costs the scheduler, the client and the worker about 10 ms (a core_loop run of 1 s of sim
-#: time takes 50 ms): in-process runs go several to a task, so that each worker gets about this many
-#: tasks, at most MAX_RUNS_PER_TASK runs each (a stop or a lost worker loses no more than that)
-TASKS_PER_WORKER = 8
+#: a Dask task costs the scheduler, the client and the worker about 10 ms (a core_loop run of 5 s of sim
+#: time takes 0.25 s): in-process runs go several to a task, at most MAX_RUNS_PER_TASK (a stop or a lost
+#: worker loses no more than that), fewer towards the end so that the workers finish together
+GUIDED_SHARE = 2  # a task takes at most 1 / (GUIDED_SHARE * workers) of the runs left
 MAX_RUNS_PER_TASK = 8
 
 
-def default_runs_per_task(runs: int, workers: int, graph: bool) -> int:
-    """Runs a Dask task carries: one on the node graph (each run takes seconds), else enough for about
-    TASKS_PER_WORKER tasks a worker, between 1 and MAX_RUNS_PER_TASK."""
-    if graph:
-        return 1
-    return max(1, min(MAX_RUNS_PER_TASK, math.ceil(runs / (TASKS_PER_WORKER * max(1, workers)))))
+def task_sizes(runs: int, workers: int, graph: bool, runs_per_task: int | None = None) -> list[int]:
+    """How many runs each Dask task carries, in submission order (Dask runs them about in that order).
+    ``runs_per_task``: that many each (the last takes the rest). On the node graph one each (a run takes
+    seconds). Else guided: each task gets the runs left over GUIDED_SHARE tasks a worker, between 1
+    and MAX_RUNS_PER_TASK, so the last tasks are single runs and no worker waits on another's long task."""
+    if graph and runs_per_task is None:
+        runs_per_task = 1
+    sizes: list[int] = []
+    left = runs
+    while left > 0:
+        n = runs_per_task or max(1, min(MAX_RUNS_PER_TASK, math.ceil(left / (GUIDED_SHARE * max(1, workers)))))
+        n = min(n, left)
+        sizes.append(n)
+        left -= n
+    return sizes
 
 
 def _import_runner() -> int:
@@ -682,8 +691,8 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
               fresh: bool = False, graph: bool = False, bags: bool = False, quiet: bool = False,
               figures: bool = True, runs_per_task: int | None = None) -> Outcome:
     """Run the sweep's missing runs on Dask, each row into <out>/table.csv as it finishes; then sort the
-    table, draw the figures and return the outcome. ``runs_per_task``: runs a Dask task carries (default
-    default_runs_per_task)."""
+    table, draw the figures and return the outcome. ``runs_per_task``: runs a Dask task carries (default:
+    task_sizes's guided sizes)."""
     out.mkdir(parents=True, exist_ok=True)
     table = Table(out / TABLE, sweep.columns)
     state = out / STATE
@@ -723,7 +732,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
 
             n_workers = warm_workers(client)
             startup = time.monotonic() - t_start
-            size = runs_per_task if runs_per_task is not None else default_runs_per_task(len(todo), n_workers, graph)
+            sizes = task_sizes(len(todo), n_workers, graph, runs_per_task)
             prefix = f"rpr-sweep-{sweep.name}-{fp[:8]}"
             by_key: dict[str, tuple[list[dict[str, Any]], int]] = {}
 
@@ -733,7 +742,8 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
                 by_key[fut.key] = (chunk, attempt)
                 return fut
 
-            pending = as_completed([submit(todo[i:i + size], 0) for i in range(0, len(todo), size)])
+            starts = list(itertools.accumulate(sizes, initial=0))
+            pending = as_completed([submit(todo[a:b], 0) for a, b in itertools.pairwise(starts)])
             for fut in pending:
                 chunk, attempt = by_key.pop(fut.key)
                 try:
@@ -842,8 +852,8 @@ def _main(argv: Sequence[str] | None) -> int:
                    help="run each on the node graph (rpr-run, its own ROS domain) instead of in-process")
     p.add_argument("--bags", action="store_true", help="keep each run's bag in <out>/runs/<run>/bag")
     p.add_argument("--runs-per-task", type=int, metavar="N",
-                   help=f"runs a Dask task carries (default: enough for {TASKS_PER_WORKER} tasks a worker, at most "
-                        f"{MAX_RUNS_PER_TASK}; 1 with --graph)")
+                   help=f"runs a Dask task carries (default: the runs left over {GUIDED_SHARE} tasks a worker, "
+                        f"between 1 and {MAX_RUNS_PER_TASK}, so the last tasks are single runs; 1 with --graph)")
     p.add_argument("--no-figures", action="store_true", help="write the table, skip the figures")
     p.add_argument("--dry-run", action="store_true", help="validate, print the runs, run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

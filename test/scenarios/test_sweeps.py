@@ -125,7 +125,8 @@ def test_a_sweep_stopped_mid_way_and_resumed_gives_the_uninterrupted_table(signu
     sweep_file = resume_sweep(tmp_path)
     out = tmp_path / "out"
     table = out / S.TABLE
-    args = [_rpr_sweep(), str(sweep_file), "--out", str(out), "--workers", "1", "--no-figures"]
+    # two runs a task: a stop loses the task in flight, and the rows kept are whole tasks
+    args = [_rpr_sweep(), str(sweep_file), "--out", str(out), "--workers", "1", "--no-figures", "--runs-per-task", "2"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
                          stdin=subprocess.DEVNULL, start_new_session=True)
     try:

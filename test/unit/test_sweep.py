@@ -111,12 +111,16 @@ def test_an_existing_table_is_kept_unless_resume_or_fresh(tmp_path, capsys):
     assert (out / S.TABLE).read_text() == "run\n"  # nothing lost
 
 
-def test_runs_go_several_to_a_task_in_process_and_one_on_the_graph():
-    assert S.default_runs_per_task(200, 2, graph=False) == S.MAX_RUNS_PER_TASK  # 200 / (8 * 2) = 13, capped
-    assert S.default_runs_per_task(48, 2, graph=False) == 3  # 8 tasks a worker
-    assert S.default_runs_per_task(8, 2, graph=False) == 1
-    assert S.default_runs_per_task(0, 4, graph=False) == 1
-    assert S.default_runs_per_task(10_000, 1, graph=True) == 1  # each graph run takes seconds
+def test_runs_go_several_to_a_task_in_process_fewer_at_the_end_and_one_on_the_graph():
+    sizes = S.task_sizes(200, 2, graph=False)
+    assert sum(sizes) == 200 and max(sizes) == S.MAX_RUNS_PER_TASK and sizes[-4:] == [1, 1, 1, 1]
+    assert sizes == sorted(sizes, reverse=True)  # the long tasks first: the workers finish together
+    assert len(sizes) < 200 / 3
+    assert S.task_sizes(8, 2, graph=False) == [2, 2, 1, 1, 1, 1]
+    assert S.task_sizes(0, 4, graph=False) == []
+    assert S.task_sizes(10, 1, graph=False, runs_per_task=4) == [4, 4, 2]
+    assert S.task_sizes(5, 2, graph=True) == [1] * 5  # each graph run takes seconds
+    assert S.task_sizes(5, 2, graph=True, runs_per_task=2) == [2, 2, 1]
 
 
 def test_a_task_of_several_runs_gives_their_rows_in_order(tmp_path):
