@@ -874,7 +874,7 @@ def sweep_section(work: Path, table: Table, runs: int, duration: float | None) -
     from bench import sweeps
 
     r = sweeps.run(work, runs, duration)
-    errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"]
+    errors = r["serial_errors"] + r["workers_1_errors"] + r["workers_2_errors"] + r["plain_2_errors"]
     long = "5 s (the scenario's own)" if duration is None else f"{duration:g} s"
     what = (f"{runs} runs of joint_pd_gravity, {long} each (core_loop {r['core_loop_mean_s'] * 1e3:.0f} ms a run), "
             f"in {r['rounds']} interleaved parts, {max(r['task_sizes']['2'])} runs a task down to 1")
@@ -884,7 +884,8 @@ def sweep_section(work: Path, table: Table, runs: int, duration: float | None) -
               f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
               "MISS" if errors else ("ok" if speed >= t_speed else "MISS"),
               (f"{errors} runs FAILED; " if errors else "")
-              + f"{what}; the cluster's start and stop ({_n(r['workers_2_startup_s'], 1)} s) included")
+              + f"{what}; the cluster's start and stop ({_n(r['workers_2_startup_s'], 1)} s) included; this machine's "
+              f"ceiling, two plain processes each half the runs: {_x(r['speedup_2_plain'])}")
     table.add("10", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
               f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
               f"{over:.0%}", f"< {t_over:.0%}", "MISS" if errors else ("ok" if over < t_over else "MISS"),
