@@ -218,6 +218,8 @@ class ControllerNode(RprNode):
         doc = law_summary(self.law_cls).splitlines()
         self.get_logger().info(f"{self.scheme}: {doc[0] if doc else ''} (mode {self.param('mode')})")
         self.announce_ready()
+        if self.refused:  # refused while waiting for the subscribers: their count, now that all are matched
+            self.publish_refused(f"{self.refused} inputs refused before ready")
         if self.states_before_ready:
             self.get_logger().info(f"{self.states_before_ready} states arrived before every subscriber was "
                                    "matched; answering from the next one" + (
@@ -228,14 +230,19 @@ class ControllerNode(RprNode):
     def refuse(self, what: str, message: str, t: int | None = None) -> None:
         self.refused += 1
         self.refused_by[what] = self.refused_by.get(what, 0) + 1
-        counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
-        msg = W.diagnostics(t if t is not None else self.last_t, self.scheme, counts, f"{what} refused", level=1)
-        msg["status"][0]["name"] = self.scheme
-        self.diag_pub.publish(W.encode(DIAG_T, msg))  # the counter on a diagnostics topic (issue 9)
-        self.published[T.CONTROLLER_DIAGNOSTICS] += 1
+        if self.live:  # before, the recorder may not be matched yet: the count goes out once ready
+            self.publish_refused(f"{what} refused", t)
         at = "" if t is None else f" at t = {T.seconds(t):.6g} s"
         if (line := self.warnings.message(what, f"{what} refused{at}: {message}")) is not None:
             self.get_logger().warning(line)
+
+    def publish_refused(self, message: str, t: int | None = None) -> None:
+        """The refused-input counters on /controller/diagnostics."""
+        counts = {"refused_inputs": self.refused, **{f"refused.{k}": v for k, v in sorted(self.refused_by.items())}}
+        msg = W.diagnostics(t if t is not None else self.last_t, self.scheme, counts, message, level=1)
+        msg["status"][0]["name"] = self.scheme
+        self.diag_pub.publish(W.encode(DIAG_T, msg))
+        self.published[T.CONTROLLER_DIAGNOSTICS] += 1
 
     def hold_last(self, kind: str, table: dict, t: int) -> None:
         """Lockstep: answer step t with the last valid input of this kind, so that one bad message

@@ -90,3 +90,21 @@ def test_refused_inputs_stamped_far_ahead_do_not_grow_the_controllers_memory(con
         assert min(pending) == 1_000_000 * 11
     finally:
         controller.destroy_node()
+
+
+@pytest.mark.ros
+def test_inputs_refused_before_ready_are_counted_but_not_published(context):
+    """Before every subscriber is matched (the recorder among them) a refused input is counted, and
+    published on /controller/diagnostics only once the node is ready: a message published earlier could
+    miss the recorder, and the bag would lose what the node says it published."""
+    from rpr_controllers.nodes.base import ControllerNode
+    from rpr_interfaces import topics as T
+
+    controller = ControllerNode("joint_pd_gravity")
+    try:
+        assert not controller.live
+        controller.on_state(b"\x00\x01\x00\x00garbage")
+        assert controller.refused == 1 and controller.refused_by == {"joint state": 1}
+        assert controller.published.get(T.CONTROLLER_DIAGNOSTICS, 0) == 0
+    finally:
+        controller.destroy_node()
