@@ -10,7 +10,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test test-unit fuzz bench mutate lint figures sweeps docs replay-all clean help
+.PHONY: venv bytecode demo test test-unit fuzz bench mutate lint figures sweeps docs replay-all clean help
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
@@ -39,10 +39,16 @@ $(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml $(EXAM
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e $(EXAMPLE)
 	@touch $@
 
-demo: $(STAMP)
+# rpr_arm's own bytecode, brought up to date: an editable install compiles none, and where
+# PYTHONDONTWRITEBYTECODE is set (as on the CI machines) every node process compiled rpr_arm's modules
+# again at each start, 80 ms of CPU each (docs/benchmarks.md, section 7)
+bytecode: $(STAMP)
+	@$(PY) -m compileall -q rpr_sim rpr_controllers rpr_interfaces rpr_arm bench $(EXAMPLE)/sliding_mode_law
+
+demo: bytecode
 	$(VENV)/bin/rpr-run config/scenarios/demo.yaml --out runs/demo
 
-test: $(STAMP)
+test: bytecode
 	$(PY) -m pytest test $(EXAMPLE)/tests $(PYTEST_ARGS)
 
 test-unit: $(STAMP)
@@ -53,7 +59,7 @@ test-unit: $(STAMP)
 fuzz: $(STAMP)
 	RPR_FUZZ_PROFILE=long $(PY) -m pytest test/fuzz -p no:cacheprovider $(PYTEST_ARGS)
 
-figures: $(STAMP)
+figures: bytecode
 	$(VENV)/bin/rpr-run --all --out runs
 
 # every study of config/sweeps (or SWEEPS='pd_gains force_control'), from scratch, into runs/sweeps/<name>;
@@ -61,7 +67,7 @@ figures: $(STAMP)
 SWEEPS ?= $(basename $(notdir $(wildcard config/sweeps/*.yaml)))
 SWEEP_WORKERS ?= 2
 
-sweeps: $(STAMP)
+sweeps: bytecode
 	@set -e; for s in $(SWEEPS); do \
 	  $(VENV)/bin/rpr-sweep $$s --workers $(SWEEP_WORKERS) --out runs/sweeps/$$s --fresh; \
 	  mkdir -p docs/sweeps; cp runs/sweeps/$$s/table.csv docs/sweeps/$$s.csv; \
@@ -73,7 +79,7 @@ $(BENCH_STAMP): $(STAMP) bench/requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check -r bench/requirements.txt -c constraints.txt
 	@touch $@
 
-bench: $(BENCH_STAMP)
+bench: $(BENCH_STAMP) bytecode
 	$(PY) -m bench
 
 # mutmut 3 (config: [tool.mutmut] in pyproject.toml) over test/mutation/scope.txt, or the globs in MUTATE;
@@ -90,7 +96,7 @@ mutate: $(MUTATE_STAMP)
 	$(PY) test/mutation/report.py $(foreach g,$(MUTATE),'$(g)')
 
 # every scenario of config/scenarios recorded, then replayed in-process and on the graph (make test: a few)
-replay-all: $(STAMP)
+replay-all: bytecode
 	RPR_REPLAY_ALL=1 $(PY) -m pytest test/scenarios/test_replayed_scenarios.py $(PYTEST_ARGS)
 
 docs: $(STAMP)
