@@ -14,6 +14,7 @@ PYTEST_ARGS ?=
 
 help:
 	@echo "make venv    create/refresh .venv from requirements.txt + constraints.txt"
+	@echo "make bytecode  compile rpr_arm's modules (every run target does it first: a node then starts on less CPU)"
 	@echo "make demo    run config/scenarios/demo.yaml on the node graph (bag + figures in runs/demo)"
 	@echo "make test    run every test tier (unit, nodes, scenarios) and the example law's tests ($(EXAMPLE))"
 	@echo "make fuzz    the long Hypothesis profile of test/fuzz (readers, laws, config files, parameter services;"
