@@ -666,11 +666,19 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False, "distribute
                         "distributed.admin.system-monitor.interval": "2s"}
 
 
-def _client(workers: int, scheduler: str | None):
+#: how the local cluster's worker processes start. fork: a copy of this process, which has imported
+#: Dask and rpr_arm's run code already (the cluster starts and stops in 0.15 s); spawn: a fresh
+#: interpreter that imports them (1.1-1.2 s; Dask's default). Each sweep pays it once (bench section 10).
+START_METHODS = ("fork", "spawn")
+DEFAULT_START_METHOD = "fork" if sys.platform == "linux" else "spawn"
+
+
+def _client(workers: int, scheduler: str | None, start_method: str = DEFAULT_START_METHOD):
     """A dask.distributed Client: on the cluster at ``scheduler``, or on a LocalCluster of ``workers``
-    processes of one thread each (a run holds the GIL: threads would not run in parallel). The
-    scheduler's HTTP routes (health; the dashboard needs bokeh, not installed) go to a free port on
-    loopback: by default they would take 8787, or warn when another cluster has it."""
+    processes of one thread each (a run holds the GIL: threads would not run in parallel), started by
+    ``start_method`` (START_METHODS). The scheduler's HTTP routes (health; the dashboard needs bokeh,
+    not installed) go to a free port on loopback: by default they would take 8787, or warn when another
+    cluster has it."""
     import logging
 
     import dask
@@ -681,7 +689,11 @@ def _client(workers: int, scheduler: str | None):
             return Client(scheduler, timeout="20s"), None
         except OSError as exc:
             raise RunFailed(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+    if start_method not in START_METHODS:
+        raise ConfigError(f"start method {start_method!r}: one of {', '.join(START_METHODS)}", key="--start-method")
+    if start_method == "fork":
+        _import_runner()  # the forked workers have it, and their first run costs no more than the others
+    with dask.config.set({**LOCAL_CLUSTER_CONFIG, "distributed.worker.multiprocessing-method": start_method}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
@@ -689,10 +701,11 @@ def _client(workers: int, scheduler: str | None):
 
 def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | None = None, resume: bool = False,
               fresh: bool = False, graph: bool = False, bags: bool = False, quiet: bool = False,
-              figures: bool = True, runs_per_task: int | None = None) -> Outcome:
+              figures: bool = True, runs_per_task: int | None = None,
+              start_method: str = DEFAULT_START_METHOD) -> Outcome:
     """Run the sweep's missing runs on Dask, each row into <out>/table.csv as it finishes; then sort the
     table, draw the figures and return the outcome. ``runs_per_task``: runs a Dask task carries (default:
-    task_sizes's guided sizes)."""
+    task_sizes's guided sizes); ``start_method``: how a local cluster's workers start (START_METHODS)."""
     out.mkdir(parents=True, exist_ok=True)
     table = Table(out / TABLE, sweep.columns)
     state = out / STATE
@@ -727,7 +740,7 @@ def run_sweep(sweep: Sweep, out: Path, *, workers: int = 2, scheduler: str | Non
     startup = 0.0
     try:
         if todo:
-            client, cluster = _client(workers, scheduler)
+            client, cluster = _client(workers, scheduler, start_method)
             from distributed import KilledWorker
 
             n_workers = warm_workers(client)
@@ -851,6 +864,10 @@ def _main(argv: Sequence[str] | None) -> int:
     p.add_argument("--graph", action="store_true",
                    help="run each on the node graph (rpr-run, its own ROS domain) instead of in-process")
     p.add_argument("--bags", action="store_true", help="keep each run's bag in <out>/runs/<run>/bag")
+    p.add_argument("--start-method", choices=START_METHODS,
+                   help="how the local cluster's worker processes start: fork (a copy of rpr-sweep, which has "
+                        "imported Dask and the run code: 0.15 s) or spawn (fresh interpreters that import them: "
+                        f"about 1 s; Dask's default). Default {DEFAULT_START_METHOD}; not with --scheduler")
     p.add_argument("--runs-per-task", type=int, metavar="N",
                    help=f"runs a Dask task carries (default: the runs left over {GUIDED_SHARE} tasks a worker, "
                         f"between 1 and {MAX_RUNS_PER_TASK}, so the last tasks are single runs; 1 with --graph)")
@@ -863,6 +880,8 @@ def _main(argv: Sequence[str] | None) -> int:
     workers = 2 if a.workers is None else a.workers
     if a.runs_per_task is not None and a.runs_per_task < 1:
         p.error("--runs-per-task must be >= 1")
+    if a.start_method is not None and a.scheduler:
+        p.error("--start-method starts a local cluster's workers: not with --scheduler (its workers run already)")
     if a.resume and a.fresh:
         p.error("--resume keeps the table, --fresh replaces it: give one")
     sweep = load_sweep(a.sweep)
@@ -876,7 +895,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_OK
     outcome = run_sweep(sweep, out, workers=workers, scheduler=a.scheduler, resume=a.resume, fresh=a.fresh,
                         graph=a.graph, bags=a.bags, quiet=a.quiet, figures=not a.no_figures,
-                        runs_per_task=a.runs_per_task)
+                        runs_per_task=a.runs_per_task, start_method=a.start_method or DEFAULT_START_METHOD)
     print(summary(sweep, outcome))
     return EXIT_OK
 

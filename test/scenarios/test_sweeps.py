@@ -234,18 +234,34 @@ def test_a_cluster_without_workers_fails_before_any_run_with_one_line(tmp_path, 
     assert S.read_table(tmp_path / "out" / S.TABLE) == []
 
 
-def test_the_local_clusters_workers_get_its_settings():
+@pytest.mark.parametrize("method", S.START_METHODS)
+def test_the_local_clusters_workers_get_its_settings_and_start_method(method):
     """rpr-sweep's own cluster: no stack-sampling profiler and slow event-loop ticks on its workers (each
-    wake-up takes the GIL from the runs: bench section 10)."""
+    wake-up takes the GIL from the runs: bench section 10), started as asked: forked workers have the run
+    code imported already, spawned ones import it when warmed."""
     import dask
 
-    client, cluster = S._client(1, None)
+    client, cluster = S._client(1, None, method)
     try:
         got = list(client.run(lambda: {k: dask.config.get(k) for k in S.LOCAL_CLUSTER_CONFIG}).values())
+        imported = list(client.run(lambda: "rpr_sim.tools.core_loop" in sys.modules).values())
+        assert got == [S.LOCAL_CLUSTER_CONFIG]
+        assert imported == [method == "fork"]
+        S.warm_workers(client)
+        assert list(client.run(lambda: "rpr_sim.tools.core_loop" in sys.modules).values()) == [True]
     finally:
         client.close()
         cluster.close()
-    assert got == [S.LOCAL_CLUSTER_CONFIG]
+
+
+def test_a_sweep_gives_the_same_table_with_forked_and_spawned_workers(uninterrupted, tmp_path):
+    rows = {}
+    for method in S.START_METHODS:
+        (tmp_path / method).mkdir()
+        outcome = S.run_sweep(S.load_sweep(resume_sweep(tmp_path / method), probe=False), tmp_path / method / "out",
+                              workers=2, quiet=True, figures=False, start_method=method)
+        rows[method] = _values(S.read_table(outcome.table))
+    assert rows["fork"] == rows["spawn"] == _values(uninterrupted)
 
 
 @pytest.mark.slow

@@ -91,7 +91,8 @@ def test_a_bad_sweep_file_fails_before_any_run_with_one_line_naming_the_key(case
 def test_bad_arguments_exit_2(tmp_path, capsys):
     path = write(tmp_path, pd_sweep())
     for args in (["--workers", "0"], ["--resume", "--fresh"], ["--workers", "2", "--scheduler", "tcp://x:1"],
-                 ["--runs-per-task", "0"], ["--runs-per-task", "two"]):
+                 ["--runs-per-task", "0"], ["--runs-per-task", "two"], ["--start-method", "thread"],
+                 ["--start-method", "spawn", "--scheduler", "tcp://x:1"]):
         with pytest.raises(SystemExit) as exc:
             S._main([str(path), *args])
         assert exc.value.code == 2, args
