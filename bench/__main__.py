@@ -884,8 +884,8 @@ def sweep_section(work: Path, table: Table, runs: int, duration: float | None) -
               f"{_n(r['serial_s'], 1)} s", _x(speed), f">= {t_speed}x",
               "MISS" if errors else ("ok" if speed >= t_speed else "MISS"),
               (f"{errors} runs FAILED; " if errors else "")
-              + f"{what}; the cluster's start and stop ({_n(r['workers_2_startup_s'], 1)} s) included; this machine's "
-              f"ceiling, two plain processes each half the runs: {_x(r['speedup_2_plain'])}")
+              + f"{what}; Dask's import and the cluster's start and stop ({_n(r['workers_2_startup_s'], 1)} s) "
+              f"included; this machine's ceiling, two plain processes each half the runs: {_x(r['speedup_2_plain'])}")
     table.add("10", "rpr-sweep engine overhead per run (1 worker vs serial), vs a run's core_loop time",
               f"{r['overhead_per_run_s'] * 1e3:.1f} ms", f"{r['core_loop_mean_s'] * 1e3:.0f} ms",
               f"{over:.0%}", f"< {t_over:.0%}", "MISS" if errors else ("ok" if over < t_over else "MISS"),

@@ -15,7 +15,8 @@ The machine's speed drifts by tens of per cent within a minute, so the four are 
 runs are cut into ROUNDS parts, and each part runs each way of HOW, in the order ABCD, then DCBA, ... (a
 linear drift cancels). Each part's rpr-sweep starts its own cluster: that start (the processes, and
 the workers' imports of rpr_arm: rpr_sim.tools.sweep.warm_workers) and its stop are measured apart,
-and the whole sweep's time is the parts' run time plus one start and stop (the median of the parts').
+and the whole sweep's time is the parts' run time plus one start and stop (the median of the parts'),
+plus Dask's import in a fresh interpreter (this process pays it in its first part only).
 Each part is a sweep of its own, with rpr-sweep's task sizes (task_sizes: guided, 8 runs a task down to
 1 at its end), so the four parts pay four tails where the whole sweep would pay one.
 
@@ -66,6 +67,17 @@ def parts(runs: int, rounds: int) -> list[tuple[int, float, float]]:
     return out
 
 
+def dask_import_s(repeats: int = 3) -> float:
+    """Seconds a fresh interpreter takes to import dask.distributed (rpr-sweep does once, after its checks),
+    the median of ``repeats``."""
+    import subprocess
+    import sys
+
+    code = "import time; t = time.perf_counter(); import dask.distributed; print(time.perf_counter() - t)"
+    return statistics.median(float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                                  check=True).stdout) for _ in range(repeats))
+
+
 def _warm() -> None:
     from rpr_sim.tools.sweep import _import_runner
 
@@ -114,10 +126,13 @@ def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int 
                            "parts_s": walls, "startups_s": starts, "in_worker_s": in_worker}
     for how in HOW:
         out[f"{how}_errors"] = errors[how]
+    out["dask_import_s"] = dask_import_s()
     out["serial_s"] = sum(walls["serial"])
     out["run_point_mean_s"] = out["serial_s"] / runs
     for how in ("workers_1", "workers_2"):
-        out[f"{how}_startup_s"] = statistics.median(starts[how])
+        # a sweep's start, as rpr-sweep pays it once: the cluster's start and stop (the median of the parts'),
+        # and Dask's import, which this process paid in its first part only
+        out[f"{how}_startup_s"] = statistics.median(starts[how]) + out["dask_import_s"]
         out[f"{how}_runs_s"] = sum(walls[how])
         out[f"{how}_s"] = out[f"{how}_runs_s"] + out[f"{how}_startup_s"]
     out["plain_2_s"] = sum(walls["plain_2"])
