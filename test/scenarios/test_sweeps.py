@@ -185,11 +185,9 @@ def test_a_worker_killed_mid_sweep_loses_only_its_runs_in_flight(uninterrupted, 
     assert _values(S.read_table(outcome.table)) == _values(uninterrupted)
 
 
-@pytest.mark.slow
-def test_a_task_of_several_runs_whose_worker_dies_is_run_again_one_run_a_task(uninterrupted, tmp_path):
-    """Four runs a task, no failure allowed: the worker killed while it runs a task makes that task a
-    KilledWorker; its runs go again one a task (none of them killed its worker again), so every row is
-    the uninterrupted one's, and none is an error."""
+def _sweep_with_a_worker_killed_while_it_runs(tmp_path: Path, after_rows: int, **kwargs) -> S.Outcome:
+    """The resume sweep on two workers with no failure allowed (distributed.scheduler.allowed-failures
+    0), one of them SIGKILLed while it runs a task, once the table has ``after_rows`` rows."""
     import logging
 
     import dask
@@ -205,17 +203,26 @@ def test_a_task_of_several_runs_whose_worker_dies_is_run_again_one_run_a_task(un
 
         def kill_while_running() -> None:
             deadline = time.monotonic() + 300
-            while time.monotonic() < deadline and not client.processing(workers=[address]).get(address):
+            while time.monotonic() < deadline and not (_data_rows(out / S.TABLE) >= after_rows
+                                                        and client.processing(workers=[address]).get(address)):
                 time.sleep(0.005)
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
         killer = threading.Thread(target=kill_while_running, daemon=True)
         killer.start()
-        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False,
-                              runs_per_task=4)
+        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False, **kwargs)
         killer.join(10)
     assert killed, "no worker was killed"
+    return outcome
+
+
+@pytest.mark.slow
+def test_a_task_of_several_runs_whose_worker_dies_is_run_again_one_run_a_task(uninterrupted, tmp_path):
+    """Four runs a task, no failure allowed: the worker killed while it runs a task makes that task a
+    KilledWorker; its runs go again one a task (none of them killed its worker again), so every row is
+    the uninterrupted one's, and none is an error."""
+    outcome = _sweep_with_a_worker_killed_while_it_runs(tmp_path, 0, runs_per_task=4)
     assert outcome.ok == RESUME_RUNS and outcome.errors == 0
     assert _values(S.read_table(outcome.table)) == _values(uninterrupted)
 
@@ -267,33 +274,9 @@ def test_a_sweep_gives_the_same_table_with_forked_and_spawned_workers(uninterrup
 @pytest.mark.slow
 def test_a_run_whose_worker_dies_past_allowed_failures_is_a_row_with_its_error(uninterrupted, tmp_path):
     """With no failure allowed (distributed.scheduler.allowed-failures 0), a worker killed while it runs a
-    task makes that run a KilledWorker row, not a retry; every other run is the uninterrupted one's."""
-    import logging
-
-    import dask
-    from dask.distributed import Client, LocalCluster
-
-    sweep = S.load_sweep(resume_sweep(tmp_path))
-    out = tmp_path / "out"
-    killed: list[int] = []
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
-            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
-                         silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        (address, pid), *_ = client.run(os.getpid).items()
-
-        def kill_while_running() -> None:
-            deadline = time.monotonic() + 300
-            while time.monotonic() < deadline and not (_data_rows(out / S.TABLE) >= 1
-                                                        and client.processing(workers=[address]).get(address)):
-                time.sleep(0.005)
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
-
-        killer = threading.Thread(target=kill_while_running, daemon=True)
-        killer.start()
-        outcome = S.run_sweep(sweep, out, scheduler=cluster.scheduler_address, quiet=True, figures=False)
-        killer.join(10)
-    assert killed, "no worker was killed"
+    task of one run makes that run a KilledWorker row, not a retry; every other run is the uninterrupted
+    one's. (A task of several runs would go again one run a task: the test above.)"""
+    outcome = _sweep_with_a_worker_killed_while_it_runs(tmp_path, 1, runs_per_task=1)
     rows = S.read_table(outcome.table)
     assert [r["run"] for r in rows] == list(range(RESUME_RUNS))
     errors = [r for r in rows if r["status"] == "error"]
