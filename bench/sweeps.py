@@ -22,7 +22,7 @@ Each part is a sweep of its own, with rpr-sweep's task sizes (task_sizes: guided
 
 The sweep: joint_pd_gravity's gains (K_P of joint 1 over a linspace, so every run differs), each run as
 long as in the shipped studies (the scenario's own 5 s of sim time; pd_gains, pd_gains_sample; the others
-run 3-6 s), or ``duration`` s (make bench-quick: 0.5 s).
+run 3-6 s), or ``duration`` s (``python -m bench --quick``: 0.5 s).
 """
 
 from __future__ import annotations
@@ -78,12 +78,6 @@ def dask_import_s(repeats: int = 3) -> float:
                                                   check=True).stdout) for _ in range(repeats))
 
 
-def _warm() -> None:
-    from rpr_sim.tools.sweep import _import_runner
-
-    _import_runner()
-
-
 def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int = ROUNDS) -> dict[str, Any]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -95,7 +89,7 @@ def run(work: Path, runs: int = 200, duration: float | None = None, rounds: int 
     in_worker: dict[str, list[float]] = {"workers_1": [], "workers_2": []}  # the runs' own time there
     errors = dict.fromkeys(walls, 0)
     loop: list[float] = []
-    plain = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"), initializer=_warm)
+    plain = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"), initializer=S.import_run_code)
     try:
         list(plain.map(abs, [0, 0]))  # both processes started and warm before any timing
         for k, (n, lo, hi) in enumerate(parts(runs, rounds)):

@@ -486,8 +486,8 @@ def task_sizes(runs: int, workers: int, graph: bool, runs_per_task: int | None =
     return sizes
 
 
-def _import_runner() -> int:
-    """On a worker: import what a run needs (its first run then costs no more than the others)."""
+def import_run_code() -> int:
+    """Import what a run needs (on a worker: its first run then costs no more than the others); the pid."""
     from rpr_sim.tools import core_loop, experiments, report  # noqa: F401
 
     return os.getpid()
@@ -505,13 +505,10 @@ def warm_workers(client) -> int:
     except TimeoutError:
         raise RunFailed(f"the Dask cluster has no worker (waited {WORKER_WAIT_S:g} s)") from None
     try:
-        client.run(_import_runner)
+        client.run(import_run_code)
     except ImportError as exc:
         raise RunFailed(f"a Dask worker cannot import rpr_arm: {exc} (install rpr_arm on every worker)") from None
-    threads = sum(client.nthreads().values())
-    if threads < 1:
-        raise RunFailed("the Dask cluster has no worker")
-    return threads
+    return sum(client.nthreads().values())
 
 
 def run_point(task: Mapping[str, Any]) -> dict[str, Any]:
@@ -692,7 +689,7 @@ def _client(workers: int, scheduler: str | None, start_method: str = DEFAULT_STA
     if start_method not in START_METHODS:
         raise ConfigError(f"start method {start_method!r}: one of {', '.join(START_METHODS)}", key="--start-method")
     if start_method == "fork":
-        _import_runner()  # the forked workers have it, and their first run costs no more than the others
+        import_run_code()  # the forked workers have it, and their first run costs no more than the others
     with dask.config.set({**LOCAL_CLUSTER_CONFIG, "distributed.worker.multiprocessing-method": start_method}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
