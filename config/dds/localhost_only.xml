@@ -34,6 +34,21 @@
     </transport_descriptors>
     <participant profile_name="rpr_localhost_only" is_default_profile="true">
       <rtps>
+        <!-- discovery on one host, fast: a participant announces itself 20 times at 100 ms (Fast DDS: 5),
+             then every 500 ms (Fast DDS: 3 s). A run's nodes start within about 2 s of each other; with
+             the defaults a node that came up after another's five announcements waited for its next one,
+             3 s later, and rpr-run's start took 5.2 s instead of 2.5 s (docs/benchmarks.md, section 7).
+             Announcements go to this host's 32 participant ports only: a few hundred datagrams a second
+             on the loopback. The lease (how long a silent participant is kept) stays Fast DDS's 20 s. -->
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>20</count>
+              <period><sec>0</sec><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
         <!-- no built-in transports: they are shared memory plus UDPv4 on every interface -->
         <useBuiltinTransports>false</useBuiltinTransports>
         <userTransports>

@@ -1,9 +1,11 @@
 """trajectory: streams the scenario's references with analytic derivatives (rpr_sim.world.trajectories).
 
 On each /clock tick t_k it publishes /joint_reference, /cartesian_reference and /force_reference
-(those configured) stamped t_k, or with lookahead_period t_k + lookahead_steps periods. References
-outside the joint limits or the workspace are refused at start, with the first failing time, never
-discovered mid-run."""
+(those configured) stamped t_k. With lookahead_period T and lookahead_steps m it streams them one
+step at a time, in order and each step once: t = 0 .. (m - 1) T when ready, then on /clock t_k every
+step up to t_k + m T not yet published (none past duration). References outside the joint limits or the
+workspace are refused at start, with the first failing time, never discovered mid-run. A /clock it
+cannot read, or (with lookahead_period) off that step grid or past duration, is refused and counted."""
 
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from rpr_interfaces import topics as T
 from rpr_interfaces import wire as W
 from rpr_sim.model import load_robot
 from rpr_sim.model.config import ConfigError
-from rpr_sim.nodes.common import Param, RprNode, raw_publisher, run_node
+from rpr_sim.nodes.common import Param, RprNode, WarningThrottle, raw_publisher, run_node
 
 PROG = "trajectory"
 DESCRIPTION = __doc__
@@ -88,6 +90,10 @@ class TrajectoryNode(RprNode):
         self.end_ns = round(self.param("duration") * 1e9)
         self.clocks_before_ready = 0
         self.malformed_clocks = 0
+        self.newest_clock = -1  # the newest /clock taken
+        self.next_ns = 0  # with a lookahead: the next step to publish
+        self.refused_clocks = {"off_grid": 0, "after_duration": 0}
+        self.warnings = WarningThrottle()
 
     def start(self, executor) -> None:
         q = C.qos()
@@ -101,8 +107,7 @@ class TrajectoryNode(RprNode):
         self.get_logger().info(f"streaming {', '.join(self.refs)} references")
         self.announce_ready()
         if self.lookahead_ns:  # the steps before the first answered /clock
-            for t_ns in range(0, min(self.lookahead_ns - 1, self.end_ns) + 1, self.period_ns):
-                self.publish(t_ns)
+            self.publish_through(self.lookahead_ns - self.period_ns)
 
     def on_clock(self, data: bytes) -> None:
         try:
@@ -112,15 +117,41 @@ class TrajectoryNode(RprNode):
             self.get_logger().warning(f"/clock message refused: {exc} ({self.malformed_clocks} so far)",
                                       throttle_duration_sec=1.0)
             return
-        self.set_sim_time(t_ns)
+        if (why := self.refusal(t_ns)) is not None:
+            self.refused_clocks[why] += 1
+            if (line := self.warnings.message(why, f"/clock t = {t_ns} ns refused ({why.replace('_', ' ')}): "
+                                                   f"no reference answers it")) is not None:
+                self.get_logger().warning(line)
+            return
+        if t_ns > self.newest_clock:
+            self.newest_clock = t_ns
+            self.set_sim_time(t_ns)
         if not self.live:  # restarted in realtime: nothing before the recorder is matched too
             self.clocks_before_ready += 1
             return
         if self.lookahead_ns:
-            t_ns += self.lookahead_ns
-            if t_ns > self.end_ns:
-                return
-        self.publish(t_ns)
+            self.publish_through(t_ns + self.lookahead_ns)
+        else:
+            self.publish(t_ns)
+
+    def refusal(self, t_ns: int) -> str | None:
+        """Why a readable /clock t_ns is refused (None: it is taken). With a lookahead the plant's clock
+        is on the step grid and ends at duration. An earlier or repeated one is taken (the plant sends
+        its current state again to a late node) and publishes nothing new."""
+        if self.period_ns and t_ns % self.period_ns:
+            return "off_grid"
+        if self.period_ns and t_ns > self.end_ns:
+            return "after_duration"
+        return None
+
+    def publish_through(self, t_ns: int) -> None:
+        """With a lookahead: each step up to t_ns (none past duration) not published yet, in order. The
+        controller holds a refused reference once a valid one stamped after it has come, as a publisher's
+        messages arrive in order: a stray clock ahead of the plant's must not put a step before another."""
+        last = min(t_ns, self.end_ns)
+        while self.next_ns <= last:
+            self.publish(self.next_ns)
+            self.next_ns += self.period_ns
 
     def publish(self, t_ns: int) -> None:
         t = T.seconds(t_ns)
@@ -138,7 +169,8 @@ class TrajectoryNode(RprNode):
 
     def finish(self) -> None:
         self.summary.update({"published": dict(self.published), "clocks_before_ready": self.clocks_before_ready,
-                             "malformed_clocks": self.malformed_clocks})
+                             "malformed_clocks": self.malformed_clocks,
+                             "refused_clocks": dict(self.refused_clocks)})
 
 
 EXAMPLES = (

@@ -7,8 +7,8 @@ SPEC: {"period_ns", "joint_names", "rate_hz", "out", "topics": {topic: subscribe
 It waits until each of its publishers has matched that many subscriptions (never a fixed sleep), then
 every 1/rate_hz s publishes one message on each topic, cycling through that topic's kinds, until the
 plant says ``done`` on /rpr/status (or SIGINT/SIGTERM). It writes to ``out``: per topic, how many of each
-kind it sent in all and while the plant was ``running``, and every payload it sent (hex), so that the
-test can tell its messages from the run's in the bag.
+kind it sent in all and while the plant was ``running``, and every payload it sent (hex) with the
+time.monotonic() of its publish, so that the test can tell its messages from the run's in the bag.
 
 Every kind is garbage: the buffer is no message of the topic's type, or it carries wrong joint names, a
 wrong size, NaN or Inf, or a stamp that is certainly not the current step's: at least PAST steps behind
@@ -217,6 +217,7 @@ def main(spec_path: str) -> int:
     sent = {t: dict.fromkeys(makers[t], 0) for t in topics}
     while_running = {t: dict.fromkeys(makers[t], 0) for t in topics}
     payloads: dict[str, list[str]] = {t: [] for t in topics}
+    sent_at: dict[str, list[float]] = {t: [] for t in topics}  # time.monotonic() of each payload's publish
     refused: dict[str, dict[str, str]] = {}  # topic -> kind -> why rmw refused to publish one
     from rclpy._rclpy_pybind11 import RCLError
     step = 1.0 / float(spec["rate_hz"])
@@ -234,6 +235,7 @@ def main(spec_path: str) -> int:
             sent[t][kind] += 1
             while_running[t][kind] += running
             payloads[t].append(data.hex())
+            sent_at[t].append(time.monotonic())
         i += 1
         tick += step
         while not stop["now"] and time.monotonic() < tick:  # a steady rate; the callbacks in between
@@ -243,7 +245,8 @@ def main(spec_path: str) -> int:
     acked = all(p.wait_for_all_acked(Duration(seconds=5.0)) for p in pubs.values())
     Path(spec["out"]).write_text(json.dumps({
         "matched_after_s": matched_at - started, "status": seen["status"], "acked": acked,
-        "sent": sent, "refused_by_rmw": refused, "while_running": while_running, "payloads": payloads}))
+        "sent": sent, "refused_by_rmw": refused, "while_running": while_running, "payloads": payloads,
+        "sent_at": sent_at}))
     node.destroy_node()
     rclpy.shutdown()
     return 0

@@ -167,6 +167,40 @@ def test_plant_counts_and_drops_a_malformed_effort_command(ros):
 
 
 @pytest.mark.ros
+def test_a_trajectory_with_a_lookahead_streams_each_step_once_in_order_whatever_clock_another_process_sends(ros):
+    """With a lookahead, a stray /clock from another process (a truncated buffer that the padding makes
+    readable, a clock off the step grid, past the duration, earlier or repeated) neither publishes a step
+    twice nor one step before an earlier one: the controller's hold of a refused reference relies on the
+    stream's order. Off the grid and past the duration are refused, counted and logged."""
+    m, end = 2, 10
+    ref = yaml.safe_dump({"type": "setpoint", "value": [0.0, 0.1, 0.0]}, default_flow_style=True).strip()
+    ros.subscribe(T.JOINT_REFERENCE)
+    clock = ros.publisher(T.CLOCK)
+    traj = ros.launch("trajectory", {"robot": "rpr", "duration": end * PERIOD / 1e9, "use_sim_time": True,
+                                     "lookahead_period": PERIOD / 1e9, "lookahead_steps": m, "joint_reference": ref,
+                                     "expected_subscribers": [f"{T.JOINT_REFERENCE}=1"]},
+                      ready=[ros.node_ready("trajectory"), ros.matched(clock)])
+    ros.wait_for(ros.got(T.JOINT_REFERENCE, m))
+    sent = [W.clock_bytes(3 * PERIOD)[:11],  # ahead of the plant's: steps 2 .. 5 at once, in order
+            0, PERIOD, PERIOD // 2, 3 * PERIOD,  # earlier, off the grid, repeated: nothing new
+            4 * PERIOD, 100_000 * PERIOD, 9 * PERIOD, 10 * PERIOD]  # 6; past the duration; 7 .. 10; nothing
+    for t in sent:
+        clock.publish(t if isinstance(t, bytes) else W.clock_bytes(t))
+    ros.wait_for(ros.got(T.JOINT_REFERENCE, end + 1))
+    ros.spin(0.2)
+    assert [C.stamp_ns(x.header.stamp) for x in ros.messages[T.JOINT_REFERENCE]] == [
+        k * PERIOD for k in range(end + 1)]
+    assert ros.stop_all() == {"trajectory": 0}, ros.tails()
+    summary = traj.summary()
+    assert summary["refused_clocks"] == {"off_grid": 1, "after_duration": 1}, summary
+    assert summary["published"][T.JOINT_REFERENCE] == end + 1 and summary["malformed_clocks"] == 0
+    assert summary["sim_time"]["clock_ns"] == 10 * PERIOD  # the newest clock taken
+    log = traj.output()
+    assert "/clock t = 500000 ns refused (off grid): no reference answers it" in log, log
+    assert "/clock t = 100000000000 ns refused (after duration): no reference answers it" in log, log
+
+
+@pytest.mark.ros
 def test_trajectory_refuses_a_malformed_clock_counts_it_and_answers_the_next_one(ros):
     """The trajectory reads /clock from its CDR bytes (wire.read_clock): a buffer that is not a Clock is
     refused, counted and logged, its clock does not move, and the next good tick is answered."""

@@ -4,7 +4,9 @@ truncated buffers), wrong joint names, wrong sizes, NaN and Inf, past, future an
 
 The run completes; its /joint_states are the in-process run's, bit for bit; every kind of garbage is
 refused and counted where each node counts refusals: /plant/diagnostics, /controller/diagnostics, and the
-summaries of the environment and the trajectory (which have no diagnostics topic). The bag holds what
+summaries of the environment and the trajectory (which have no diagnostics topic). The trajectory's stream
+stays in order whatever /clock the hostile process sends (a truncated clock the padding completes is a
+valid one a few steps ahead). The bag holds what
 was on the graph, the garbage too (as `ros2 bag record` would): the run's own messages are the bag's
 minus the payloads the hostile process says it sent, and those are all there.
 
@@ -126,6 +128,9 @@ def test_a_hostile_process_publishing_garbage_on_every_input_changes_no_joint_st
 
     # the run's /joint_states are the clean run's, bit for bit; the bag holds every hostile message too
     bag, ref = raw_messages(tmp_path / "run" / "bag"), raw_messages(tmp_path / "clean" / "bag")
+    # the recorder closes once it holds what the run's own nodes sent: the hostile process, slower to
+    # see the plant's "done", may publish for a while after that
+    drain_started = json.loads((tmp_path / "run" / "summaries" / "recorder.json").read_text())["wall"]["drain_started"]
     # Fast DDS pads a payload with zeros to a multiple of 4 bytes
     hostile_sent = {t: [(b := bytes.fromhex(h)) + bytes(-len(b) % 4) for h in hexes]
                     for t, hexes in got["payloads"].items()}
@@ -136,8 +141,13 @@ def test_a_hostile_process_publishing_garbage_on_every_input_changes_no_joint_st
         assert len(ours) == len(want), f"{topic}: {len(ours)} messages of the run, {len(want)} in-process"
         first = next((i for i, (a, b) in enumerate(zip(ours, want, strict=True)) if a != b), None)
         assert first is None, f"{topic}: message {first} differs from the in-process run's"
-        if topic in hostile_sent:
-            assert len(bag[topic]) - len(ours) == len(hostile_sent[topic]), f"{topic}: hostile messages lost"
+        if topic in hostile_sent:  # in order, up to the last the recorder got; the rest came after it drained
+            held = len(bag[topic]) - len(ours)
+            assert [d for _t, _p, d in bag[topic] if d in theirs] == hostile_sent[topic][:held], f"{topic}: lost"
+            late = got["sent_at"][topic][held:]
+            assert not late or late[0] >= drain_started, (
+                f"{topic}: {len(late)} hostile messages not in the bag, the first sent "
+                f"{drain_started - late[0]:.3f} s before the recorder began to drain")
 
     # every kind refused and counted: the plant and the controller on their diagnostics topics
     diag = read_bag(tmp_path / "run" / "bag", [T.PLANT_DIAGNOSTICS, T.CONTROLLER_DIAGNOSTICS])
@@ -155,6 +165,7 @@ def test_a_hostile_process_publishing_garbage_on_every_input_changes_no_joint_st
     summaries = {p.stem: json.loads(p.read_text()) for p in (tmp_path / "run" / "summaries").glob("*.json")}
     assert summaries["environment"]["malformed_inputs"] > 0 and summaries["environment"]["non_finite_inputs"] > 0
     assert summaries["trajectory"]["malformed_clocks"] > 0
+    assert all(n > 0 for n in summaries["trajectory"]["refused_clocks"].values()), summaries["trajectory"]
     assert summaries["plant"]["resent_states"] == 0 and summaries["plant"]["duplicate_answers"] == 0
     run_info = json.loads((tmp_path / "run" / "run.json").read_text())
     assert set(run_info["foreign_messages"]) == {t for t in inputs if t != T.READY}, run_info["foreign_messages"]
