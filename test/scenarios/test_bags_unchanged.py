@@ -2,6 +2,12 @@
 as at the commit before the layers moved (golden_bags.json): the same topics and types, and every message
 with the same log time, publish time and serialised bytes; and the files are byte-identical.
 
+The laws' small solves and inverses go through OpenBLAS, which picks its kernels by CPU when numpy
+loads, and other kernels give other bytes: the same commit gave the SkylakeX bags on the machine of
+2026-12-19 and the Haswell ones on that of 2026-12-24. So each bag is recorded here by ``rpr-run
+<scenario> --in-process`` with ``OPENBLAS_CORETYPE`` set, once per kernel of golden_bags.json (SkylakeX
+needs AVX-512), and compared with that kernel's digests.
+
 The digest reads the bag with mcap's own reader, not the project's. Re-record golden_bags.json only for
 a change that is meant to change the bags, and say why in its commit; the file digest alone may be
 re-recorded if the MCAP writer itself is replaced (the message digest must then still match)."""
@@ -10,12 +16,18 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 
-GOLDEN = json.loads((Path(__file__).with_name("golden_bags.json")).read_text())["scenarios"]
+KERNELS = json.loads((Path(__file__).with_name("golden_bags.json")).read_text())["kernels"]
+#: the CPU flags an OpenBLAS kernel needs beyond those of Haswell (AVX2, FMA), which a kernel set on a CPU
+#: without them would crash on
+NEEDS = {"SkylakeX": ("avx512f", "avx512dq", "avx512bw", "avx512vl")}
 
 
 def digest(bag: Path) -> dict:
@@ -54,10 +66,31 @@ def test_the_digest_sees_one_changed_byte_and_one_changed_time(tmp_path):
     assert digest(_tiny_bag(tmp_path / "d", b"\x00\x01\x00\x00hello")) == ref
 
 
-@pytest.mark.parametrize("name", sorted(GOLDEN))
-def test_the_bag_is_the_one_recorded_before_the_refactor(name, scenario_run):
-    got = digest(scenario_run(name).bag)
-    want = GOLDEN[name]
+def cpu_flags() -> set[str]:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("flags"):
+            return set(line.split(":", 1)[1].split())
+    return set()
+
+
+@pytest.mark.parametrize("kernel", sorted(KERNELS))
+@pytest.mark.parametrize("name", sorted(KERNELS["Haswell"]["scenarios"]))
+def test_the_bag_is_the_one_recorded_before_the_refactor(name, kernel, tmp_path):
+    missing = sorted(set(NEEDS.get(kernel, ())) - cpu_flags())
+    if missing:
+        pytest.skip(f"OpenBLAS's {kernel} kernels need {', '.join(missing)}, which this CPU does not have")
+    run = subprocess.run([str(Path(sys.executable).with_name("rpr-run")), name, "--in-process", "--no-figures",
+                          "--out", str(tmp_path)], env={**os.environ, "OPENBLAS_CORETYPE": kernel},
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    got = digest(tmp_path / "bag")
+    want = KERNELS[kernel]["scenarios"][name]
     assert got["counts"] == want["counts"]
-    assert got["messages"] == want["messages"], f"{name}: a message differs from the recorded bag"
-    assert got["file"] == want["file"], f"{name}: the messages match but the MCAP file differs"
+    assert got["messages"] == want["messages"], f"{name}, {kernel}: a message differs from the recorded bag"
+    assert got["file"] == want["file"], f"{name}, {kernel}: the messages match but the MCAP file differs"
+
+
+def test_both_kernels_hold_the_same_scenarios_and_counts():
+    """The kernels change a few last bits of the floats, never what is recorded."""
+    a, b = (KERNELS[k]["scenarios"] for k in ("Haswell", "SkylakeX"))
+    assert a.keys() == b.keys() and all(a[n]["counts"] == b[n]["counts"] for n in a)
