@@ -363,14 +363,28 @@ def _tracking(d: RunData, out: Path, title: str, note: str, actual, ref, labels,
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     fig.suptitle(title)
+    note_lines = 0
     if note:
         import textwrap
 
-        fig.tight_layout(rect=(0, 0.07, 1, 1))
-        fig.text(0.01, 0.01, textwrap.fill(note, 170), fontsize=7.5, va="bottom", wrap=True)
-    else:
-        fig.tight_layout()
+        note = textwrap.fill(note, 170)
+        note_lines = note.count("\n") + 1
+        fig.text(0.01, 0.01, note, fontsize=7.5, va="bottom")
+    _grid_layout(fig, n, 2, bottom_in=0.55 + 0.14 * note_lines)
     return _save(fig, out, name)
+
+
+def _grid_layout(fig, rows: int, cols: int, bottom_in: float) -> None:
+    """A rows x cols grid of axes placed by margins in inches: room for the suptitle and the titles
+    above, tick labels up to eight characters and the axis label at the left of each column, the x tick
+    labels and label below. tight_layout measures every tick label to place them and drew them once
+    more: 0.2-0.3 s of the joint tracking figure, rpr-report's longest (docs/benchmarks.md)."""
+    w, h = fig.get_size_inches()
+    left, right, top, gap_x, gap_y = 0.9, 0.15, 0.75, 1.0, 0.25
+    axes_w = (w - left - right - gap_x * (cols - 1)) / cols
+    axes_h = (h - top - bottom_in - gap_y * (rows - 1)) / rows
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom_in / h, top=1 - top / h,
+                        wspace=gap_x / axes_w, hspace=gap_y / axes_h)
 
 
 def _controller_groups(d: RunData) -> list[tuple[str, list[int]]]:
@@ -527,15 +541,22 @@ class FigurePool:
         self.workers = max(1, workers)
         self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                          initializer=_figure_worker, initargs=(os.getpid(),))
-        for _ in range(self.workers):  # each submit while none is idle starts one more worker
-            self._pool.submit(int)
+        # each submit while none is idle starts one more worker
+        self._submitted = [self._pool.submit(int) for _ in range(self.workers)]
 
     def draw(self, d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
              note: str = "") -> list[Path]:
         futures = [self._pool.submit(draw_figure, n, d, out, title, true_parameters, note) for n in figure_names(d)]
+        self._submitted += futures
         return [f.result() for f in futures]
 
     def close(self) -> None:
+        """Stop the workers. Once every task is done they are idle and terminated (SIGTERM): a worker
+        that exits by itself takes 0.25 s, its interpreter's teardown with matplotlib loaded, and
+        rpr-report waited for it. Otherwise (an error, Ctrl-C) each finishes the figure it draws."""
+        if all(f.done() for f in self._submitted):
+            for worker in list((getattr(self._pool, "_processes", None) or {}).values()):  # pid -> Process
+                worker.terminate()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self) -> FigurePool:

@@ -88,3 +88,25 @@ def _alive(pid: int) -> bool:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def test_close_terminates_idle_workers_and_lets_a_busy_one_finish_its_figure(tmp_path):
+    """Every figure drawn: close() terminates the idle workers (SIGTERM, not their own 0.25 s exit).
+    A figure still being drawn (an error elsewhere, Ctrl-C): close() waits for it, and its file is whole."""
+    d = _run_data()
+    pool = report.FigurePool(2)
+    workers = list(pool._pool._processes.values())
+    pool.draw(d, tmp_path / "all", "t")
+    pool.close()
+    assert {w.exitcode for w in workers} == {-15}, [w.exitcode for w in workers]  # SIGTERM
+
+    pool = report.FigurePool(1)
+    busy = pool._pool.submit(report.draw_figure, "joint_tracking.png", d, tmp_path / "busy", "t")
+    pool._submitted.append(busy)
+    workers = list(pool._pool._processes.values())
+    deadline = time.monotonic() + 60
+    while not busy.running() and not busy.done() and time.monotonic() < deadline:  # queued: no longer cancellable
+        time.sleep(0.01)
+    pool.close()
+    assert busy.done() and busy.result().stat().st_size > 0
+    assert [w.exitcode for w in workers] == [0]  # it exited by itself, once its figure was written
