@@ -741,7 +741,8 @@ def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
 
     r = wait.run(sc.name if sc.name == SCENARIO else str(sc.file), work, repeats)
     sim = sc.steps * sc.period
-    for kind, label in (("graph", "node graph"), ("in_process", "in-process")):
+    for kind, label in (("graph", "node graph"), ("graph_fork", "node graph, --spawn fork"),
+                        ("in_process", "in-process")):
         m = r[kind].get("median")
         failed = r[kind]["failed"]
         why = f"; {len(failed)} of {repeats} runs FAILED: {failed[0]}" if failed else ""
@@ -752,20 +753,21 @@ def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
         table.add("7", f"(phases) {label}: start / stepping / stop / report / whole command, s",
                   " / ".join(f"{m[k]:.2f}" for k in ("start", "stepping", "stop", "report", "total")), "", "", "(info)",
                   "-", f"medians of {repeats - len(failed)} runs of `rpr-run {sc.name}"
-                       f"{' --in-process' if kind == 'in_process' else ''}`, from run.json{why}")
-        if kind == "graph":
+                       f"{ {'in_process': ' --in-process', 'graph_fork': ' --spawn fork'}.get(kind, '')}`, "
+                       f"from run.json{why}")
+        if kind.startswith("graph"):
             t = TARGETS["wait_graph_stepping_share"]
-            table.add("7", "node graph: stepping's share of the whole command", f"{m['stepping_share']:.0%}", "", "",
+            table.add("7", f"{label}: stepping's share of the whole command", f"{m['stepping_share']:.0%}", "", "",
                       f">= {t:.0%}", _verdict(not failed and m["stepping_share"] >= t), f"29 % at d25b25a{why}",
                       state=True)
             t = TARGETS["wait_graph_whole_vs_sim"]
             ratio = m["total"] / sim
-            table.add("7", "node graph: the whole command vs the scenario's sim time", f"{m['total']:.2f} s",
+            table.add("7", f"{label}: the whole command vs the scenario's sim time", f"{m['total']:.2f} s",
                       f"{sim:g} s", _x(ratio), f"<= {t:.1f}x", _verdict(not failed and ratio <= t), why.lstrip("; "),
                       state=True)
             for key, name in (("start", "start (rpr-run to the first step)"), ("stop", "stop (done to exit)")):
                 t = TARGETS[f"wait_{key}_s"]
-                table.add("7", f"node graph: {name}", f"{m[key]:.2f} s", "", "", f"< {t:g} s",
+                table.add("7", f"{label}: {name}", f"{m[key]:.2f} s", "", "", f"< {t:g} s",
                           _verdict(not failed and m[key] < t), why.lstrip("; "), state=key == "start")
         else:
             t = TARGETS["wait_in_process_whole_vs_loop"]

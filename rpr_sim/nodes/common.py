@@ -435,6 +435,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import get_default_context
 
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -443,8 +444,10 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
         print(f"{prog}: error: {reason}", file=sys.stderr)
         return EXIT_BAD_INPUT
     node = None
+    executor = None
     guard: FifoGuard | None = None
     code = EXIT_OK
+    context = get_default_context()
     try:
         node = factory()
         stop["node"] = node
@@ -513,6 +516,9 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        if executor is not None:
+            executor.shutdown(timeout_sec=0)
+        context.destroy()  # the participant goes now, and says so to its peers: not at the interpreter's exit
     return code
 
 

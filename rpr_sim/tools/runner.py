@@ -47,6 +47,7 @@ from rpr_sim.tools.cli import (
 )
 from rpr_sim.tools.phases import Phases, format_phases
 from rpr_sim.tools.plan import EXPECTED_COUNTS, FORMATS, MODES, format_plan, plan_of
+from rpr_sim.tools.spawn import SPAWN_MODES, check_fork_safe, entry_point_main, entry_point_target, fork_entry_point
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -515,11 +516,12 @@ def emit_graph(sc, directory: Path, mode: str, *, scenario_arg: str, domain_id: 
 def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record: bool = True,
               timeout: float = 60.0, quiet: bool = False, placement: str = "auto",
               multi_host: bool = False, phases: Phases | None = None,
-              preload: Callable[[], None] | None = None) -> dict[str, Any]:
+              preload: Callable[[], None] | None = None, spawn: str = "exec") -> dict[str, Any]:
     """Start the graph, follow it to 'done', stop it, verify it. Returns run information; ``phases``
     gets the marks first_step, done (the plant's) and stopped. ``preload`` is called once the plant
     steps, from this thread: it starts the report's figure workers (or a thread for its imports) and
-    returns at once."""
+    returns at once. ``spawn``: how each node starts, "exec" (its entry point) or "fork" (of this
+    process, rpr_sim.tools.spawn)."""
     phases = Phases(time.monotonic()) if phases is None else phases
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -528,8 +530,13 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
 
     from rpr_sim.tools.domain import claim_domain
 
-    claim = claim_domain(domain_id)
+    if spawn not in SPAWN_MODES:
+        raise ConfigError(f"--spawn: expected one of {', '.join(SPAWN_MODES)}, got {spawn!r}", key="spawn")
     nodes = graph_spec(sc, out, mode, record)
+    if spawn == "fork":  # the nodes' modules, imported once here (docs/benchmarks.md, "Start")
+        check_fork_safe()
+        mains = {n.exe: entry_point_main(entry_point_target(n.exe)) for n in nodes}
+    claim = claim_domain(domain_id)
     where = placement_of(nodes, mode, placement)
     for d in ("params", "logs", "summaries"):
         (out / d).mkdir(parents=True, exist_ok=True)
@@ -543,26 +550,8 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
             os.environ[key] = env[key]
         else:
             os.environ.pop(key, None)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=claim.domain_id)
-    watcher = rclpy.create_node("rpr_run", context=ctx)
     status = {"text": "", "step": 0}
-    watcher.create_subscription(String, T.STATUS, lambda m: status.__setitem__("text", m.data),
-                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
-
-    def on_diag(msg) -> None:
-        for st in msg.status:
-            for kv in st.values:
-                if kv.key == "step":
-                    status["step"] = int(kv.value)
-
-    watcher.create_subscription(DiagnosticArray, T.PLANT_DIAGNOSTICS, on_diag, 10)
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(watcher)
-    progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps, sc.period, quiet=quiet)
+    progress = ctx = watcher = ex = None  # made once the nodes are spawned: no thread before a fork
     wall0 = time.monotonic()
     interrupted: KeyboardInterrupt | None = None  # the signal that stopped the run, raised again after the stop
     failure = None
@@ -576,10 +565,13 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         for n in nodes:
             pfile = write_params_file(out / "params", n)
             n.log = out / "logs" / f"{n.name}.log"
-            with open(n.log, "w") as log:
-                n.process = subprocess.Popen([find_executable(n.exe), "--ros-args", "--params-file", str(pfile)],
-                                             stdout=log, stderr=subprocess.STDOUT, env=node_env,
-                                             start_new_session=True)
+            argv = [find_executable(n.exe), "--ros-args", "--params-file", str(pfile)]
+            if spawn == "fork":
+                n.process = fork_entry_point(mains[n.exe], argv, n.log, node_env)
+            else:
+                with open(n.log, "w") as log:
+                    n.process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=node_env,
+                                                 start_new_session=True)
             if n.name in where:
                 try:
                     place_process(n.process.pid, where[n.name])
@@ -591,6 +583,25 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                     unplaced[n.name] = f"cannot place {n.name} ({wanted.as_dict()}): {exc}; {then}"
                     print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
         phases.detail("start.launched", time.monotonic() - phases.t0)  # the runner's own set-up, nodes spawned
+        progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps, sc.period, quiet=quiet)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=claim.domain_id)
+        watcher = rclpy.create_node("rpr_run", context=ctx)
+        watcher.create_subscription(String, T.STATUS, lambda m: status.__setitem__("text", m.data),
+                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                               durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+        def on_diag(msg) -> None:
+            for st in msg.status:
+                for kv in st.values:
+                    if kv.key == "step":
+                        status["step"] = int(kv.value)
+
+        watcher.create_subscription(DiagnosticArray, T.PLANT_DIAGNOSTICS, on_diag, 10)
+        from rclpy.executors import SingleThreadedExecutor
+
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(watcher)
         last_step, last_change = -1, time.monotonic()
         plant = next((n for n in nodes if n.exe == "plant"), None)
         stall = timeout
@@ -631,7 +642,8 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
         interrupted.__cause__ = exc
     finally:
         wall = time.monotonic() - wall0
-        progress.close(None if failure is None and interrupted is None else max(status["step"], 0))
+        if progress is not None:
+            progress.close(None if failure is None and interrupted is None else max(status["step"], 0))
         # stop the data producers first, the recorder last so that it drains everything; a second
         # signal meanwhile (Ctrl-C again, SIGTERM after SIGINT) is noted, not raised: the stop goes on
         codes, how = {}, {}
@@ -664,16 +676,21 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 codes[n.name], how[n.name] = code, how_
             if recorders:
                 phases.detail("stop.recorder_exited", time.monotonic() - stop0)
-            ex.shutdown()
-            watcher.destroy_node()
-            rclpy.shutdown(context=ctx)
+            if ex is not None:
+                ex.shutdown()
+            if watcher is not None:
+                watcher.destroy_node()
+            if ctx is not None:
+                rclpy.shutdown(context=ctx)
+                ctx.destroy()  # its participant and DDS threads go now: a next run in this process may fork
             claim.release()
             phases.mark("stopped")
         if interrupted is None and held.signum is not None:
             interrupted = Interrupted(held.signum)
     if interrupted is not None:
         raise interrupted
-    info: dict[str, Any] = {"mode": mode, "wall_time": wall, "domain_id": claim.domain_id, "exit_codes": codes,
+    info: dict[str, Any] = {"mode": mode, "spawn": spawn, "wall_time": wall, "domain_id": claim.domain_id,
+                            "exit_codes": codes,
                             "placement": {name: p.as_dict() for name, p in where.items()}}
     if unplaced:
         info["placement_refused"] = unplaced
@@ -759,10 +776,10 @@ def foreign_messages(in_bag: dict[str, int], summaries: dict[str, Any]) -> dict[
 def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool, *, domain_id: int | None = None,
                  record: bool = True, quiet: bool = False, figures: bool = True,
                  placement: str = "auto", multi_host: bool = False, phases: Phases | None = None,
-                 figure_workers: int | None = None) -> dict[str, Any]:
+                 figure_workers: int | None = None, spawn: str = "exec") -> dict[str, Any]:
     """Run one scenario, then its report. ``phases`` (default: from now) gets every mark; run.json and
     summary.md say where the time went (rpr_sim.tools.phases). ``figure_workers``: the report's
-    FigurePool size (None: report.figure_workers(), 0: draw in this process)."""
+    FigurePool size (None: report.figure_workers(), 0: draw in this process). ``spawn``: run_graph's."""
     from rpr_sim.tools.scenario import load_scenario
 
     phases = Phases(time.monotonic()) if phases is None else phases
@@ -786,7 +803,7 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
 
     try:
         return _run_and_report(sc, out, mode, in_process, phases, domain_id, record, quiet, figures, placement,
-                               multi_host, start_figures if record and figures else None, figures_at)
+                               multi_host, start_figures if record and figures else None, figures_at, spawn)
     finally:
         if figures_at.get("pool") is not None:
             figures_at["pool"].close()
@@ -794,7 +811,8 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
 
 def _run_and_report(sc, out: Path, mode: str, in_process: bool, phases: Phases, domain_id: int | None, record: bool,
                     quiet: bool, figures: bool, placement: str, multi_host: bool,
-                    start_figures: Callable[[], None] | None, figures_at: dict[str, Any]) -> dict[str, Any]:
+                    start_figures: Callable[[], None] | None, figures_at: dict[str, Any],
+                    spawn: str = "exec") -> dict[str, Any]:
     if in_process:
         from rpr_sim.tools import core_loop
 
@@ -817,7 +835,7 @@ def _run_and_report(sc, out: Path, mode: str, in_process: bool, phases: Phases, 
     else:
         check_node_params(sc)
         info = run_graph(sc, out, mode, domain_id=domain_id, record=record, quiet=quiet, placement=placement,
-                         multi_host=multi_host, phases=phases, preload=start_figures)
+                         multi_host=multi_host, phases=phases, preload=start_figures, spawn=spawn)
     info["scenario"] = sc.name
     info["steps"] = sc.steps
     info["sim_time"] = sc.steps * sc.period
@@ -875,7 +893,7 @@ def law_rows() -> list[tuple[str, str, str, str]]:
 
 
 def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str = "auto",
-            names: Sequence[str] | None = None) -> int:
+            names: Sequence[str] | None = None, spawn: str = "exec") -> int:
     """Run every scenario that reproduces a report figure (or ``names``), then print a table of their
     runs with where their time went, and the totals; the same in ``out/all.json``."""
     import multiprocessing
@@ -894,7 +912,8 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
     # spawned, not forked: a fork of a process that has used rclpy (its DDS threads) deadlocks in rclpy.init
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,  # with jobs, no figure workers
-                               placement=placement if jobs <= 1 else "off", figure_workers=None if jobs <= 1 else 0): n
+                               placement=placement if jobs <= 1 else "off", figure_workers=None if jobs <= 1 else 0,
+                               spawn=spawn): n
                    for n in names}
         for fut, n in futures.items():
             try:
@@ -974,6 +993,11 @@ def _main(argv: Sequence[str] | None) -> int:
                         "the chain on one CPU and the recorder and the trajectory on the others (refused: the "
                         "chain under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
+    p.add_argument("--spawn", choices=SPAWN_MODES, default="exec",
+                   help="how the nodes start. exec (default): each through its entry point, as a launch file "
+                        "would. fork: each as a fork of rpr-run, which imports their modules once (a start "
+                        "about 1 s shorter on 2 CPUs; `ps` names each node by its executable, and "
+                        "/proc/<pid>/environ shows rpr-run's: docs/benchmarks.md)")
     a = p.parse_args(argv)
     if a.format and not a.dry_run:
         p.error("--format needs --dry-run")
@@ -1000,7 +1024,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_OK
     if a.all:
         return run_all(out=a.out or Path("runs"), jobs=a.jobs, in_process=a.in_process,
-                       placement=a.placement if a.jobs <= 1 else "off")
+                       placement=a.placement if a.jobs <= 1 else "off", spawn=a.spawn)
     if not a.scenario:
         p.error("a scenario is required (or --list / --all)")
     if a.dry_run:
@@ -1026,7 +1050,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_OK
     info = run_scenario(a.scenario, a.out, a.mode, a.in_process, domain_id=a.domain_id, record=not a.no_record,
                         figures=not a.no_figures, placement=a.placement, multi_host=a.multi_host,
-                        phases=Phases())  # from the command's start
+                        phases=Phases(), spawn=a.spawn)  # from the command's start
     out = a.out or Path("runs") / info["scenario"]
     print(f"{info['scenario']}: {info['steps']} steps in {info['wall_time']:.2f} s "
           f"(real-time factor {info['real_time_factor']:.2f}, {info['mode']})")

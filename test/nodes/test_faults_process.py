@@ -234,11 +234,11 @@ def test_lockstep_peer_that_freezes_mid_run_is_named_after_lockstep_timeout(ros,
     assert summary["failure"].startswith("lockstep stalled at step ") and not summary["done"]
 
 
-def rpr_run_stepping(tmp_path: Path, scenario: Path) -> tuple[subprocess.Popen, Path, Path]:
-    """Start `rpr-run <scenario>` (no figures) and return (process, out dir, log) once its plant steps;
-    on a failure to get there the process tree is killed."""
+def rpr_run_stepping(tmp_path: Path, scenario: Path, *args: str) -> tuple[subprocess.Popen, Path, Path]:
+    """Start `rpr-run <scenario> [args]` (no figures) and return (process, out dir, log) once its plant
+    steps; on a failure to get there the process tree is killed."""
     out, log = tmp_path / "run", tmp_path / "rpr-run.log"
-    run = start_tool("rpr-run", str(scenario), "--out", str(out), "--no-figures", log=log)
+    run = start_tool("rpr-run", str(scenario), "--out", str(out), "--no-figures", *args, log=log)
     plant_log = out / "logs" / "plant.log"
     try:
         wait_until("the plant running", lambda: plant_log.exists() and "lockstep: robot" in plant_log.read_text(),

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from faultkit import fifo_permitted, placed, raw_messages, refuse_sched_fifo
+from faultkit import fifo_permitted, placed, raw_messages, refuse_sched_fifo, run_tool
 
 from rpr_interfaces import topics as T
 from rpr_sim.tools.report import load_run
@@ -64,7 +64,8 @@ def decoded(bag: Path) -> dict[str, list[Any]]:
 
 @pytest.fixture(scope="module")
 def demo_runs(tmp_path_factory, demo_yaml):
-    """The 2 s demo twice on the node graph and once in-process (core_loop)."""
+    """The 2 s demo twice on the node graph, once with its nodes forked (--spawn fork) and once in-process
+    (core_loop)."""
     base = tmp_path_factory.mktemp("demo_runs")
     scenario = demo_yaml(base, DEMO_SECONDS)
     runs = {}
@@ -74,6 +75,10 @@ def demo_runs(tmp_path_factory, demo_yaml):
         out = base / key
         info = run_scenario(str(scenario), out, None, in_process, quiet=True, figures=False, placement=placement)
         runs[key] = (out, info)
+    # as users type it: this process may hold DDS threads of earlier tests, which a fork must not have
+    done = run_tool("rpr-run", str(scenario), "--spawn", "fork", "--no-figures", "--out", str(base / "graph_fork"))
+    assert done.returncode == 0, done.stdout + done.stderr
+    runs["graph_fork"] = (base / "graph_fork", json.loads((base / "graph_fork" / "run.json").read_text()))
     return runs
 
 
@@ -98,6 +103,18 @@ def test_lockstep_runs_twice_give_identical_bags(demo_runs):
     assert counts[T.PLANT_DIAGNOSTICS] == steps // 100 + 1
     keys = [kv["key"] for kv in dec_a[T.PLANT_DIAGNOSTICS][-1][1]["status"][0]["values"]]
     assert "step" in keys and not any(k.startswith("latency") or "deadline" in k for k in keys), keys
+
+
+@pytest.mark.ros
+def test_nodes_forked_by_rpr_run_record_the_same_messages_as_nodes_started_by_their_entry_points(demo_runs):
+    (a, info_a), (f, info_f) = demo_runs["graph_a"], demo_runs["graph_fork"]
+    assert (info_a["spawn"], info_f["spawn"]) == ("exec", "fork")
+    assert metadata_counts(f / "bag") == metadata_counts(a / "bag")
+    raw_a, raw_f = raw_messages(a / "bag"), raw_messages(f / "bag")
+    assert sorted(raw_a) == sorted(raw_f)
+    for topic in raw_a:  # every message, its bytes and its times
+        assert raw_a[topic] == raw_f[topic], topic
+    assert info_f["phases"]["start"] > 0 and set(info_f["startup"]) == set(info_a["startup"])
 
 
 @pytest.mark.ros

@@ -3,13 +3,15 @@ cancellation) and SIGHUP (a closed terminal) sent to rpr-run mid-run each stop e
 recorder last, close the bag and exit 128 + the signal; a SIGKILLed rpr-run leaves no node behind
 either: each stops by itself (the kernel sends it SIGTERM when its runner dies) within STOP_BOUND_S,
 and the recorder closes the bag on that path too. Each bag then opens in rosbags with a gap-free
-prefix of the run."""
+prefix of the run. Both hold whether rpr-run starts the nodes through their entry points or as forks
+of itself (--spawn)."""
 
 from __future__ import annotations
 
 import os
 import signal
 import time
+from pathlib import Path
 
 import pytest
 from faultkit import alive, descendants, kill_tree, processes_mentioning, wait_until
@@ -21,6 +23,17 @@ from rpr_interfaces.process import exit_code_of
 PERIOD = 1_000_000  # ns, demo's 1 kHz
 STOP_BOUND_S = 20.0  # a node's stop: ack_timeout (5 s) for its subscribers, the recorder's drain and close
 NODES = ("plant", "recorder", "trajectory", "controller")  # executables: every law runs in the controller node
+
+
+def node_names(children: dict[int, str]) -> set[str]:
+    """The process names (/proc/<pid>/comm) of rpr-run's children: each node's executable, exec'd or forked."""
+    names = set()
+    for pid in children:
+        try:
+            names.add(Path(f"/proc/{pid}/comm").read_text().strip())
+        except OSError:
+            pass
+    return names
 
 
 def rosbags_prefix(bag) -> dict[str, list[int]]:
@@ -50,17 +63,22 @@ def check_bag(out) -> int:
     return len(js)
 
 
+STOPS = [(signal.SIGINT, "exec"), (signal.SIGTERM, "exec"), (signal.SIGHUP, "exec"), (signal.SIGTERM, "fork")]
+
+
 @pytest.mark.ros
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"])
-def test_a_stop_signal_to_rpr_run_stops_every_node_and_closes_the_bag(tmp_path, demo_yaml, signum):
+@pytest.mark.parametrize(("signum", "spawn"), STOPS, ids=[f"{signal.Signals(s).name}-{m}" for s, m in STOPS])
+def test_a_stop_signal_to_rpr_run_stops_every_node_and_closes_the_bag(tmp_path, demo_yaml, signum, spawn):
     path = demo_yaml(tmp_path, 120.0, name=f"stopped_by_{signal.Signals(signum).name.lower()}")
-    run, out, log = rpr_run_stepping(tmp_path, path)
+    run, out, log = rpr_run_stepping(tmp_path, path, "--spawn", spawn)
     children: dict[int, str] = {}
     try:
         time.sleep(1.0)  # let it record for a while
         children = descendants(run.pid)
-        for name in NODES:
-            assert any(f"bin/{name} " in cmd for cmd in children.values()), (name, children)
+        assert set(NODES) <= node_names(children), children
+        if spawn == "exec":
+            for name in NODES:
+                assert any(f"bin/{name} " in cmd for cmd in children.values()), (name, children)
         os.kill(run.pid, signum)  # to rpr-run alone, as timeout(1) and systemd send SIGTERM
         code = run.wait(90)
         gone_after = time.monotonic()
@@ -76,14 +94,17 @@ def test_a_stop_signal_to_rpr_run_stops_every_node_and_closes_the_bag(tmp_path, 
 
 
 @pytest.mark.ros
-def test_a_sigkilled_rpr_run_leaves_no_node_behind_and_the_recorder_closes_the_bag(tmp_path, demo_yaml):
+@pytest.mark.parametrize("spawn", ["exec", "fork"])
+def test_a_sigkilled_rpr_run_leaves_no_node_behind_and_the_recorder_closes_the_bag(tmp_path, demo_yaml, spawn):
     path = demo_yaml(tmp_path, 120.0, name="runner_killed")
-    run, out, _log = rpr_run_stepping(tmp_path, path)
+    run, out, _log = rpr_run_stepping(tmp_path, path, "--spawn", spawn)
     children: dict[int, str] = {}
     try:
         time.sleep(1.0)
         children = descendants(run.pid)
-        assert all(any(f"bin/{n} " in c for c in children.values()) for n in NODES), children
+        assert set(NODES) <= node_names(children), children
+        if spawn == "exec":
+            assert all(any(f"bin/{n} " in c for c in children.values()) for n in NODES), children
         os.kill(run.pid, signal.SIGKILL)
         run.wait(10)
         t_kill = time.monotonic()
@@ -95,4 +116,4 @@ def test_a_sigkilled_rpr_run_leaves_no_node_behind_and_the_recorder_closes_the_b
     recorder = (out / "logs" / "recorder.log").read_text()
     assert "Traceback" not in recorder
     states = check_bag(out)
-    print(f"\nrpr-run SIGKILLed: every node gone {took:.1f} s later; {states} states in the closed bag")
+    print(f"\nrpr-run ({spawn}) SIGKILLed: every node gone {took:.1f} s later; {states} states in the closed bag")
