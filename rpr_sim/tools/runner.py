@@ -909,8 +909,10 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
     bar = tqdm(total=len(names), desc="rpr-run --all", unit="scenario", smoothing=0.0,
                bar_format="{desc} |{bar:24}| {n}/{total} scenarios [{elapsed}<{remaining}]{postfix}",
                **{**bar_options(), "mininterval": 0.0})  # every scenario done shows
-    # spawned, not forked: a fork of a process that has used rclpy (its DDS threads) deadlocks in rclpy.init
-    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
+    # spawned, not forked: a fork of a process that has used rclpy (its DDS threads) deadlocks in rclpy.init;
+    # with --spawn fork, one worker a scenario: Fast DDS's shared-memory watchdog thread outlives a run
+    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn"),
+                             max_tasks_per_child=1 if spawn == "fork" else None) as pool:
         futures = {pool.submit(run_scenario, n, out / n, None, in_process, quiet=True,  # with jobs, no figure workers
                                placement=placement if jobs <= 1 else "off", figure_workers=None if jobs <= 1 else 0,
                                spawn=spawn): n
@@ -943,8 +945,10 @@ def run_all(out: Path, jobs: int = 1, in_process: bool = False, placement: str =
     out.mkdir(parents=True, exist_ok=True)
     (out / "all.json").write_text(json.dumps({
         "scenarios": {n: {"phases": results[n].get("phases", {}), "sim_time": results[n]["sim_time"],
-                          "wall_time": results[n]["wall_time"], "mode": results[n]["mode"]} for n in results},
-        "failed": failed, "jobs": jobs, "in_process": in_process, "wall_s": wall, "totals": totals},
+                          "wall_time": results[n]["wall_time"], "mode": results[n]["mode"],
+                          "spawn": results[n].get("spawn")} for n in results},
+        "failed": failed, "jobs": jobs, "in_process": in_process, "spawn": None if in_process else spawn,
+        "wall_s": wall, "totals": totals},
         indent=2) + "\n")
     print(f"\nrpr-run --all: {len(results)} of {len(names)} scenarios, {totals['sim']:.1f} s of sim time in "
           f"{wall:.1f} s ({wall / totals['sim']:.2f}x the sim time, {jobs} job{'s' if jobs > 1 else ''}); "

@@ -13,9 +13,12 @@ from rpr_sim.tools.runner import run_all
 NAMES = ["joint_pd_gravity", "force_p"]
 
 
-@pytest.mark.parametrize("in_process", [True, pytest.param(False, marks=pytest.mark.ros)], ids=["in_process", "graph"])
-def test_the_table_has_each_runs_phases_and_the_totals(tmp_path, capsys, in_process):
-    assert run_all(tmp_path, in_process=in_process, placement="off", names=NAMES) == 0
+@pytest.mark.parametrize(("in_process", "spawn"), [(True, "exec"), pytest.param(False, "exec", marks=pytest.mark.ros),
+                                                   pytest.param(False, "fork", marks=pytest.mark.ros)],
+                         ids=["in_process", "graph", "graph_forked"])
+def test_the_table_has_each_runs_phases_and_the_totals(tmp_path, capsys, in_process, spawn):
+    """With --spawn fork, each scenario runs in a fresh worker (a worker that ran one holds a DDS thread)."""
+    assert run_all(tmp_path, in_process=in_process, placement="off", names=NAMES, spawn=spawn) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and not line.startswith("| scenario")]
     assert [r.split(" | ")[0][2:] for r in rows] == NAMES
@@ -36,3 +39,4 @@ def test_the_table_has_each_runs_phases_and_the_totals(tmp_path, capsys, in_proc
     assert summary["in_process"] is in_process and summary["totals"]["sim"] == pytest.approx(sim, abs=0.05)
     for name, r in summary["scenarios"].items():
         assert r["phases"]["stepping"] > 0.0 and r["sim_time"] > 0.0, name
+        assert in_process or r["spawn"] == spawn, name
