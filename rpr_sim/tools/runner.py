@@ -584,8 +584,9 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                     print(f"rpr-run: warning: {unplaced[n.name]}", file=sys.stderr)
         phases.detail("start.launched", time.monotonic() - phases.t0)  # the runner's own set-up, nodes spawned
         progress = Progress(f"{sc.name} ({mode}, graph)", sc.steps, sc.period, quiet=quiet)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=claim.domain_id)
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=claim.domain_id)
+        ctx = context  # initialised: the stop shuts it down
         watcher = rclpy.create_node("rpr_run", context=ctx)
         watcher.create_subscription(String, T.STATUS, lambda m: status.__setitem__("text", m.data),
                                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -682,7 +683,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
                 watcher.destroy_node()
             if ctx is not None:
                 rclpy.shutdown(context=ctx)
-                ctx.destroy()  # its participant and DDS threads go now: a next run in this process may fork
+                ctx.destroy()  # its participant goes now, not in the interpreter's teardown
             claim.release()
             phases.mark("stopped")
         if interrupted is None and held.signum is not None:

@@ -161,8 +161,9 @@ def fork_entry_point(main: Callable[..., object], argv: Sequence[str], log: Path
                      ) -> ForkedProcess:
     """Fork this process into one that runs ``main()`` with ``sys.argv = argv``, in a session of its own,
     its stdout and stderr to ``log``, its environment ``env``: what ``subprocess.Popen(argv, env=env,
-    stdout=log, stderr=STDOUT, start_new_session=True)`` gives the entry point. This process must have
-    one thread only (a fork keeps the caller's thread alone, and the locks others held)."""
+    stdout=log, stderr=STDOUT, start_new_session=True)`` gives the entry point. RuntimeError when this
+    process runs other threads (check_fork_safe): a fork keeps the caller's thread alone, with the locks
+    the others held."""
     check_fork_safe()
     sys.stdout.flush()
     sys.stderr.flush()

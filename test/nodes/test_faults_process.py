@@ -152,11 +152,15 @@ def test_controller_sigkill_in_realtime_watchdog_holds_the_arm_and_a_restart_res
     k_c = next(k for k, tau in sorted(new_cmds.items()) if np.array_equal(tau, tau_r))
     ref = {t // RT_PERIOD: m.points[0] for t, m in bag[T.JOINT_REFERENCE]}
     q_c, qd_c, q_s, qd_s = js["q"][k_c], js["qd"][k_c], js["q"][k_resume - 1], js["qd"][k_resume - 1]
-    e = np.array(ref[k_c].positions) - q_c
-    e_rate = np.array(ref[k_c].velocities) - qd_c
-    bound = (np.array(GAINS["KP"]) * np.abs(e) + np.array(GAINS["KD"]) * np.abs(e_rate) + damping * np.abs(qd_s)
-             + np.abs(model.gravity(q_c) - model.gravity(q_s)))
-    bound = np.minimum(bound, 2 * limit)
+    # in realtime the trajectory streams on its own wall clock: the reference the controller held for
+    # state k_c is the one of step k_c or of a neighbour (seen in CI: 1.5e-5 N m over ref[k_c]'s bound)
+    bounds = []
+    for k_r in (k for k in (k_c - 1, k_c, k_c + 1) if k in ref):
+        e = np.array(ref[k_r].positions) - q_c
+        e_rate = np.array(ref[k_r].velocities) - qd_c
+        bounds.append(np.array(GAINS["KP"]) * np.abs(e) + np.array(GAINS["KD"]) * np.abs(e_rate)
+                      + damping * np.abs(qd_s) + np.abs(model.gravity(q_c) - model.gravity(q_s)))
+    bound = np.minimum(np.max(bounds, axis=0), 2 * limit)
     jump = np.abs(tau_r - tau_s)
     assert np.all(jump <= bound + 1e-9), f"jump {jump} over the bound {bound}"
     # the rest of the run is the restarted controller's commands, held
