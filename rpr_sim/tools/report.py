@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -508,6 +509,11 @@ def draw_figure(name: str, d: RunData, out: Path, title: str, true_parameters: d
     raise ValueError(f"unknown figure {name!r} (known: {', '.join(figure_names(d))})")
 
 
+def _draw_pickled(name: str, task: bytes) -> Path:
+    """draw_figure(name, *pickle.loads(task)), in a FigurePool worker."""
+    return draw_figure(name, *pickle.loads(task))
+
+
 def _figure_worker(parent_pid: int) -> None:
     """A FigurePool worker's start: it dies with the process that made it, even a SIGKILLed one (no worker
     is ever left behind), leaves Ctrl-C to that process (which stops the pool), and imports matplotlib."""
@@ -546,7 +552,11 @@ class FigurePool:
 
     def draw(self, d: RunData, out: Path, title: str, true_parameters: dict[str, float] | None = None,
              note: str = "") -> list[Path]:
-        futures = [self._pool.submit(draw_figure, n, d, out, title, true_parameters, note) for n in figure_names(d)]
+        # pickled here, once: an argument that does not pickle raises in this thread. Pickled by the
+        # executor's feeder thread, it left the pool waiting at shutdown for ever (CPython 3.11). The
+        # parameter events are mcap_ros2's dynamic classes, which do not pickle, and no figure draws them.
+        task = pickle.dumps((replace(d, parameter_events=[], started_with={}), out, title, true_parameters, note))
+        futures = [self._pool.submit(_draw_pickled, n, task) for n in figure_names(d)]
         self._submitted += futures
         return [f.result() for f in futures]
 
@@ -567,15 +577,35 @@ class FigurePool:
 
 
 def figure_workers() -> int:
-    """How many FigurePool workers pay off here: FIGURE_WORKERS when the machine has a core to spare
-    (at least 2 CPUs and a 1-minute load average below CPUs - 0.5), else 0 (draw in-process). On a busy
-    machine the workers' own start (each imports matplotlib) costs more than drawing in parallel saves."""
+    """How many FigurePool workers pay off here: FIGURE_WORKERS when the machine has a core to spare (at
+    least 2 CPUs, and fewer than CPUs - 0.5 threads runnable elsewhere, runnable_elsewhere()), else 0
+    (draw in-process). On a busy machine the workers' own start (each imports matplotlib) costs more than
+    drawing in parallel saves. Ask before the run starts its own processes (rpr-run does)."""
     cpus = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except OSError:
-        load = float(cpus)
-    return FIGURE_WORKERS if cpus >= 2 and load < cpus - 0.5 else 0
+    return FIGURE_WORKERS if cpus >= 2 and runnable_elsewhere() < cpus - 0.5 else 0
+
+
+def runnable_elsewhere(samples: int = 5, interval: float = 0.002) -> float:
+    """Threads runnable on the machine now besides this one: the mean of ``samples`` reads of
+    /proc/stat's procs_running, less 1. Not the load average, which lags by a minute: after a run
+    that kept both CPUs busy (a bench's previous run, the user's last command) it still reads about
+    1.5 though the CPUs are idle. Where /proc/stat has no procs_running, the 1-minute load average."""
+    counts = []
+    for i in range(samples):
+        try:
+            with open("/proc/stat", "rb") as f:
+                line = next((x for x in f if x.startswith(b"procs_running ")), None)
+        except OSError:
+            line = None
+        if line is None:
+            try:
+                return os.getloadavg()[0]
+            except OSError:
+                return float(os.cpu_count() or 1)
+        counts.append(int(line.split()[1]) - 1)
+        if i + 1 < samples:
+            time.sleep(interval)
+    return sum(counts) / len(counts)
 
 
 def figure_pool(workers: int | None = None) -> FigurePool | None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -45,6 +46,50 @@ def test_the_pool_draws_the_same_bytes_as_this_process(tmp_path):
         assert a.read_bytes() == b.read_bytes(), a.name
 
 
+def _pool_in_a_child(tmp_path: Path, body: str) -> str:
+    """``body`` run with ``d = _run_data()`` and ``pool = FigurePool(2)`` in a child bounded in time (a pool
+    that hangs fails the test instead of stopping the suite); the pool closed after it. Returns its output."""
+    code = ("import pickle, sys\n"
+            "from pathlib import Path\n"
+            "sys.path.insert(0, sys.argv[1])\n"
+            "from test_figures import _run_data\n"
+            "from rpr_sim.tools import report\n"
+            "out = Path(sys.argv[2])\n"
+            "d = _run_data()\n"
+            "pool = report.FigurePool(2)\n"
+            "try:\n" + "".join(f"    {line}\n" for line in body.splitlines()) +
+            "finally:\n"
+            "    pool.close()\n")
+    done = subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent), str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_the_pool_draws_a_run_with_parameter_changes(tmp_path):
+    """The parameter events rpr-report reads are mcap_ros2's dynamic classes, which do not pickle: the
+    figures, which do not draw them, are drawn all the same (they once failed, or hung rpr-report)."""
+    said = _pool_in_a_child(tmp_path, """
+d.parameter_events = [(1_000_000_000, type("ParameterEvent", (), {})())]  # a class pickle cannot find
+d.started_with = {"/c": {"KP": [1.0]}}
+there = report.draw_figures(d, out, "t", pool=pool)
+assert [p.name for p in there] == report.figure_names(d), there
+assert d.parameter_events and d.started_with, "the caller's data changed"
+print("drew", len(there))""")
+    assert said.split() == ["drew", str(len(report.figure_names(_run_data())))]
+
+
+def test_an_argument_that_does_not_pickle_raises_before_any_figure_is_sent_and_the_pool_closes(tmp_path):
+    said = _pool_in_a_child(tmp_path, """
+warm_up = len(pool._submitted)  # the tasks that start the workers
+try:
+    pool.draw(d, out, "t", {"m_1": type("T", (), {})()})
+except pickle.PicklingError as exc:
+    assert len(pool._submitted) == warm_up, "a figure was sent to the executor's feeder thread"
+    print("raised", exc)""")
+    assert said.startswith("raised "), said
+
+
 def test_an_unknown_figure_is_refused_with_the_known_ones(tmp_path):
     with pytest.raises(ValueError, match=r"unknown figure 'nope.png' \(known: joint_tracking.png, "):
         report.draw_figure("nope.png", _run_data(), tmp_path, "t")
@@ -54,9 +99,39 @@ def test_an_unknown_figure_is_refused_with_the_known_ones(tmp_path):
                                                        (8, 6.0, report.FIGURE_WORKERS)])
 def test_workers_only_when_the_machine_has_a_core_to_spare(monkeypatch, cpus, load, workers):
     monkeypatch.setattr(report.os, "cpu_count", lambda: cpus)
-    monkeypatch.setattr(report.os, "getloadavg", lambda: (load, load, load))
+    monkeypatch.setattr(report, "runnable_elsewhere", lambda: load)
     assert report.figure_workers() == workers
     assert report.figure_pool(0) is None  # 0: draw in this process
+
+
+def test_runnable_elsewhere_counts_the_busy_processes_now():
+    """Two processes spinning are two more runnable threads, at once (the load average takes a minute)."""
+    before = report.runnable_elsewhere(samples=20)
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        time.sleep(0.3)
+        during = report.runnable_elsewhere(samples=20)
+    finally:
+        for sp in spinners:
+            sp.kill()
+            sp.wait()
+    assert during >= 1.5, (before, during)
+    assert during - before >= 1.0, (before, during)
+
+
+def test_runnable_elsewhere_falls_back_to_the_load_average_without_proc_stat(monkeypatch):
+    import builtins
+
+    real_open = builtins.open
+
+    def no_proc_stat(path, *args, **kwargs):
+        if str(path) == "/proc/stat":
+            raise FileNotFoundError(path)
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", no_proc_stat)
+    monkeypatch.setattr(report.os, "getloadavg", lambda: (3.25, 1.0, 1.0))
+    assert report.runnable_elsewhere() == 3.25
 
 
 def test_the_workers_die_with_a_sigkilled_parent(tmp_path):
