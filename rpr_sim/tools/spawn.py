@@ -6,8 +6,10 @@ itself: 0.45-0.6 s of CPU per process, five processes a run, on two CPUs (docs/b
 itself before it makes any thread or rclpy context of its own; the child runs the ``main`` its entry
 point names, with the same arguments, environment, session and log, and none of rpr-run's state:
 its other file descriptors are closed, its exit handlers dropped and its signal handlers reset,
-and it leaves by ``os._exit``. What differs from an exec: /proc/<pid>/cmdline and environ are
-rpr-run's (the process name, /proc/<pid>/comm, is the node's executable).
+and it leaves by ``os._exit``. ``ps``, ``pgrep`` and ``top`` see what an exec shows: its process name
+(/proc/<pid>/comm) is its executable's, its command line (/proc/<pid>/cmdline) the interpreter, the
+executable and its arguments, separated by spaces instead of NULs (setproctitle). What differs from an
+exec: /proc/<pid>/environ is not the node's (os.environ and getenv are).
 """
 
 from __future__ import annotations
@@ -26,10 +28,15 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
+import setproctitle
+
 from rpr_interfaces.process import EXIT_FAILED, STOP_SIGNALS
 
 #: how rpr-run starts the nodes: exec (their entry points) or fork (of itself, their modules imported once)
 SPAWN_MODES = ("exec", "fork")
+#: rpr-run's default (the command forks: it runs no thread before it starts the nodes); run_graph() and
+#: run_scenario(), called from processes that may run threads, exec unless asked
+DEFAULT_SPAWN = "fork"
 
 
 class ForkedProcess:
@@ -124,6 +131,47 @@ def _console_scripts(text: str) -> dict[str, str]:
     return scripts
 
 
+#: what a node imports as it starts, beyond its entry point's module: rclpy's executors and node services,
+#: the loader of the C type supports (which parses IDL: lark, empy) and the modules the nodes import lazily
+NODE_START_MODULES = (
+    "rclpy.executors", "rclpy.experimental.events_executor", "rclpy.serialization", "rclpy.task",
+    "rcl_interfaces.srv", "type_description_interfaces.srv", "service_msgs.msg",
+    "rosidl_generator_py.import_type_support_impl",
+    "rpr_interfaces.shim", "rpr_sim.model.urdf", "rpr_sim.nodes.tf", "rpr_sim.world.contact",
+    "rpr_sim.world.trajectories",
+)
+
+
+def prepare_fork(modules: Sequence[str] = NODE_START_MODULES) -> int:
+    """Import ``modules``, load the C type support of every ROS message and service class imported so
+    far, as each node would at its first publisher, subscription or service of a type (about 0.1 s of
+    CPU a node), and fill inspect's table of module files, which rclpy's logger reads at a node's first
+    log line (about 0.1 s, a realpath of every module): forked, the nodes find them ready. Returns how
+    many type supports it loaded."""
+    import inspect
+    import re
+
+    from rclpy.type_support import check_for_type_support
+
+    for name in modules:
+        importlib.import_module(name)
+    loaded, new = 0, -1
+    while new:  # a type support's import may import more message modules
+        new = 0
+        for name, module in list(sys.modules.items()):
+            if module is None or not re.search(r"\.(msg|srv)$", name):
+                continue
+            for obj in list(vars(module).values()):
+                meta = type(obj)
+                if isinstance(obj, type) and hasattr(meta, "__import_type_support__") and \
+                        getattr(meta, "_TYPE_SUPPORT", True) is None:
+                    check_for_type_support(obj)
+                    new += 1
+        loaded += new
+    inspect.getmodule(compile("", "<prepare_fork>", "exec"))  # a file it has not seen: it scans sys.modules
+    return loaded
+
+
 def fork_blockers() -> list[str]:
     """What makes a fork of this process unsafe for a node: a Python thread besides this one, or a DDS
     participant's threads (an rclpy context in use; its fork deadlocks in rclpy.init). OpenBLAS's
@@ -175,6 +223,7 @@ def fork_entry_point(main: Callable[..., object], argv: Sequence[str], log: Path
     code = EXIT_FAILED
     try:
         os.setsid()
+        setproctitle.setproctitle(" ".join([sys.executable, *argv]))  # as the kernel shows a script's exec
         _set_process_name(Path(argv[0]).name)
         os.dup2(fd, 1)
         os.dup2(fd, 2)

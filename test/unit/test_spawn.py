@@ -23,6 +23,7 @@ from pathlib import Path
 def report():
     out = {"argv": sys.argv, "env": dict(os.environ), "sid": os.getsid(0), "pid": os.getpid(),
            "comm": Path("/proc/self/comm").read_text().strip(),
+           "cmdline": Path("/proc/self/cmdline").read_bytes().decode(), "executable": sys.executable,
            "sigterm": str(signal.getsignal(signal.SIGTERM)), "sigint": str(signal.getsignal(signal.SIGINT))}
     try:
         os.fstat(int(os.environ["INHERITED_FD"]))
@@ -96,6 +97,9 @@ def test_a_forked_node_gets_its_arguments_environment_session_log_and_exit_code(
     assert child["env"]["NODE_ONLY"] == "1" and set(child["env"]) == {"PATH", "NODE_ONLY", "INHERITED_FD"}
     assert child["sid"] == child["pid"] != res["parent_sid"]  # a session of its own, as start_new_session
     assert child["comm"] == "plant_with_a_lo"  # its executable's name, cut to the kernel's 15 bytes
+    # ps -f and pgrep -f: the interpreter, the executable and its arguments, as the exec of a script shows
+    assert child["cmdline"].rstrip("\0") == \
+        f"{child['executable']} /some/bin/plant_with_a_long_name --ros-args -p x:=1", child["cmdline"]
 
 
 def test_a_forked_node_keeps_nothing_of_the_parent(forked):
@@ -128,6 +132,22 @@ def test_a_fork_is_refused_naming_the_thread_that_makes_it_unsafe():
     finally:
         release.set()
         t.join(10)
+
+
+def test_prepare_fork_loads_every_imported_message_type_support_once():
+    """What each node would load at its first publisher of a type is loaded before the fork, once."""
+    code = ("from sensor_msgs.msg import JointState\n"
+            "from rpr_sim.tools.spawn import prepare_fork, fork_blockers\n"
+            "assert type(JointState)._TYPE_SUPPORT is None\n"
+            "n = prepare_fork(('rpr_sim.model.urdf',))\n"
+            "import sys\n"
+            "assert type(JointState)._TYPE_SUPPORT is not None and 'rpr_sim.model.urdf' in sys.modules\n"
+            "assert prepare_fork(()) == 0, 'loaded twice'\n"
+            "assert fork_blockers() == [], fork_blockers()\n"
+            "print(n)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout) >= 1
 
 
 def test_the_entry_point_of_each_node_is_read_from_the_installed_metadata():
