@@ -741,21 +741,25 @@ def wait_section(sc, work: Path, table: Table, repeats: int) -> dict[str, Any]:
 
     r = wait.run(sc.name if sc.name == SCENARIO else str(sc.file), work, repeats)
     sim = sc.steps * sc.period
-    for kind, label in (("graph", "node graph"), ("graph_fork", "node graph, --spawn fork"),
+    for kind, label in (("graph", "node graph"), ("graph_exec", "node graph, --spawn exec"),
                         ("in_process", "in-process")):
         m = r[kind].get("median")
         failed = r[kind]["failed"]
         why = f"; {len(failed)} of {repeats} runs FAILED: {failed[0]}" if failed else ""
         if m is None:
-            table.add("7", f"{label}: {sc.name}, the whole command", "-", "", "", "runs complete", "MISS",
-                      f"every run failed{why}")
+            table.add("7", f"{label}: {sc.name}, the whole command", "-", "", "", "runs complete",
+                      "MISS" if kind != "graph_exec" else "-", f"every run failed{why}")
             continue
         table.add("7", f"(phases) {label}: start / stepping / stop / report / whole command, s",
                   " / ".join(f"{m[k]:.2f}" for k in ("start", "stepping", "stop", "report", "total")), "", "", "(info)",
                   "-", f"medians of {repeats - len(failed)} runs of `rpr-run {sc.name}"
-                       f"{ {'in_process': ' --in-process', 'graph_fork': ' --spawn fork'}.get(kind, '')}`, "
+                       f"{ {'in_process': ' --in-process', 'graph_exec': ' --spawn exec'}.get(kind, '')}`, "
                        f"from run.json{why}")
-        if kind.startswith("graph"):
+        if kind == "graph_exec":  # the targets are rpr-run's as it starts by default; this is the other way
+            table.add("7", f"{label}: start / stop, stepping's share, the whole command vs the sim time",
+                      f"{m['start']:.2f} s / {m['stop']:.2f} s, {m['stepping_share']:.0%}, {_x(m['total'] / sim)}",
+                      "", "", "(info)", "-", f"each node through its entry point, beside the default{why}")
+        elif kind == "graph":
             t = TARGETS["wait_graph_stepping_share"]
             table.add("7", f"{label}: stepping's share of the whole command", f"{m['stepping_share']:.0%}", "", "",
                       f">= {t:.0%}", _verdict(not failed and m["stepping_share"] >= t), f"29 % at d25b25a{why}",

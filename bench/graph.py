@@ -495,7 +495,7 @@ def _children() -> dict[str, int]:
             ppid = int(stat.rsplit(")", 1)[1].split()[1])
             if ppid != me:
                 continue
-            args = Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
+            args = Path(f"/proc/{d}/cmdline").read_bytes().replace(b"\0", b" ").split()  # a forked node's: spaces
         except (OSError, ValueError, IndexError):
             continue
         for i, arg in enumerate(args):

@@ -1,11 +1,11 @@
 """Bench section 7: the time a user waits, from enter to the figures.
 
 Each run is the whole command, as a user types it (``rpr-run <scenario> --out ...`` on the node graph,
-then with ``--spawn fork``, then with ``--in-process``, then ``rpr-report`` of the graph's bag), started
-through its entry point in a new session and bounded (bench.bounded): past ``timeout`` it and everything it
-started are killed (SIGTERM, then SIGKILL) and the run counts as failed, with the reason. The phases come
-from each run's run.json (rpr_sim.tools.phases); the medians are over the runs,
-interleaved graph / fork / in-process / report.
+its nodes forked, the default; then with ``--spawn exec``, then with ``--in-process``, then
+``rpr-report`` of the graph's bag), started through its entry point in a new session and bounded
+(bench.bounded): past ``timeout`` it and everything it started are killed (SIGTERM, then SIGKILL) and the
+run counts as failed, with the reason. The phases come from each run's run.json (rpr_sim.tools.phases);
+the medians are over the runs, interleaved graph / exec / in-process / report.
 
 Reading the bag into arrays (what the report does, rpr_interfaces.columns) is measured side by side with
 rosbags deserialising the same topics' messages, alternating, the median of each.
@@ -70,15 +70,16 @@ def read_side_by_side(bag: Path, repeats: int) -> dict[str, Any]:
             "ratio_rosbags_vs_columns": med["rosbags"] / med["columns"] if med["columns"] > 0 else None}
 
 
-#: the runs besides the node graph as rpr-run starts it by default: the nodes forked, and in-process
-KIND_ARGS = {"graph_fork": ["--spawn", "fork"], "in_process": ["--in-process"]}
+#: the runs besides the node graph as rpr-run starts it by default (its nodes forked): each node exec'd
+#: through its entry point, and in-process
+KIND_ARGS = {"graph_exec": ["--spawn", "exec"], "in_process": ["--in-process"]}
 
 
 def run(sc_name: str, work: Path, repeats: int = 5, timeout: float = 120.0) -> dict[str, Any]:
     work.mkdir(parents=True, exist_ok=True)
-    runs: dict[str, list[dict[str, Any]]] = {"graph": [], "graph_fork": [], "in_process": [], "report": []}
+    runs: dict[str, list[dict[str, Any]]] = {"graph": [], "graph_exec": [], "in_process": [], "report": []}
     for i in range(repeats):
-        for kind in ("graph", "graph_fork", "in_process", "report"):
+        for kind in ("graph", "graph_exec", "in_process", "report"):
             out = work / f"{kind}_{i}"
             if kind == "report":
                 src = work / f"graph_{i}"
@@ -98,7 +99,7 @@ def run(sc_name: str, work: Path, repeats: int = 5, timeout: float = 120.0) -> d
             said = f"FAILED {r['failed']}" if r["failed"] else f"{r['wall_s']:.1f} s"
             print(f"[bench] wait: {kind} {i + 1}/{repeats}: {said}", file=sys.stderr, flush=True)
     out: dict[str, Any] = {"runs": runs, "repeats": repeats, "timeout_s": timeout}
-    for kind in ("graph", "graph_fork", "in_process"):
+    for kind in ("graph", "graph_exec", "in_process"):
         ok = [r for r in runs[kind] if r["failed"] is None]
         out[kind] = {"failed": [r["failed"] for r in runs[kind] if r["failed"]]}
         if ok:

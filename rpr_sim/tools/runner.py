@@ -47,7 +47,15 @@ from rpr_sim.tools.cli import (
 )
 from rpr_sim.tools.phases import Phases, format_phases
 from rpr_sim.tools.plan import EXPECTED_COUNTS, FORMATS, MODES, format_plan, plan_of
-from rpr_sim.tools.spawn import SPAWN_MODES, check_fork_safe, entry_point_main, entry_point_target, fork_entry_point
+from rpr_sim.tools.spawn import (
+    DEFAULT_SPAWN,
+    SPAWN_MODES,
+    check_fork_safe,
+    entry_point_main,
+    entry_point_target,
+    fork_entry_point,
+    prepare_fork,
+)
 
 EPILOG = """examples:
   rpr-run config/scenarios/demo.yaml                  # node graph, lockstep, bag + figures in runs/demo
@@ -536,6 +544,7 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     if spawn == "fork":  # the nodes' modules, imported once here (docs/benchmarks.md, "Start")
         check_fork_safe()
         mains = {n.exe: entry_point_main(entry_point_target(n.exe)) for n in nodes}
+        prepare_fork()
     claim = claim_domain(domain_id)
     where = placement_of(nodes, mode, placement)
     for d in ("params", "logs", "summaries"):
@@ -780,7 +789,8 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
                  figure_workers: int | None = None, spawn: str = "exec") -> dict[str, Any]:
     """Run one scenario, then its report. ``phases`` (default: from now) gets every mark; run.json and
     summary.md say where the time went (rpr_sim.tools.phases). ``figure_workers``: the report's
-    FigurePool size (None: report.figure_workers(), 0: draw in this process). ``spawn``: run_graph's."""
+    FigurePool size (None: report.figure_workers(), asked before the run starts; 0: draw in this process).
+    ``spawn``: run_graph's."""
     from rpr_sim.tools.scenario import load_scenario
 
     phases = Phases(time.monotonic()) if phases is None else phases
@@ -791,6 +801,10 @@ def run_scenario(name: str, out: Path | None, mode: str | None, in_process: bool
         shutil.rmtree(out / "bag")
     out.mkdir(parents=True, exist_ok=True)
     figures_at: dict[str, Any] = {}  # the FigurePool, started once the run steps (its workers import matplotlib)
+    if record and figures and figure_workers is None:  # asked now, before the run's own processes keep the CPUs busy
+        from rpr_sim.tools import report
+
+        figure_workers = report.figure_workers()
     once = threading.Lock()
 
     def start_figures() -> None:  # in the main thread once the run steps, and again before the report
@@ -998,11 +1012,11 @@ def _main(argv: Sequence[str] | None) -> int:
                         "the chain on one CPU and the recorder and the trajectory on the others (refused: the "
                         "chain under SCHED_BATCH); realtime with pin: nothing is placed. "
                         "off: the scheduler decides. --all with --jobs > 1 is always off")
-    p.add_argument("--spawn", choices=SPAWN_MODES, default="exec",
-                   help="how the nodes start. exec (default): each through its entry point, as a launch file "
-                        "would. fork: each as a fork of rpr-run, which imports their modules once (a start "
-                        "about 1 s shorter on 2 CPUs; `ps` names each node by its executable, and "
-                        "/proc/<pid>/environ shows rpr-run's: docs/benchmarks.md)")
+    p.add_argument("--spawn", choices=SPAWN_MODES, default=DEFAULT_SPAWN,
+                   help=f"how the nodes start. fork: each as a fork of rpr-run, which imports their modules once "
+                        f"(a start about 1 s shorter on 2 CPUs; `ps` shows each node's executable and arguments, "
+                        f"/proc/<pid>/environ is rpr-run's: docs/architecture.md). exec: each through its entry "
+                        f"point, as a launch file would. Default: {DEFAULT_SPAWN}")
     a = p.parse_args(argv)
     if a.format and not a.dry_run:
         p.error("--format needs --dry-run")

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from rpr_sim.tools.domain import claim_domain
 from rpr_sim.tools.runner import child_env, find_executable
 
 NS = 1_000_000_000
@@ -152,6 +153,13 @@ def vm_rss_mb(pid: int) -> float | None:
 
 
 # --- command-line tools --------------------------------------------------------------------------
+def free_domain() -> int:
+    """A domain id no rpr_arm run on this machine holds; released at once, for rpr-run --domain-id to claim."""
+    claim = claim_domain()
+    claim.release()
+    return claim.domain_id
+
+
 def tool_env(domain_id: int | None = None) -> dict[str, str]:
     """The environment of an rpr-run / rpr-bag-recover child (loopback discovery, our python first)."""
     env = child_env(domain_id if domain_id is not None else 0)

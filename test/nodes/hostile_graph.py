@@ -238,6 +238,7 @@ def main(spec_path: str) -> int:
             sent_at[t].append(time.monotonic())
         i += 1
         tick += step
+        rclpy.spin_once(node, timeout_sec=0.0)  # the status and the clock, even when behind the rate
         while not stop["now"] and time.monotonic() < tick:  # a steady rate; the callbacks in between
             rclpy.spin_once(node, timeout_sec=max(tick - time.monotonic(), 0.0))
     from rclpy.duration import Duration

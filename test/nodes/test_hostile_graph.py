@@ -27,7 +27,17 @@ import sys
 from pathlib import Path
 
 import yaml
-from faultkit import descendants, diagnostic_values, raw_messages, read_bag, run_tool, start_tool, tool_env, wait_until
+from faultkit import (
+    descendants,
+    diagnostic_values,
+    free_domain,
+    raw_messages,
+    read_bag,
+    run_tool,
+    start_tool,
+    tool_env,
+    wait_until,
+)
 
 from rpr_interfaces import topics as T
 
@@ -86,27 +96,14 @@ def test_a_hostile_process_publishing_garbage_on_every_input_changes_no_joint_st
     (tmp_path / "spec.json").write_text(json.dumps(spec))
 
     log = tmp_path / "run.log"
-    run = start_tool("rpr-run", str(path), "--no-figures", "--out", str(tmp_path / "run"), log=log)
+    domain = free_domain()  # given to rpr-run: a forked node's /proc environ is not its own
+    run = start_tool("rpr-run", str(path), "--no-figures", "--out", str(tmp_path / "run"), "--domain-id",
+                     str(domain), log=log)
     hostile = None
     try:
-        # the domain rpr-run claimed, from the environment of the first node it started
-        domain: dict[str, int] = {}
-
-        def node_started() -> bool:
-            for pid in descendants(run.pid):
-                try:
-                    env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
-                except OSError:
-                    continue
-                ids = [int(e.split(b"=", 1)[1]) for e in env if e.startswith(b"ROS_DOMAIN_ID=")]
-                if ids:
-                    domain["id"] = ids[0]
-                    return True
-            return False
-
-        wait_until("rpr-run to start a node", node_started, 60, watch=run, log=log)
+        wait_until("rpr-run to start a node", lambda: bool(descendants(run.pid)), 60, watch=run, log=log)
         hostile = subprocess.Popen([sys.executable, str(HOSTILE), str(tmp_path / "spec.json")],
-                                   env=tool_env(domain["id"]), stdout=open(tmp_path / "hostile.log", "w"),
+                                   env=tool_env(domain), stdout=open(tmp_path / "hostile.log", "w"),
                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
         code = run.wait(240)
         wait_until("the hostile process to write what it sent", lambda: hostile.poll() is not None, 30)

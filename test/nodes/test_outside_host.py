@@ -27,11 +27,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from faultkit import joint_arrays, metadata_counts, read_bag, tool_env
+from faultkit import free_domain, joint_arrays, metadata_counts, read_bag, tool_env
 
 from rpr_interfaces import topics as T
 from rpr_sim.model.config import DDS_PROFILES_ENV, MULTI_HOST_ENV
-from rpr_sim.tools.domain import claim_domain
 from rpr_sim.tools.runner import find_executable, run_scenario
 
 SECONDS = 3.0  # of sim time: about 3.5 s of stepping, the probe runs from before the start to the end
@@ -75,13 +74,6 @@ while not os.path.exists(stop_file) and time.monotonic() < deadline:
 print(json.dumps({"received": received[0], "matched": matched, "sent": sent, "topics": sorted(topics),
                   "nodes": sorted(nodes), "run_nodes_seen": sorted(set(run_nodes) & nodes)}), flush=True)
 """
-
-
-def free_domain() -> int:
-    """A domain id no rpr_arm run on this machine holds; released at once, for rpr-run --domain-id to claim."""
-    claim = claim_domain()
-    claim.release()
-    return claim.domain_id
 
 
 def probe_run(two_hosts, tmp_path: Path, scenario: Path, *, multi_host: bool, publish: bool) -> tuple[dict, Path]:
