@@ -13,6 +13,7 @@ import re
 import signal
 import sys
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,6 +139,22 @@ def _descriptor(p: Param):
     return d
 
 
+#: every RprNode this process built: run_node destroys the one whose __init__ raised (its rclpy Node exists)
+_BUILT: weakref.WeakSet[RprNode] = weakref.WeakSet()
+
+
+def build_node(factory: Callable[[], Any]) -> Any:
+    """factory(); when it raises after the rclpy Node exists (a bad parameter, robot, ...), that half-built
+    node is destroyed here, before rclpy shuts down, not left to the garbage collector and Fast DDS's exit."""
+    before = set(_BUILT)
+    try:
+        return factory()
+    except BaseException:
+        for half_built in set(_BUILT) - before:
+            half_built.destroy_node()
+        raise
+
+
 class RprNode(Node):
     PROG = "node"
     DESCRIPTION = ""
@@ -149,6 +166,7 @@ class RprNode(Node):
 
     def __init__(self, name: str):
         super().__init__(name)
+        _BUILT.add(self)
         self.values: dict[str, Any] = {}
         self.stop_requested = False
         from rclpy.task import Future
@@ -449,7 +467,7 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     code = EXIT_OK
     context = get_default_context()
     try:
-        node = factory()
+        node = build_node(factory)
         stop["node"] = node
         # the DDS threads exist now: under SCHED_FIFO, only this thread (it spins the executor) and the
         # executor's own keep it
@@ -522,5 +540,16 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     return code
 
 
-__all__ = ["COMMON_PARAMS", "STATUS", "NodeExit", "Param", "RprNode", "WarningThrottle", "raw_publisher",
-           "read_stamped", "run_node", "spin_loop"]
+__all__ = [
+    "COMMON_PARAMS",
+    "STATUS",
+    "NodeExit",
+    "Param",
+    "RprNode",
+    "WarningThrottle",
+    "build_node",
+    "raw_publisher",
+    "read_stamped",
+    "run_node",
+    "spin_loop",
+]

@@ -87,11 +87,23 @@ class NodeProcess:
         text = self.output().rstrip().splitlines()[-lines:]
         return f"--- {self.name} (pid {self.pid}, exit {self.returncode}) {self.log}\n" + "\n".join(text)
 
+    def kill_with_stacks(self) -> str:
+        """Kill a node that hangs, and return its log's tail with every thread's Python stack: the node runs
+        with PYTHONFAULTHANDLER, so SIGABRT makes it print them before it dies; SIGKILL if it does not."""
+        if self.running():
+            os.kill(self.pid, signal.SIGABRT)
+            try:
+                self.popen.wait(5.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.pid, signal.SIGKILL)
+                self.popen.wait()
+        return self.tail(80)
+
     def wait(self, timeout: float = STOP_TIMEOUT) -> int:
         try:
             return self.popen.wait(timeout)
         except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} did not exit within {timeout:g} s\n{self.tail()}") from None
+            raise AssertionError(f"{self.name} did not exit within {timeout:g} s\n{self.kill_with_stacks()}") from None
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT) -> int:
         """Send ``sig`` and wait; a node that does not exit is killed and the test fails."""
@@ -101,10 +113,8 @@ class NodeProcess:
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
                 raise AssertionError(f"{self.name} ignored {signal.Signals(sig).name} for {timeout:g} s "
-                                     f"and was killed\n{self.tail()}") from None
+                                     f"and was killed\n{self.kill_with_stacks()}") from None
         return self.popen.returncode
 
     def summary(self) -> dict[str, Any]:
@@ -135,7 +145,7 @@ def start_process(directory: Path, env: dict[str, str], exe: str, params: dict[s
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as out:
         popen = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 env=env, cwd=directory, start_new_session=True)
+                                 env={**env, "PYTHONFAULTHANDLER": "1"}, cwd=directory, start_new_session=True)
     return NodeProcess(name=name, exe=exe, cmd=cmd, popen=popen, log=log, summary_file=summary_file)
 
 
@@ -159,7 +169,7 @@ def run_many(jobs: dict[str, dict[str, Any]], directory: Path, env: dict[str, st
                 if not proc.running():
                     done[key] = running.pop(key)[0]
                 elif time.monotonic() - started > timeout:
-                    raise AssertionError(f"{key} did not exit within {timeout:g} s\n{proc.tail()}")
+                    raise AssertionError(f"{key} did not exit within {timeout:g} s\n{proc.kill_with_stacks()}")
             time.sleep(0.02)  # polling for exits, not a readiness wait
     finally:
         for proc, _ in running.values():

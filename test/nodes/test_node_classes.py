@@ -108,3 +108,66 @@ def test_inputs_refused_before_ready_are_counted_but_not_published(context):
         assert controller.published.get(T.CONTROLLER_DIAGNOSTICS, 0) == 0
     finally:
         controller.destroy_node()
+
+
+def test_a_half_built_node_is_destroyed_when_its_init_raises(context):
+    """A bad parameter raises inside the node's __init__, after the rclpy Node exists: build_node destroys
+    that node before the error goes on, so run_node does not shut rclpy down under a live participant."""
+    from rpr_sim.model.config import ConfigError
+    from rpr_sim.nodes.common import build_node
+    from rpr_sim.nodes.plant import PlantNode
+
+    destroyed: list[str] = []
+
+    class BadPlant(PlantNode):
+        def __init__(self):
+            super().__init__()
+            raise ConfigError("parameter 'robot': refused by the test", file="node plant")
+
+        def destroy_node(self):
+            destroyed.append(self.get_name())
+            return super().destroy_node()
+
+    with pytest.raises(ConfigError, match="refused by the test"):
+        build_node(BadPlant)
+    assert destroyed == ["plant"]
+
+    class GoodPlant(BadPlant):
+        def __init__(self):
+            PlantNode.__init__(self)
+
+    plant = build_node(GoodPlant)  # built whole: the caller owns it, nothing is destroyed
+    assert destroyed == ["plant"] and plant.get_name() == "plant"
+    plant.destroy_node()
+    assert destroyed == ["plant", "plant"]
+
+
+CHILD = """
+import sys
+from rpr_sim.nodes import plant
+
+destroy = plant.PlantNode.destroy_node
+def loud_destroy(self):
+    print("destroyed", self.get_name(), flush=True)
+    return destroy(self)
+plant.PlantNode.destroy_node = loud_destroy
+plant.main(["plant", "--ros-args", "-p", "dt:=-1.0"])
+"""
+
+
+@pytest.mark.ros
+def test_the_entry_point_destroys_its_half_built_node(domain_id, tmp_path):
+    """The same through run_node, as `ros2 run rpr_arm plant` with an out-of-range dt: the error is
+    printed, the half-built node destroyed, and the process exits with the bad-input code."""
+    import os
+    import subprocess
+    import sys
+
+    from rpr_interfaces.process import EXIT_BAD_INPUT
+
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
+    out = subprocess.run([sys.executable, "-c", CHILD], env=env, cwd=tmp_path, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == EXIT_BAD_INPUT, out.stderr
+    assert "parameter 'dt'" in out.stderr and "out of range" in out.stderr
+    assert out.stdout.splitlines() == ["destroyed plant"]

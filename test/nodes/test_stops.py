@@ -117,3 +117,16 @@ def test_a_sigkilled_rpr_run_leaves_no_node_behind_and_the_recorder_closes_the_b
     assert "Traceback" not in recorder
     states = check_bag(out)
     print(f"\nrpr-run ({spawn}) SIGKILLed: every node gone {took:.1f} s later; {states} states in the closed bag")
+
+
+@pytest.mark.ros
+def test_a_node_that_hangs_is_killed_with_every_threads_stack_in_the_failure(ros):
+    """What a test prints when a node outlives its timeout: the node is gone, and its log ends with the
+    Python stack it hung in (a plant waiting for peers that never come)."""
+    plant = ros.launch("plant", {"duration": 1000.0})
+    ros.wait_for(ros.node_seen("plant"))
+    with pytest.raises(AssertionError, match="did not exit within") as failure:
+        plant.wait(0.1)
+    assert not plant.running() and plant.returncode == -signal.SIGABRT
+    assert "Fatal Python error: Aborted" in str(failure.value)
+    assert "in wait_until_matched" in str(failure.value)
