@@ -9,12 +9,15 @@ SIGKILL. So, as ros2_control does for its update loop:
 
 - ``FifoGuard.narrow`` (from ``run_node``, once the node exists, so its DDS threads too) and ``arm``
   (once it is live): where the calling thread, the one that spins the executor and so runs every
-  control step, is under SCHED_FIFO, every other thread of the process goes back to SCHED_OTHER
-  (``demote_fifo``), and again at each check of the watchdog (a thread created later inherits FIFO
-  from its creator). The executor's own threads (the EventsExecutor's timers thread, started at its
-  first spin, times the plant's tick) keep it: they are the control step's.
-  ``FIFO_SCOPE_ENV=process`` keeps the whole process under SCHED_FIFO (rpr-run's lockstep environment,
-  whose rate was measured that way) and only arms the watchdog.
+  control step, is under SCHED_FIFO, every thread of the process but the control step's goes back to
+  SCHED_OTHER (``demote_fifo``), and again at each check of the watchdog (a thread created later
+  inherits FIFO from its creator). The control step's threads keep it: the calling thread, the
+  executor's own (the EventsExecutor's timers thread, started at its first spin, times the plant's
+  tick), and the Fast DDS threads that take the step's messages off shared memory and wake the
+  executor (``RECEIVE_THREAD``, ``dds.shm.<port>``). Their writer, event and UDP threads
+  (``dds.asyn.0.0`` is the one that spun) go to SCHED_OTHER.
+  ``FIFO_SCOPE_ENV=thread`` keeps only the first two; ``process`` the whole process (rpr-run's lockstep
+  environment, whose rate was measured that way). The watchdog is armed in every scope.
 - the **progress watchdog**: a thread at one FIFO priority above the control thread, asleep but for a
   check every ``check_period`` s, reads a counter the control thread bumps (``progress``, after each
   spin slice: at least every 0.1 s while that thread gets the CPU, idle or not). Unchanged for
@@ -30,6 +33,7 @@ No rclpy here: a stand-in process (test/nodes/test_fifo_fallback.py) uses the sa
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 import time
@@ -37,10 +41,15 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-#: "thread" (the default): only the control thread (and the watchdog) under SCHED_FIFO; "process":
-#: every thread as placed from outside, the watchdog armed all the same
+#: "step" (the default): the control step's threads under SCHED_FIFO (the control thread, the executor's,
+#: and the shared-memory receive threads); "thread": the first two only; "process": every thread as
+#: placed from outside. The watchdog is armed in every scope.
 FIFO_SCOPE_ENV = "RPR_ARM_FIFO_SCOPE"
-FIFO_SCOPES = ("thread", "process")
+FIFO_SCOPES = ("step", "thread", "process")
+DEFAULT_FIFO_SCOPE = "step"
+#: a Fast DDS shared-memory listener, named after its port (not its watchdog, dds.shm.wdog): it takes
+#: each message off shared memory and wakes the executor, so its wake-up is in every command's latency
+RECEIVE_THREAD = re.compile(r"dds\.shm\.\d+")
 
 _POLICY_NAMES = {getattr(os, n): n[len("SCHED_"):].lower() for n in ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE",
                                                                       "SCHED_FIFO", "SCHED_RR") if hasattr(os, n)}
@@ -59,6 +68,19 @@ def thread_ids(pid: int | str = "self") -> list[int]:
         return []
     main = os.getpid() if pid == "self" else int(pid)
     return sorted(tids, key=lambda t: t != main)
+
+
+def receive_threads(pid: int | str = "self") -> set[int]:
+    """The tids of a process's Fast DDS shared-memory receive threads (RECEIVE_THREAD)."""
+    out = set()
+    for tid in thread_ids(pid):
+        try:
+            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+        except OSError:  # it ended meanwhile
+            continue
+        if RECEIVE_THREAD.fullmatch(name):
+            out.add(tid)
+    return out
 
 
 def thread_policies(pid: int | str = "self") -> list[dict[str, Any]]:
@@ -110,7 +132,7 @@ class FifoGuard:
     def __init__(self, prog: str, stall_timeout: float = 1.0, scope: str | None = None,
                  log: Callable[[str], None] | None = None):
         if scope is None:
-            scope = os.environ.get(FIFO_SCOPE_ENV, "thread") or "thread"
+            scope = os.environ.get(FIFO_SCOPE_ENV, DEFAULT_FIFO_SCOPE) or DEFAULT_FIFO_SCOPE
         if scope not in FIFO_SCOPES:
             raise ValueError(f"{FIFO_SCOPE_ENV}: expected one of {', '.join(FIFO_SCOPES)}, got {scope!r}")
         self.prog, self.stall_timeout, self.scope = prog, float(stall_timeout), scope
@@ -124,6 +146,7 @@ class FifoGuard:
         self.watchdog_tid: int | None = None
         self.demoted: list[int] = []  # threads moved to SCHED_OTHER by the narrowing
         self.executor_tids: set[int] = set()  # the executor's own threads: SCHED_FIFO with the control thread
+        self.receive_tids: set[int] = set()  # scope "step": the receive threads, which keep SCHED_FIFO too
         self._before: set[int] | None = None  # the threads at narrow()
         self.fallbacks = 0
         self.fallback_line: str | None = None
@@ -149,12 +172,14 @@ class FifoGuard:
 
     def narrow(self) -> None:
         """From the control thread, once the node exists (its DDS threads with it) and before its
-        executor first spins: under SCHED_FIFO with scope "thread", every other thread to SCHED_OTHER.
+        executor first spins: under SCHED_FIFO, with scope "step" or "thread", every thread but the
+        control step's to SCHED_OTHER.
         The threads that appear from here to ``arm`` are the executor's own (the EventsExecutor starts
         its timers thread at its first spin with a timer, which times the plant's tick): they keep
         SCHED_FIFO. So ``arm`` comes after the first spin slice of the node's main loop."""
         if hasattr(os, "SCHED_FIFO") and os.sched_getscheduler(0) == os.SCHED_FIFO:
             self.control_tid = threading.get_native_id()
+            self.priority = os.sched_getparam(0).sched_priority
             self._narrow()
             self._before = set(thread_ids())
 
@@ -167,9 +192,18 @@ class FifoGuard:
             self._thread.join(1.0)
 
     def _narrow(self) -> None:
-        if self.scope == "thread":
-            keep = {self.control_tid, *self.executor_tids} | ({self.watchdog_tid} if self.watchdog_tid else set())
-            self.demoted += demote_fifo(keep=keep)
+        if self.scope == "process":
+            return
+        keep = {self.control_tid, *self.executor_tids} | ({self.watchdog_tid} if self.watchdog_tid else set())
+        if self.scope == "step":  # at the control thread's priority, once each (as placed, or not inherited)
+            for tid in receive_threads() - self.receive_tids:
+                try:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority))
+                    self.receive_tids.add(tid)
+                except OSError:  # it ended meanwhile; or refused: then it goes to SCHED_OTHER with the rest
+                    pass
+            keep |= self.receive_tids
+        self.demoted += demote_fifo(keep=keep)
 
     def _watch(self, started: threading.Event) -> None:
         self.watchdog_tid = threading.get_native_id()
@@ -203,6 +237,7 @@ class FifoGuard:
     def summary(self) -> dict[str, Any]:
         return {"fifo": self.control_tid is not None, "scope": self.scope, "priority": self.priority,
                 "control_tid": self.control_tid, "executor_tids": sorted(self.executor_tids),
+                "receive_tids": sorted(self.receive_tids),
                 "watchdog_priority": self.watchdog_priority,
                 "stall_timeout": self.stall_timeout, "demoted_threads": len(set(self.demoted)),
                 "fallbacks": self.fallbacks, "fallback": self.fallback_line}

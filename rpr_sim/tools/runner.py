@@ -34,7 +34,7 @@ from tqdm import tqdm
 from rpr_interfaces import topics as T
 from rpr_interfaces.process import PARENT_PID_ENV
 from rpr_sim.model.config import DDS_PROFILES_ENV, LOCALHOST_PROFILE, MULTI_HOST_ENV, ConfigError, dds_environment
-from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, demote_fifo
+from rpr_sim.nodes.realtime import DEFAULT_FIFO_SCOPE, FIFO_SCOPE_ENV, demote_fifo
 from rpr_sim.tools.cli import (
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -181,15 +181,17 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
     make bench measures all three.
 
     Realtime, "auto": the control loop runs under SCHED_FIFO (REALTIME_PRIORITY), so that its processes
-    wake on time; each node then narrows it to its control thread (rpr_sim.nodes.realtime: its DDS
-    threads under SCHED_OTHER, a progress watchdog that falls back; docs/placement.md). Without a
-    recorder it may use every CPU. With one, the chain (plant, controller, environment) runs on the last
-    CPU and the recorder and the trajectory under the default policy on the others: unpinned, SCHED_FIFO
-    would starve the recorder, its reliable writers would then spend ever more CPU on a reader that
-    lags, and the bag loses messages (README, Benchmarks). SCHED_FIFO needs CAP_SYS_NICE or an
-    RLIMIT_RTPRIO; rpr-run says when it is refused, and then runs the pinned chain under SCHED_BATCH
-    (its fallback), or the unpinned loop where the scheduler puts it. "pin"
-    does nothing in realtime.
+    wake on time; each node then narrows it to its control step's threads (rpr_sim.nodes.realtime: its
+    other DDS threads under SCHED_OTHER, a progress watchdog that falls back; docs/placement.md). Without
+    a recorder it may use every CPU. With one, the chain (plant, controller) runs on the last CPU, and
+    the recorder and the trajectory under the default policy on the others: unpinned, SCHED_FIFO would
+    starve the recorder, its reliable writers would then spend ever more CPU on a reader that lags, and
+    the bag loses messages (README, Benchmarks). The environment runs beside the chain under SCHED_FIFO,
+    as in lockstep: it is off the command's path (the plant holds the newest wrench), and on the chain's
+    CPU it made that CPU 93 % busy, where each jitter left a backlog of seconds (docs/placement.md).
+    SCHED_FIFO needs CAP_SYS_NICE or an RLIMIT_RTPRIO; rpr-run says when it is refused, and then runs
+    the pinned chain, the environment with it, under SCHED_BATCH (its fallback), or the unpinned loop
+    where the scheduler puts it. "pin" does nothing in realtime.
     """
     if policy not in PLACEMENT_CHOICES:
         raise ConfigError(f"--placement: expected one of {', '.join(PLACEMENT_CHOICES)}, got {policy!r}",
@@ -205,7 +207,9 @@ def placement_of(nodes: Sequence[NodeSpec], mode: str, policy: str,
         if len(allowed) < 2:
             return {}
         fallback = "batch" if hasattr(os, "SCHED_BATCH") else ""
+        environment = Placement(allowed[:-1], "fifo", REALTIME_PRIORITY["environment"], fallback, (allowed[-1],))
         return {n.name: Placement(allowed[:-1]) if role_of(n) in BESIDE_THE_CHAIN else
+                environment if role_of(n) == "environment" else
                 Placement((allowed[-1],), "fifo", REALTIME_PRIORITY[role_of(n)], fallback) for n in nodes}
     if mode != "lockstep" or len(allowed) < 2:
         return {}
@@ -566,10 +570,11 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     failure = None
     stalled = False  # no progress: every node is demoted from SCHED_FIFO before the stop
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
-    # realtime: a node under SCHED_FIFO narrows it to its control thread (rpr_sim.nodes.realtime); the
-    # lockstep environment keeps its whole process under it, as its rate was measured (docs/placement.md);
-    # RPR_ARM_FIFO_SCOPE set for rpr-run decides for every node
-    node_env = {**env, FIFO_SCOPE_ENV: env.get(FIFO_SCOPE_ENV) or ("process" if mode == "lockstep" else "thread")}
+    # realtime: a node under SCHED_FIFO narrows it to its control step's threads (rpr_sim.nodes.realtime);
+    # the lockstep environment keeps its whole process under it, as its rate was measured
+    # (docs/placement.md); RPR_ARM_FIFO_SCOPE set for rpr-run decides for every node
+    scope = env.get(FIFO_SCOPE_ENV) or ("process" if mode == "lockstep" else DEFAULT_FIFO_SCOPE)
+    node_env = {**env, FIFO_SCOPE_ENV: scope}
     try:
         for n in nodes:
             pfile = write_params_file(out / "params", n)

@@ -1,6 +1,6 @@
 """A stand-in for a node under SCHED_FIFO that stops making progress (test_fifo_fallback.py).
 
-    python fifo_standin.py SPIN [--stall-timeout S] [--work S] [--wait-fifo S]
+    python fifo_standin.py SPIN [--stall-timeout S] [--work S] [--wait-fifo S] [--scope SCOPE] [--dds-threads]
 
 It waits (up to ``--wait-fifo`` s) until rpr-run's placement, set from outside, has put it under SCHED_FIFO, arms
 rpr_sim.nodes.realtime.FifoGuard as run_node does (narrow, arm, progress after each unit of work),
@@ -9,6 +9,10 @@ works for ``--work`` s, prints one JSON line ``{"armed": ..., "threads": [...]}`
 - ``main``: its control thread spins in Python (the GIL given up every switch interval), no progress;
 - ``dds``: a second thread, created by the control thread (so under SCHED_FIFO at its priority, as a
   Fast DDS thread), spins in C without the GIL (zlib), while the control thread keeps working.
+
+``--dds-threads``: before the guard narrows, two idle threads named as Fast DDS names its shared-memory
+receive thread (``dds.shm.4242``) and its writer thread (``dds.asyn.0.0``), both under SCHED_OTHER (so
+the guard must raise the receive thread itself). ``--scope``: the guard's (default ``thread``).
 
 The watchdog's line, then a JSON line of every thread's policy, go to stdout. SIGINT is ignored: the
 stop must SIGKILL it. Without SCHED_FIFO (refused) the guard does not arm, and it spins all the same.
@@ -28,12 +32,23 @@ import zlib
 from rpr_sim.nodes.realtime import FifoGuard, thread_policies
 
 
+def idle_named(name: str, named: threading.Event) -> None:
+    """Name this thread (its comm), leave SCHED_FIFO if it inherited it, and sleep for good."""
+    with open(f"/proc/self/task/{threading.get_native_id()}/comm", "w") as f:
+        f.write(name)
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    named.set()
+    threading.Event().wait()
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("spin", choices=("main", "dds"))
     p.add_argument("--stall-timeout", type=float, default=0.5)
     p.add_argument("--work", type=float, default=0.5)
     p.add_argument("--wait-fifo", type=float, default=5.0, help="how long to wait for the placement")
+    p.add_argument("--scope", default="thread")
+    p.add_argument("--dds-threads", action="store_true")
     a = p.parse_args()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a node whose handler cannot run
 
@@ -44,7 +59,12 @@ def main() -> int:
     deadline = time.monotonic() + a.wait_fifo
     while os.sched_getscheduler(0) != os.SCHED_FIFO and time.monotonic() < deadline:
         time.sleep(0.01)  # placed from outside right after the start, as rpr-run does
-    guard = FifoGuard("fifo_standin", a.stall_timeout, scope="thread", log=say)
+    if a.dds_threads:
+        for name in ("dds.shm.4242", "dds.asyn.0.0"):
+            named = threading.Event()
+            threading.Thread(target=idle_named, args=(name, named), daemon=True).start()
+            named.wait(5.0)
+    guard = FifoGuard("fifo_standin", a.stall_timeout, scope=a.scope, log=say)
     guard.narrow()
     armed = guard.arm()
     end = time.monotonic() + a.work

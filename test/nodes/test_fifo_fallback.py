@@ -36,10 +36,10 @@ STANDIN = Path(__file__).with_name("fifo_standin.py")
 PRIORITY = 10  # low: the stand-in spins on a shared machine
 
 
-def start_standin(spin: str, placement: Placement, stall_timeout: float = 0.5) -> subprocess.Popen:
+def start_standin(spin: str, placement: Placement, stall_timeout: float = 0.5, *extra: str) -> subprocess.Popen:
     wait = "5" if placement.policy == "fifo" else "0.5"  # for the placement from outside
     p = subprocess.Popen([sys.executable, str(STANDIN), spin, "--stall-timeout", str(stall_timeout),
-                          "--wait-fifo", wait],
+                          "--wait-fifo", wait, *extra],
                          stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     place_process(p.pid, placement)  # as rpr-run does, right after the start
     return p
@@ -90,6 +90,29 @@ def test_a_fifo_process_that_spins_falls_back_to_sched_other_by_itself_says_so_a
         if p.poll() is None:
             p.kill()
             p.wait(10)
+
+
+@needs_fifo
+def test_the_default_scope_keeps_the_receive_thread_under_sched_fifo_and_the_fallback_moves_it_too():
+    """Scope "step": the shared-memory receive thread (dds.shm.<port>) runs at the control thread's
+    priority, raised by the guard even where it did not inherit it; the writer thread (dds.asyn.0.0)
+    goes to SCHED_OTHER. When the control thread stops making progress, the fallback moves them all."""
+    p = start_standin("main", Placement((last_cpu(),), "fifo", PRIORITY), 0.5, "--scope", "step", "--dds-threads")
+    try:
+        _, armed = read_json_lines(p, "armed")
+        assert armed["armed"] and armed["guard"]["scope"] == "step", armed
+        policy = {t["name"]: (t["policy"], t["priority"]) for t in armed["threads"]}
+        assert policy["dds.shm.4242"] == ("fifo", PRIORITY) and policy["dds.asyn.0.0"] == ("other", 0), policy
+        receive = [t["tid"] for t in armed["threads"] if t["name"] == "dds.shm.4242"]
+        assert armed["guard"]["receive_tids"] == receive, armed
+        fifo = sorted(t["priority"] for t in armed["threads"] if t["policy"] == "fifo")
+        assert fifo == [PRIORITY, PRIORITY, PRIORITY + 1], armed  # control, receive, the watchdog
+        lines, after = read_json_lines(p, "after")
+        assert all(t["policy"] == "other" for t in after["after"]), after
+        assert any("realtime fallback: no progress for" in ln for ln in lines), lines
+        assert all(t["policy"] == "other" for t in thread_policies(p.pid)), thread_policies(p.pid)
+    finally:
+        stop_node(p, timeout=1.0)
 
 
 @needs_fifo

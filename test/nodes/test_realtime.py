@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -108,9 +109,10 @@ def test_a_refused_sched_fifo_is_reported_for_each_process_and_the_run_goes_on_u
 
 
 def assert_recording_realtime_placement(info, out) -> None:
-    """Realtime with a recorder, --placement auto, two CPUs or more: the chain on the last CPU under
-    SCHED_FIFO (or, where that is refused, under its fallback SCHED_BATCH, and the refusal is named), the
-    recorder and the trajectory on the others under the default policy; each node reports it."""
+    """Realtime with a recorder, --placement auto, two CPUs or more: the chain (plant, controller) on the
+    last CPU under SCHED_FIFO (or, where that is refused, under its fallback SCHED_BATCH, and the refusal
+    is named), the environment beside it under SCHED_FIFO (refused: with the chain under SCHED_BATCH),
+    the recorder and the trajectory there under the default policy; each node reports it."""
     import os
 
     cpus = sorted(os.sched_getaffinity(0))
@@ -118,16 +120,17 @@ def assert_recording_realtime_placement(info, out) -> None:
         assert info["placement"] == {}, info
         return
     summaries = {p.stem: json.loads(p.read_text()) for p in (out / "summaries").glob("*.json")}
-    chain = sorted(n for n in summaries if n not in ("recorder", "trajectory"))
+    fifo = sorted(n for n in summaries if n not in ("recorder", "trajectory"))
     refused = info.get("placement_refused", {})
     print("placement:", json.dumps(info["placement"]), json.dumps(refused))
-    for n in chain:
+    for n in fifo:
         policy = "batch" if n in refused else "fifo"
         if n in refused:
             assert "Operation not permitted" in refused[n] and "runs under SCHED_BATCH instead" in refused[n], refused
-        assert info["placement"][n]["cpus"] == [cpus[-1]] and info["placement"][n]["policy"] == policy, info
-        policies = ["batch"] if n in refused else ["fifo", "other"]  # FIFO: the control thread only
-        assert placed(summaries[n]) == {"cpus": [cpus[-1]], "policies": policies}, (n, summaries[n])
+        where = cpus[:-1] if n == "environment" and n not in refused else [cpus[-1]]
+        assert info["placement"][n]["cpus"] == where and info["placement"][n]["policy"] == policy, info
+        policies = ["batch"] if n in refused else ["fifo", "other"]  # FIFO: the control step's threads only
+        assert placed(summaries[n]) == {"cpus": where, "policies": policies}, (n, summaries[n])
         if n not in refused:
             assert_only_the_control_thread_is_fifo(summaries[n], info["placement"][n]["priority"])
     for n in ("recorder", "trajectory"):
@@ -135,18 +138,21 @@ def assert_recording_realtime_placement(info, out) -> None:
 
 
 def assert_only_the_control_thread_is_fifo(summary, priority: int) -> None:
-    """The node narrowed rpr-run's SCHED_FIFO to the thread that spins its executor (its main thread,
-    named after the process) and the executor's own thread (its timers, started at its first spin):
-    its DDS threads (dds.*) and the rest are under SCHED_OTHER; the progress watchdog armed, did not
-    fire, and was gone by the summary."""
+    """The node narrowed rpr-run's SCHED_FIFO to its control step's threads: the one that spins its
+    executor (its main thread, named after the process), the executor's own (its timers, started at
+    its first spin), and the Fast DDS threads that take its messages off shared memory (dds.shm.<port>).
+    Its other DDS threads (dds.asyn, dds.ev, dds.udp, dds.shm.wdog) and the rest are under SCHED_OTHER;
+    the progress watchdog armed, did not fire, and was gone by the summary."""
     threads = summary["placement"]["threads"]
     rt = summary["realtime"]
     fifo = {t["tid"] for t in threads if t["policy"] == "fifo"}
     main = threads[0]["tid"]
-    assert rt["fifo"] and rt["control_tid"] == main and len(rt["executor_tids"]) <= 1, rt
-    assert fifo == {main, *rt["executor_tids"]}, threads
+    receive = {t["tid"] for t in threads if re.fullmatch(r"dds\.shm\.\d+", t["name"])}
+    assert rt["fifo"] and rt["scope"] == "step" and rt["control_tid"] == main and len(rt["executor_tids"]) <= 1, rt
+    assert receive and set(rt["receive_tids"]) == receive, (rt, threads)
+    assert fifo == {main, *rt["executor_tids"], *receive}, threads
     assert all(t["priority"] == priority for t in threads if t["policy"] == "fifo"), threads
-    dds = [t for t in threads if t["name"].startswith("dds.")]
+    dds = [t for t in threads if t["name"].startswith("dds.") and t["tid"] not in receive]
     assert len(dds) >= 3 and all(t["policy"] == "other" for t in dds), threads
     assert rt["demoted_threads"] >= len(dds), rt
     assert rt["fallbacks"] == 0 and rt["watchdog_priority"] == priority + 1, rt

@@ -9,7 +9,7 @@ import threading
 
 import pytest
 
-from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, FifoGuard, demote_fifo, thread_policies
+from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, FifoGuard, demote_fifo, receive_threads, thread_policies
 
 linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and sched_* are Linux")
 
@@ -45,8 +45,37 @@ def test_the_scope_comes_from_the_environment_and_a_bad_one_is_refused(monkeypat
     monkeypatch.setenv(FIFO_SCOPE_ENV, "process")
     assert FifoGuard("probe").scope == "process"
     monkeypatch.delenv(FIFO_SCOPE_ENV)
+    assert FifoGuard("probe").scope == "step"
+    monkeypatch.setenv(FIFO_SCOPE_ENV, "thread")
     assert FifoGuard("probe").scope == "thread"
     monkeypatch.setenv(FIFO_SCOPE_ENV, "everything")
     with pytest.raises(ValueError, match=FIFO_SCOPE_ENV):
         FifoGuard("probe")
     assert FifoGuard("probe", 0.2, scope="thread").check_period == pytest.approx(0.05)
+
+
+def named_thread(name: str, done: threading.Event) -> threading.Thread:
+    """A thread that names itself (its comm, as a Fast DDS thread does) and waits for ``done``."""
+    named = threading.Event()
+
+    def run() -> None:
+        with open(f"/proc/self/task/{threading.get_native_id()}/comm", "w") as f:
+            f.write(name)
+        named.set()
+        done.wait()
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    assert named.wait(5.0)
+    return t
+
+
+@linux
+def test_the_receive_threads_are_the_shared_memory_listeners_named_after_their_port():
+    done = threading.Event()
+    try:
+        threads = {name: named_thread(name, done) for name in ("dds.shm.7003", "dds.shm.28663", "dds.shm.wdog",
+                                                              "dds.asyn.0.0", "dds.udp.7400", "dds.ev.0")}
+        assert receive_threads() == {threads["dds.shm.7003"].native_id, threads["dds.shm.28663"].native_id}
+    finally:
+        done.set()

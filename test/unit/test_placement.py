@@ -43,8 +43,12 @@ def test_realtime_with_a_recorder_runs_the_chain_under_sched_fifo_on_the_last_cp
     assert any(n.exe == "recorder" for n in NODES)
     where = placement_of(NODES, "realtime", "auto", cpus=cpus)
     fifo = {name: Placement(chain, "fifo", REALTIME_PRIORITY[role], "batch")
-            for name, role in (("plant", "plant"), ("force_control", "controller"), ("environment", "environment"))}
-    assert where == {**fifo, "recorder": Placement(beside), "trajectory": Placement(beside)}
+            for name, role in (("plant", "plant"), ("force_control", "controller"))}
+    # the environment beside the chain under SCHED_FIFO, falling back to the chain's CPU under SCHED_BATCH
+    environment = Placement(beside, "fifo", REALTIME_PRIORITY["environment"], "batch", chain)
+    assert where == {**fifo, "environment": environment, "recorder": Placement(beside),
+                     "trajectory": Placement(beside)}
+    assert where["environment"].fallback_placement() == Placement(chain, "batch")
     assert where["plant"].as_dict() == {"cpus": list(chain), "policy": "fifo", "priority": REALTIME_PRIORITY["plant"],
                                         "fallback": "batch"}
     assert where["plant"].fallback_placement() == Placement(chain, "batch")  # on the same CPU
