@@ -37,7 +37,7 @@ import re
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,17 @@ DEFAULT_FIFO_SCOPE = "step"
 #: a Fast DDS shared-memory listener, named after its port (not its watchdog, dds.shm.wdog): it takes
 #: each message off shared memory and wakes the executor, so its wake-up is in every command's latency
 RECEIVE_THREAD = re.compile(r"dds\.shm\.\d+")
+
+
+
+def fifo_scope(env: Mapping[str, str] | None = None, default: str = DEFAULT_FIFO_SCOPE) -> str:
+    """RPR_ARM_FIFO_SCOPE in ``env`` (default os.environ), or ``default`` where it is unset or empty;
+    ValueError for any other value."""
+    value = (os.environ if env is None else env).get(FIFO_SCOPE_ENV) or default
+    if value not in FIFO_SCOPES:
+        raise ValueError(f"expected one of {', '.join(FIFO_SCOPES)}, got {value!r}")
+    return value
+
 
 _POLICY_NAMES = {getattr(os, n): n[len("SCHED_"):].lower() for n in ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE",
                                                                       "SCHED_FIFO", "SCHED_RR") if hasattr(os, n)}
@@ -131,10 +142,10 @@ class FifoGuard:
 
     def __init__(self, prog: str, stall_timeout: float = 1.0, scope: str | None = None,
                  log: Callable[[str], None] | None = None):
-        if scope is None:
-            scope = os.environ.get(FIFO_SCOPE_ENV, DEFAULT_FIFO_SCOPE) or DEFAULT_FIFO_SCOPE
-        if scope not in FIFO_SCOPES:
-            raise ValueError(f"{FIFO_SCOPE_ENV}: expected one of {', '.join(FIFO_SCOPES)}, got {scope!r}")
+        try:
+            scope = fifo_scope() if scope is None else fifo_scope({FIFO_SCOPE_ENV: scope})
+        except ValueError as exc:
+            raise ValueError(f"{FIFO_SCOPE_ENV}: {exc}") from None
         self.prog, self.stall_timeout, self.scope = prog, float(stall_timeout), scope
         self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.check_period = min(0.25, self.stall_timeout / 4)

@@ -34,7 +34,7 @@ from tqdm import tqdm
 from rpr_interfaces import topics as T
 from rpr_interfaces.process import PARENT_PID_ENV
 from rpr_sim.model.config import DDS_PROFILES_ENV, LOCALHOST_PROFILE, MULTI_HOST_ENV, ConfigError, dds_environment
-from rpr_sim.nodes.realtime import DEFAULT_FIFO_SCOPE, FIFO_SCOPE_ENV, demote_fifo
+from rpr_sim.nodes.realtime import DEFAULT_FIFO_SCOPE, FIFO_SCOPE_ENV, demote_fifo, fifo_scope
 from rpr_sim.tools.cli import (
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -544,6 +544,13 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
 
     if spawn not in SPAWN_MODES:
         raise ConfigError(f"--spawn: expected one of {', '.join(SPAWN_MODES)}, got {spawn!r}", key="spawn")
+    # realtime: a node under SCHED_FIFO narrows it to its control step's threads (rpr_sim.nodes.realtime);
+    # the lockstep environment keeps its whole process under it, as its rate was measured
+    # (docs/placement.md); RPR_ARM_FIFO_SCOPE set for rpr-run decides for every node
+    try:
+        scope = fifo_scope(default="process" if mode == "lockstep" else DEFAULT_FIFO_SCOPE)
+    except ValueError as exc:
+        raise ConfigError(str(exc), key=FIFO_SCOPE_ENV) from None
     nodes = graph_spec(sc, out, mode, record)
     if spawn == "fork":  # the nodes' modules, imported once here (docs/benchmarks.md, "Start")
         check_fork_safe()
@@ -570,10 +577,6 @@ def run_graph(sc, out: Path, mode: str, *, domain_id: int | None = None, record:
     failure = None
     stalled = False  # no progress: every node is demoted from SCHED_FIFO before the stop
     unplaced: dict[str, str] = {}  # node -> why its placement was refused
-    # realtime: a node under SCHED_FIFO narrows it to its control step's threads (rpr_sim.nodes.realtime);
-    # the lockstep environment keeps its whole process under it, as its rate was measured
-    # (docs/placement.md); RPR_ARM_FIFO_SCOPE set for rpr-run decides for every node
-    scope = env.get(FIFO_SCOPE_ENV) or ("process" if mode == "lockstep" else DEFAULT_FIFO_SCOPE)
     node_env = {**env, FIFO_SCOPE_ENV: scope}
     try:
         for n in nodes:

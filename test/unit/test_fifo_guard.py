@@ -9,7 +9,15 @@ import threading
 
 import pytest
 
-from rpr_sim.nodes.realtime import FIFO_SCOPE_ENV, FifoGuard, demote_fifo, receive_threads, thread_policies
+from rpr_sim.nodes.realtime import (
+    FIFO_SCOPE_ENV,
+    FIFO_SCOPES,
+    FifoGuard,
+    demote_fifo,
+    fifo_scope,
+    receive_threads,
+    thread_policies,
+)
 
 linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and sched_* are Linux")
 
@@ -49,8 +57,10 @@ def test_the_scope_comes_from_the_environment_and_a_bad_one_is_refused(monkeypat
     monkeypatch.setenv(FIFO_SCOPE_ENV, "thread")
     assert FifoGuard("probe").scope == "thread"
     monkeypatch.setenv(FIFO_SCOPE_ENV, "everything")
-    with pytest.raises(ValueError, match=FIFO_SCOPE_ENV):
+    with pytest.raises(ValueError, match=f"{FIFO_SCOPE_ENV}: expected one of step, thread, process, got 'everything'"):
         FifoGuard("probe")
+    with pytest.raises(ValueError, match=f"{FIFO_SCOPE_ENV}: .*got 'all'"):
+        FifoGuard("probe", scope="all")
     assert FifoGuard("probe", 0.2, scope="thread").check_period == pytest.approx(0.05)
 
 
@@ -79,3 +89,23 @@ def test_the_receive_threads_are_the_shared_memory_listeners_named_after_their_p
         assert receive_threads() == {threads["dds.shm.7003"].native_id, threads["dds.shm.28663"].native_id}
     finally:
         done.set()
+
+
+@pytest.mark.parametrize("value, default, expected", [(None, "step", "step"), ("", "process", "process"),
+                                                      *((v, "step", v) for v in FIFO_SCOPES)])
+def test_fifo_scope_reads_the_variable_or_the_default(value, default, expected):
+    env = {} if value is None else {FIFO_SCOPE_ENV: value}
+    assert fifo_scope(env, default) == expected
+
+
+def test_rpr_run_refuses_a_bad_scope_by_name_before_any_node_starts(monkeypatch, tmp_path, capsys):
+    from rpr_sim.tools.runner import main
+
+    monkeypatch.setenv(FIFO_SCOPE_ENV, "Thread")
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--mode", "realtime", "--out", str(out), "--no-figures"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"key '{FIFO_SCOPE_ENV}': expected one of step, thread, process, got 'Thread'" in err, err
+    assert not (out / "logs").exists()  # no node was started
