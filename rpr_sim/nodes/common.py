@@ -469,8 +469,8 @@ def run_node(factory: Callable[[], Any], prog: str, description: str, params: Se
     try:
         node = build_node(factory)
         stop["node"] = node
-        # the DDS threads exist now: under SCHED_FIFO, only this thread (it spins the executor) and the
-        # executor's own keep it
+        # the DDS threads exist now: under SCHED_FIFO, only the control step's keep it (this thread, which
+        # spins the executor, the executor's own and the shared-memory receive threads: realtime.py)
         try:
             guard = FifoGuard(prog, node.param("realtime_stall_timeout"), log=node.get_logger().warning)
         except ValueError as exc:

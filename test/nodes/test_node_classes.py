@@ -110,6 +110,7 @@ def test_inputs_refused_before_ready_are_counted_but_not_published(context):
         controller.destroy_node()
 
 
+@pytest.mark.ros
 def test_a_half_built_node_is_destroyed_when_its_init_raises(context):
     """A bad parameter raises inside the node's __init__, after the rclpy Node exists: build_node destroys
     that node before the error goes on, so run_node does not shut rclpy down under a live participant."""
