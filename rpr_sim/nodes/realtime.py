@@ -1,4 +1,4 @@
-"""SCHED_FIFO that cannot starve itself (Linux): only the control thread under it, and a fallback.
+"""SCHED_FIFO that cannot starve itself (Linux): only the control step's threads under it, and a fallback.
 
 rpr-run places a realtime process from outside (``rpr_sim.tools.runner.place_process``): affinity and
 SCHED_FIFO on every thread, and threads created later inherit them, Fast DDS's too. A Fast DDS thread
@@ -81,16 +81,20 @@ def thread_ids(pid: int | str = "self") -> list[int]:
     return sorted(tids, key=lambda t: t != main)
 
 
+def thread_name(tid: int, pid: int | str = "self") -> str:
+    """A thread's name (comm); OSError where it has ended."""
+    return Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+
+
 def receive_threads(pid: int | str = "self") -> set[int]:
     """The tids of a process's Fast DDS shared-memory receive threads (RECEIVE_THREAD)."""
     out = set()
     for tid in thread_ids(pid):
         try:
-            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+            if RECEIVE_THREAD.fullmatch(thread_name(tid, pid)):
+                out.add(tid)
         except OSError:  # it ended meanwhile
-            continue
-        if RECEIVE_THREAD.fullmatch(name):
-            out.add(tid)
+            pass
     return out
 
 
@@ -101,7 +105,7 @@ def thread_policies(pid: int | str = "self") -> list[dict[str, Any]]:
         try:
             policy = os.sched_getscheduler(tid)
             prio = os.sched_getparam(tid).sched_priority
-            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+            name = thread_name(tid, pid)
         except OSError:  # it ended meanwhile
             continue
         out.append({"tid": tid, "name": name, "policy": policy_name(policy), "priority": prio})
